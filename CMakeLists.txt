@@ -1,0 +1,69 @@
+cmake_minimum_required(VERSION 3.25)
+project(tandem VERSION 0.1.0 LANGUAGES CXX)
+
+# Components. The core library (core, control, steering, metrics) needs only header libraries and
+# fmt, so that a GPU machine with LibTorch alone can build the policy part later; each heavy
+# component (policy, simulator, HDF5 data, server) gets its own TANDEM_WITH_* option when it lands.
+option(TANDEM_BUILD_TOOLS "Build the tandem command-line tool" ON)
+option(TANDEM_BUILD_TESTS "Build the unit and oracle tests" ON)
+option(TANDEM_BUILD_BENCH "Build the Google Benchmark programs" ON)
+option(TANDEM_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+
+add_compile_options(-Wall -Wextra -Wpedantic)
+if(TANDEM_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(nlohmann_json 3.10 REQUIRED)
+find_package(fmt REQUIRED)
+
+add_library(tandem_core
+  src/core/action.cpp
+  src/core/atomic_file.cpp
+  src/core/csv.cpp
+  src/core/random.cpp
+  src/core/robot_state.cpp
+  src/core/statistics.cpp
+  src/control/aligner.cpp
+  src/control/executor.cpp
+  src/control/safety_filter.cpp
+  src/metrics/jerk.cpp
+  src/metrics/kde.cpp
+  src/metrics/path.cpp
+  src/steering/basin_pull.cpp
+  src/steering/basins.cpp
+  src/steering/fk_steering.cpp
+  src/steering/meanshift.cpp
+  src/steering/mixture_flow_sampler.cpp
+  src/steering/reward.cpp
+  src/steering/sampler.cpp
+  src/steering/waiting_frames.cpp
+)
+add_library(tandem::core ALIAS tandem_core)
+target_include_directories(tandem_core PUBLIC
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)
+target_link_libraries(tandem_core PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json fmt::fmt)
+target_compile_definitions(tandem_core PUBLIC TANDEM_VERSION="${PROJECT_VERSION}")
+
+if(TANDEM_BUILD_TOOLS)
+  add_subdirectory(tools/tandem)
+endif()
+
+if(TANDEM_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+
+if(TANDEM_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()

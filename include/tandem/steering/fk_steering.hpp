@@ -1,0 +1,75 @@
+#pragma once
+// Feynman-Kac steering of a denoising sampler toward chunks that stay in the basin, with the
+// basin pull (paper Sec. 5 and App. C, SPEC §5-§6).
+
+#include <span>
+#include <vector>
+
+#include "tandem/steering/basins.hpp"
+#include "tandem/steering/reward.hpp"
+#include "tandem/steering/sampler.hpp"
+
+namespace tandem {
+
+/// Steering settings; defaults are the paper's Table 4 and its every-step resampling.
+struct SteeringConfig {
+  bool steer = true;        ///< FK resampling over M particles (off: one base sample)
+  bool pull = true;         ///< basin pull on the commanded chunk
+  int particles = 16;       ///< M
+  double lambda = 2.0;      ///< inverse temperature of the tilt exp(lambda r)
+  RewardConfig reward;      ///< k and s
+  double p = 0.05;          ///< pull exponent, in [0, 1]
+  int resample_every = 1;   ///< resample at every n-th step (the potentials still telescope)
+  double ess_fraction = 0;  ///< 0: always resample; else only when ESS < ess_fraction * M
+
+  /// Throws ConfigError naming the field when a value is out of range.
+  void validate() const;
+};
+
+/// What one steered sampling call chose, and why.
+struct SteeringResult {
+  ActionChunk chunk;          ///< the commanded chunk (mask's action space), pulled if enabled
+  int active_basin = -1;      ///< j
+  RewardTerms chosen;         ///< reward terms of the chosen particle, before the pull
+  double pull_weight = 0.0;   ///< w_pull applied (0 when the pull is off)
+  int chosen_particle = 0;    ///< l*, index among the final particles
+  int resamplings = 0;        ///< resampling steps performed
+  std::vector<RewardTerms> final_terms;        ///< per final particle
+  std::vector<double> lineage_log_potential;  ///< sum of log G_tau along each final lineage
+};
+
+/// Normalised weights from log weights: NaN -> weight 0, all zero -> uniform.
+[[nodiscard]] std::vector<double> normalized_weights(std::span<const double> log_weights);
+/// Multinomial resampling: `count` ancestor indices drawn with replacement with `rng`.
+[[nodiscard]] std::vector<int> multinomial_resample(std::span<const double> weights, int count,
+                                                    Rng& rng);
+
+/// Basin steering over any Sampler:
+///
+///   FkSteering steering(Basins::load("basins.json"), SteeringConfig{});
+///   SteeringResult r = steering.sample(sampler, observed_state, rng);
+class FkSteering {
+ public:
+  /// Throws ConfigError when the config is invalid or the basin set is empty.
+  FkSteering(Basins basins, const SteeringConfig& config);
+
+  /// One chunk for the observation the sampler is bound to, the robot being at `current`.
+  /// Outside the active basin (r_curr = 0) this is exactly sample_base(sampler, rng).
+  [[nodiscard]] SteeringResult sample(Sampler& sampler, const RobotState& current, Rng& rng) const;
+
+  /// The reward the steering uses.
+  [[nodiscard]] const BasinReward& reward() const { return reward_; }
+  /// The settings in force.
+  [[nodiscard]] const SteeringConfig& config() const { return config_; }
+
+ private:
+  [[nodiscard]] std::vector<RewardTerms> score(const std::vector<ActionChunk>& chunks,
+                                               const ActionMask& mask, const RobotState& current,
+                                               int j) const;
+  void finish(SteeringResult& result, const ActionMask& mask, const RobotState& current) const;
+
+  BasinReward reward_;
+  SteeringConfig config_;
+};
+
+}  // namespace tandem

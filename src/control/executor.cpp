@@ -1,0 +1,111 @@
+#include "tandem/control/executor.hpp"
+
+#include <cmath>
+
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+
+#include "tandem/control/aligner.hpp"
+#include "tandem/core/error.hpp"
+
+namespace tandem {
+
+void ExecutorConfig::validate() const {
+  if (t_pred < 1) throw ConfigError(fmt::format("executor.t_pred (T_p) must be >= 1, got {}", t_pred));
+  if (t_exec < 1 || t_exec > t_pred) {
+    throw ConfigError(fmt::format("executor.t_exec (T_a) must be in 1..T_p = 1..{}, got {}",
+                                  t_pred, t_exec));
+  }
+  if (max_truncation < 1) {
+    throw ConfigError(
+        fmt::format("executor.max_truncation (k) must be >= 1, got {}", max_truncation));
+  }
+  if (!std::isfinite(policy_rate_hz) || policy_rate_hz <= 0.0) {
+    throw ConfigError(
+        fmt::format("executor.policy_rate_hz must be positive, got {}", policy_rate_hz));
+  }
+  if (!std::isfinite(speed) || speed <= 0.0) {
+    throw ConfigError(fmt::format("executor.speed must be positive, got {}", speed));
+  }
+  if (!std::isfinite(latency_s) || latency_s < 0.0) {
+    throw ConfigError(fmt::format("executor.latency_s must be >= 0 seconds, got {}", latency_s));
+  }
+}
+
+Executor::Executor(const ExecutorConfig& config, const SafetyLimits& limits)
+    : config_(config), filter_(limits) {
+  config_.validate();
+}
+
+void Executor::reset(const RobotState& state, double /*now*/) {
+  filter_.reset(state);
+  pending_.reset();
+  queue_.clear();
+  chunk_count_ = 0;
+}
+
+bool Executor::needs_chunk() const {
+  if (pending_) return false;
+  const double remaining = static_cast<double>(queue_.size()) * config_.control_period();
+  if (config_.mode == InferenceMode::kBlocking) return queue_.empty();
+  // ask at the last tick from which a chunk with the expected latency still arrives in time
+  return remaining < config_.latency_s + config_.control_period() - 1e-9;
+}
+
+void Executor::submit(const ActionChunk& chunk, const ActionMask& mask,
+                      const RobotState& reference, double ready_at) {
+  if (chunk.rows() < config_.t_pred) {
+    throw DataError(fmt::format("executor: expected a chunk of T_p = {} actions x {}, got {} x {}",
+                                config_.t_pred, kStateDim, chunk.rows(), chunk.cols()));
+  }
+  pending_ = Pending{to_absolute(chunk.topRows(config_.t_pred), mask, reference), ready_at};
+}
+
+void Executor::install(const Pending& pending, ExecutorStep& out) {
+  int t_s = 1;
+  if (config_.align && chunk_count_ > 0) {
+    t_s = align_chunk(pending.absolute.topRows(config_.t_exec), filter_.last_command().head<3>(),
+                      config_.max_truncation);
+  }
+  queue_.clear();
+  for (int h = t_s; h <= config_.t_exec; ++h) {
+    queue_.push_back({pending.absolute.row(h - 1).transpose(), chunk_count_, h});
+  }
+  out.aligned_start = t_s;
+  ++chunk_count_;
+}
+
+ExecutorStep Executor::step(const RobotState& observed, double now) {
+  ExecutorStep out;
+  if (!observed.is_finite()) {
+    // a chunk predicted before the fault may no longer fit the robot: ask for a fresh one
+    queue_.clear();
+    pending_.reset();
+    FilteredCommand held = filter_.hold(
+        SafetyEventKind::kNonFiniteObservation,
+        fmt::format("observed state [{}] has NaN/Inf", fmt::join(observed.vector(), ", ")));
+    out.command = held.command;
+    out.holding = true;
+    out.events = std::move(held.events);
+    return out;
+  }
+  if (pending_ && now >= pending_->ready_at) {
+    install(*pending_, out);
+    pending_.reset();
+  }
+  if (queue_.empty()) {
+    out.command = filter_.last_command();
+    out.holding = true;
+    return out;
+  }
+  const Queued next = queue_.front();
+  queue_.pop_front();
+  FilteredCommand filtered = filter_.filter(next.target);
+  out.command = filtered.command;
+  out.events = std::move(filtered.events);
+  out.chunk = next.chunk;
+  out.step_in_chunk = next.h;
+  return out;
+}
+
+}  // namespace tandem

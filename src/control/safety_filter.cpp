@@ -1,0 +1,128 @@
+#include "tandem/control/safety_filter.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+
+#include "tandem/core/error.hpp"
+
+namespace tandem {
+
+void SafetyLimits::validate() const {
+  if (!workspace_min.allFinite() || !workspace_max.allFinite() ||
+      !(workspace_min.array() < workspace_max.array()).all()) {
+    throw ConfigError(fmt::format(
+        "safety.workspace_min must be finite and below safety.workspace_max on every axis, got "
+        "min [{}, {}, {}] max [{}, {}, {}]",
+        workspace_min.x(), workspace_min.y(), workspace_min.z(), workspace_max.x(),
+        workspace_max.y(), workspace_max.z()));
+  }
+  if (!std::isfinite(max_step_m) || max_step_m <= 0.0) {
+    throw ConfigError(fmt::format("safety.max_step_m must be a positive length in metres, got {}",
+                                  max_step_m));
+  }
+  if (!std::isfinite(max_gripper_step) || max_gripper_step <= 0.0) {
+    throw ConfigError(
+        fmt::format("safety.max_gripper_step must be positive, got {}", max_gripper_step));
+  }
+}
+
+const char* to_string(SafetyEventKind kind) {
+  switch (kind) {
+    case SafetyEventKind::kNonFiniteObservation: return "non-finite-observation";
+    case SafetyEventKind::kNonFiniteAction: return "non-finite-action";
+    case SafetyEventKind::kWorkspaceClamp: return "workspace-clamp";
+    case SafetyEventKind::kStepLimit: return "step-limit";
+    case SafetyEventKind::kGripperLimit: return "gripper-limit";
+    case SafetyEventKind::kDegenerateOrientation: return "degenerate-orientation";
+  }
+  return "unknown";
+}
+
+SafetyFilter::SafetyFilter(const SafetyLimits& limits) : limits_(limits) { limits_.validate(); }
+
+void SafetyFilter::reset(const RobotState& state) {
+  const StateVector v = state.vector();
+  if (!v.allFinite()) {
+    throw SafetyError("safety filter: the initial robot state is not finite; refusing to start");
+  }
+  const Eigen::Vector3d p = v.head<3>();
+  if ((p.array() < limits_.workspace_min.array()).any() ||
+      (p.array() > limits_.workspace_max.array()).any()) {
+    throw SafetyError(fmt::format(
+        "safety filter: the robot starts at [{}, {}, {}], outside the workspace box; move it "
+        "inside or widen safety.workspace_min/max",
+        p.x(), p.y(), p.z()));
+  }
+  last_ = v;
+  const double norm = last_.segment<4>(kQx).norm();
+  if (norm < 1e-6) {
+    throw SafetyError("safety filter: the initial orientation quaternion has zero norm");
+  }
+  last_.segment<4>(kQx) /= norm;
+  last_[kGripper] = std::clamp(last_[kGripper], 0.0, 1.0);
+  started_ = true;
+}
+
+FilteredCommand SafetyFilter::hold(SafetyEventKind reason, std::string detail) {
+  return {last_, {{reason, std::move(detail)}}};
+}
+
+FilteredCommand SafetyFilter::filter(const StateVector& target) {
+  if (!started_) throw SafetyError("safety filter: reset() must be called before filter()");
+  if (!target.allFinite()) {
+    return hold(SafetyEventKind::kNonFiniteAction,
+                fmt::format("action [{}] has NaN/Inf", fmt::join(target, ", ")));
+  }
+  FilteredCommand out{target, {}};
+  StateVector& c = out.command;
+
+  // position: the box is a hard limit, so the step limit acts inside it (the box is convex and the
+  // last command lies in it, so the shortened step stays inside too)
+  const Eigen::Vector3d wanted = c.head<3>();
+  const Eigen::Vector3d boxed = wanted.cwiseMax(limits_.workspace_min).cwiseMin(limits_.workspace_max);
+  if (boxed != wanted) {
+    out.events.push_back({SafetyEventKind::kWorkspaceClamp,
+                          fmt::format("[{}, {}, {}] -> [{}, {}, {}]", wanted.x(), wanted.y(),
+                                      wanted.z(), boxed.x(), boxed.y(), boxed.z())});
+  }
+  const Eigen::Vector3d from = last_.head<3>();
+  Eigen::Vector3d step = boxed - from;
+  const double length = step.norm();
+  if (length > limits_.max_step_m) {
+    step *= limits_.max_step_m / length;
+    out.events.push_back({SafetyEventKind::kStepLimit,
+                          fmt::format("step {:.4f} m -> {:.4f} m", length, limits_.max_step_m)});
+  }
+  // clamp again: rounding in from + step may land one ulp outside the box
+  c.head<3>() = (from + step).cwiseMax(limits_.workspace_min).cwiseMin(limits_.workspace_max);
+
+  // orientation: unit quaternion, or the last one when the target's is degenerate
+  // stableNorm: a finite but huge quaternion must not overflow to Inf
+  const double norm = c.segment<4>(kQx).stableNorm();
+  if (!(norm >= 1e-6)) {
+    c.segment<4>(kQx) = last_.segment<4>(kQx);
+    out.events.push_back({SafetyEventKind::kDegenerateOrientation,
+                          fmt::format("quaternion norm {}", norm)});
+  } else {
+    c.segment<4>(kQx) /= norm;
+  }
+
+  // gripper: range, then rate
+  const double g_wanted = c[kGripper];
+  const double g_range = std::clamp(g_wanted, 0.0, 1.0);
+  const double g = std::clamp(g_range, last_[kGripper] - limits_.max_gripper_step,
+                              last_[kGripper] + limits_.max_gripper_step);
+  if (g != g_wanted) {
+    out.events.push_back(
+        {SafetyEventKind::kGripperLimit, fmt::format("gripper {} -> {}", g_wanted, g)});
+  }
+  c[kGripper] = g;
+
+  last_ = c;
+  return out;
+}
+
+}  // namespace tandem

@@ -1,0 +1,49 @@
+#include "tandem/metrics/jerk.hpp"
+
+#include <fmt/format.h>
+
+#include "tandem/core/error.hpp"
+
+namespace tandem {
+
+Eigen::MatrixXd gradient(const Eigen::MatrixXd& values, const Eigen::VectorXd& timestamps) {
+  const Eigen::Index n = values.rows();
+  if (timestamps.size() != n || n < 2) {
+    throw DataError(fmt::format(
+        "gradient: expected N >= 2 samples with N timestamps, got {} samples and {} timestamps", n,
+        timestamps.size()));
+  }
+  Eigen::MatrixXd out(n, values.cols());
+  // the same expressions, in the same order, as numpy's uneven-spacing branch
+  for (Eigen::Index i = 1; i + 1 < n; ++i) {
+    const double dx1 = timestamps[i] - timestamps[i - 1];
+    const double dx2 = timestamps[i + 1] - timestamps[i];
+    const double a = -(dx2) / (dx1 * (dx1 + dx2));
+    const double b = (dx2 - dx1) / (dx1 * dx2);
+    const double c = dx1 / (dx2 * (dx1 + dx2));
+    out.row(i) = a * values.row(i - 1) + b * values.row(i) + c * values.row(i + 1);
+  }
+  out.row(0) = (values.row(1) - values.row(0)) / (timestamps[1] - timestamps[0]);
+  out.row(n - 1) = (values.row(n - 1) - values.row(n - 2)) / (timestamps[n - 1] - timestamps[n - 2]);
+  return out;
+}
+
+JerkSeries jerk(const Eigen::MatrixXd& positions, const Eigen::VectorXd& timestamps) {
+  const Eigen::Index n = positions.rows();
+  if (positions.cols() != 3 || timestamps.size() != n) {
+    throw DataError(fmt::format("jerk: expected N x 3 positions and N timestamps, got {} x {} and {}",
+                                n, positions.cols(), timestamps.size()));
+  }
+  if (n < 7) {
+    throw DataError(fmt::format(
+        "jerk: expected at least 7 samples (3 at each end are dropped), got {}", n));
+  }
+  const Eigen::MatrixXd j = gradient(gradient(gradient(positions, timestamps), timestamps),
+                                     timestamps);
+  JerkSeries series;
+  series.timestamps = timestamps.segment(3, n - 6);
+  series.magnitude = j.middleRows(3, n - 6).rowwise().norm();
+  return series;
+}
+
+}  // namespace tandem

@@ -1,0 +1,203 @@
+#include "tandem/control/executor.hpp"
+
+#include <gtest/gtest.h>
+
+#include <limits>
+
+#include "tandem/core/error.hpp"
+#include "tandem/core/random.hpp"
+
+namespace tandem {
+namespace {
+
+RobotState at(double x) {
+  RobotState s;
+  s.pose.position = {x, 0.0, 0.3};
+  return s;
+}
+
+// a delta-position chunk moving 1 cm per step along x, starting with the given offset
+ActionChunk ramp(int t_p, double first_offset) {
+  ActionChunk c = ActionChunk::Zero(t_p, kStateDim);
+  for (int h = 0; h < t_p; ++h) {
+    c(h, kX) = first_offset + 0.01 * h;
+    c(h, kQw) = 1.0;
+    c(h, kGripper) = 1.0;
+  }
+  return c;
+}
+
+ExecutorConfig config(int t_a) {
+  ExecutorConfig c;
+  c.t_pred = 16;
+  c.t_exec = t_a;
+  return c;
+}
+
+TEST(ExecutorConfig, ValidatesEveryField) {
+  EXPECT_NO_THROW(config(8).validate());
+  ExecutorConfig c = config(17);
+  EXPECT_THROW(c.validate(), ConfigError);
+  c = config(8);
+  c.max_truncation = 0;
+  EXPECT_THROW(c.validate(), ConfigError);
+  c = config(8);
+  c.speed = 0.0;
+  EXPECT_THROW(c.validate(), ConfigError);
+  c = config(8);
+  c.latency_s = -0.1;
+  EXPECT_THROW(c.validate(), ConfigError);
+  c = config(8);
+  c.speed = 1.5;
+  EXPECT_DOUBLE_EQ(c.control_period(), 1.0 / 15.0);
+}
+
+TEST(Executor, BlockingRunsTaActionsThenAlignsTheNextChunk) {
+  Executor ex(config(4), SafetyLimits{});
+  ex.reset(at(0.4), 0.0);
+  EXPECT_TRUE(ex.needs_chunk());
+  ex.submit(ramp(16, 0.01), ActionMask::delta_position(), at(0.4), 0.0);
+  EXPECT_FALSE(ex.needs_chunk());
+  std::vector<double> xs;
+  double t = 0.0;
+  for (int i = 0; i < 4; ++i, t += 0.1) {
+    const ExecutorStep s = ex.step(at(0.4), t);
+    EXPECT_EQ(s.aligned_start.has_value(), i == 0);
+    if (i == 0) {
+      EXPECT_EQ(*s.aligned_start, 1);  // the first chunk is not aligned
+    }
+    EXPECT_EQ(s.step_in_chunk, i + 1);
+    xs.push_back(s.command[kX]);
+  }
+  EXPECT_NEAR(xs[3], 0.44, 1e-12);
+  EXPECT_TRUE(ex.needs_chunk());
+  // the robot lagged: observed at 0.42 when the next chunk was predicted, so the chunk's
+  // absolute targets are 0.43, 0.44, 0.45, ... and the last command was 0.44 -> t_s* = 2
+  ex.submit(ramp(16, 0.01), ActionMask::delta_position(), at(0.42), t);
+  const ExecutorStep s = ex.step(at(0.43), t);
+  ASSERT_TRUE(s.aligned_start.has_value());
+  EXPECT_EQ(*s.aligned_start, 2);
+  EXPECT_EQ(s.chunk, 1);
+  EXPECT_NEAR(s.command[kX], 0.44, 1e-12);
+  // T_a - t_s* + 1 = 3 actions from this chunk, then it asks again
+  (void)ex.step(at(0.44), t + 0.1);
+  (void)ex.step(at(0.45), t + 0.2);
+  EXPECT_TRUE(ex.needs_chunk());
+  EXPECT_EQ(ex.chunks_executed(), 2);
+}
+
+TEST(Executor, WithoutAlignmentEveryChunkStartsAtItsFirstAction) {
+  ExecutorConfig c = config(4);
+  c.align = false;
+  Executor ex(c, SafetyLimits{});
+  ex.reset(at(0.4), 0.0);
+  for (int chunk = 0; chunk < 2; ++chunk) {
+    ex.submit(ramp(16, 0.0), ActionMask::delta_position(), at(0.4), 0.0);
+    EXPECT_EQ(*ex.step(at(0.4), 0.0).aligned_start, 1);
+    for (int i = 1; i < 4; ++i) (void)ex.step(at(0.4), 0.0);
+  }
+}
+
+TEST(Executor, BlockingHoldsWhileTheChunkIsComputed) {
+  Executor ex(config(4), SafetyLimits{});
+  ex.reset(at(0.4), 0.0);
+  ex.submit(ramp(16, 0.01), ActionMask::delta_position(), at(0.4), 0.25);  // 250 ms latency
+  for (double t : {0.0, 0.1, 0.2}) {
+    const ExecutorStep s = ex.step(at(0.4), t);
+    EXPECT_TRUE(s.holding);
+    EXPECT_NEAR(s.command[kX], 0.4, 1e-15);
+  }
+  EXPECT_FALSE(ex.step(at(0.4), 0.3).holding);
+}
+
+TEST(Executor, AsyncRequestsEarlySoTheChunkArrivesAsTheOldOneEnds) {
+  ExecutorConfig c = config(8);
+  c.mode = InferenceMode::kAsync;
+  c.latency_s = 0.25;  // 2.5 control periods at 10 Hz
+  Executor ex(c, SafetyLimits{});
+  ex.reset(at(0.4), 0.0);
+  int holds = 0;
+  std::vector<int> request_ticks;
+  for (int tick = 0; tick < 60; ++tick) {
+    const double now = 0.1 * tick;
+    if (ex.needs_chunk()) {
+      request_ticks.push_back(tick);
+      ex.submit(ramp(16, 0.0), ActionMask::delta_position(), at(0.4), now + c.latency_s);
+    }
+    const ExecutorStep s = ex.step(at(0.4), now);
+    if (s.holding) ++holds;
+  }
+  // only the very first chunk makes the robot wait (ticks 0, 1, 2); afterwards a request goes
+  // out with 3 actions left (0.3 s >= 0.25 s) and the new chunk is ready when they are used up
+  EXPECT_EQ(holds, 3);
+  ASSERT_GE(request_ticks.size(), 3u);
+  EXPECT_EQ(request_ticks[0], 0);
+  // first chunk installed at tick 3, 8 actions: ticks 3..10; request with 3 left = tick 8
+  EXPECT_EQ(request_ticks[1], 8);
+}
+
+TEST(Executor, NonFiniteActionIsHeldAndReported) {
+  Executor ex(config(4), SafetyLimits{});
+  ex.reset(at(0.4), 0.0);
+  ActionChunk chunk = ramp(16, 0.01);
+  chunk(1, kY) = std::numeric_limits<double>::quiet_NaN();
+  ex.submit(chunk, ActionMask::delta_position(), at(0.4), 0.0);
+  const ExecutorStep first = ex.step(at(0.4), 0.0);
+  const ExecutorStep second = ex.step(at(0.41), 0.1);
+  EXPECT_EQ(second.command, first.command);
+  ASSERT_EQ(second.events.size(), 1u);
+  EXPECT_EQ(second.events[0].kind, SafetyEventKind::kNonFiniteAction);
+  EXPECT_NEAR(ex.step(at(0.41), 0.2).command[kX], 0.43, 1e-12);  // the next finite action
+}
+
+TEST(Executor, NonFiniteObservationHoldsAndAsksForAFreshChunk) {
+  Executor ex(config(8), SafetyLimits{});
+  ex.reset(at(0.4), 0.0);
+  ex.submit(ramp(16, 0.01), ActionMask::delta_position(), at(0.4), 0.0);
+  const StateVector first = ex.step(at(0.4), 0.0).command;
+  RobotState bad = at(0.41);
+  bad.pose.position.z() = std::numeric_limits<double>::infinity();
+  const ExecutorStep held = ex.step(bad, 0.1);
+  EXPECT_TRUE(held.holding);
+  EXPECT_EQ(held.command, first);
+  EXPECT_EQ(held.events.at(0).kind, SafetyEventKind::kNonFiniteObservation);
+  EXPECT_TRUE(ex.needs_chunk());
+}
+
+TEST(Executor, RejectsShortChunksAndUnsafeStarts) {
+  Executor ex(config(8), SafetyLimits{});
+  RobotState nan_state = at(0.4);
+  nan_state.gripper = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_THROW(ex.reset(nan_state, 0.0), SafetyError);
+  ex.reset(at(0.4), 0.0);
+  EXPECT_THROW(ex.submit(ramp(15, 0.0), ActionMask::delta_position(), at(0.4), 0.0), DataError);
+}
+
+// Property: random chunks with NaN/Inf and wild values never produce an unsafe command.
+TEST(Executor, PropertyEveryCommandIsFiniteAndInTheBox) {
+  const SafetyLimits limits;
+  Executor ex(config(4), limits);
+  ex.reset(at(0.4), 0.0);
+  Rng rng(99);
+  RobotState observed = at(0.4);
+  for (int tick = 0; tick < 20000; ++tick) {
+    if (ex.needs_chunk()) {
+      ActionChunk chunk(16, kStateDim);
+      for (Eigen::Index i = 0; i < chunk.size(); ++i) {
+        const double u = rng.uniform();
+        chunk.data()[i] = u < 0.01   ? std::numeric_limits<double>::quiet_NaN()
+                          : u < 0.02 ? std::numeric_limits<double>::infinity()
+                                     : 3.0 * rng.normal();
+      }
+      ex.submit(chunk, ActionMask::delta_position(), observed, 0.1 * tick);
+    }
+    const ExecutorStep s = ex.step(observed, 0.1 * tick);
+    ASSERT_TRUE(s.command.allFinite());
+    ASSERT_TRUE((s.command.head<3>().array() >= limits.workspace_min.array()).all());
+    ASSERT_TRUE((s.command.head<3>().array() <= limits.workspace_max.array()).all());
+    observed = RobotState::from_vector(s.command);  // a robot that tracks perfectly
+  }
+}
+
+}  // namespace
+}  // namespace tandem

@@ -1,0 +1,31 @@
+#pragma once
+// Runs the Python reference implementations (numpy, scipy, sklearn) for the tests.
+
+#include <Eigen/Core>
+#include <nlohmann/json.hpp>
+
+namespace tandem::test {
+
+/// Runs tests/oracles/oracle.py with `request` ({"op": ...}) under Debian's /usr/bin/python3 and
+/// returns its JSON answer. Throws std::runtime_error when the oracle cannot run: a missing oracle
+/// fails the test, it never skips it.
+nlohmann::json run_oracle(const nlohmann::json& request);
+
+/// Rows of a matrix as a JSON list of lists.
+nlohmann::json to_json_rows(const Eigen::MatrixXd& m);
+
+/// A JSON list of lists as a matrix.
+Eigen::MatrixXd matrix_from_json(const nlohmann::json& rows);
+
+/// Runs the tandem binary with `args` (a shell-quoted string), returning exit code and output
+/// (stdout and stderr together).
+struct CliResult {
+  int exit_code;
+  std::string output;
+};
+CliResult run_cli(const std::string& args);
+
+/// A fresh, empty folder under the system temp folder for one test.
+std::string temp_dir();
+
+}  // namespace tandem::test

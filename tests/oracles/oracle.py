@@ -1,0 +1,75 @@
+"""Independent references for tandem's tests: numpy, scipy and scikit-learn.
+
+Usage: oracle.py IN.json OUT.json, where IN holds {"op": NAME, ...}. Run by Debian's
+/usr/bin/python3; a missing module is an error, never a skip.
+"""
+import json
+import sys
+
+import numpy as np
+import scipy.stats
+import sklearn.cluster
+
+
+def meanshift(req):
+    x = np.asarray(req["points"], dtype=np.float64)
+    bandwidth = req.get("bandwidth")
+    estimated = float(sklearn.cluster.estimate_bandwidth(x, quantile=req.get("quantile", 0.3)))
+    model = sklearn.cluster.MeanShift(
+        bandwidth=bandwidth if bandwidth is not None else estimated,
+        bin_seeding=req["bin_seeding"],
+        min_bin_freq=req.get("min_bin_freq", 1),
+    ).fit(x)
+    centers = model.cluster_centers_
+    radius90 = []
+    support = []
+    for c in range(len(centers)):
+        members = x[model.labels_ == c]
+        support.append(int(len(members)))
+        radius90.append(float(np.percentile(np.linalg.norm(members - centers[c], axis=1), 90))
+                        if len(members) else 0.0)
+    return {
+        "estimated_bandwidth": estimated,
+        "radius90": radius90,
+        "support": support,
+        "centers": model.cluster_centers_.tolist(),
+        "labels": model.labels_.tolist(),
+        "n_iter": int(model.n_iter_),
+    }
+
+
+def bin_seeds(req):
+    x = np.asarray(req["points"], dtype=np.float64)
+    seeds = sklearn.cluster.get_bin_seeds(x, req["bin_size"], req["min_bin_freq"])
+    return {"seeds": np.asarray(seeds, dtype=np.float64).tolist()}
+
+
+def jerk(req):
+    t = np.asarray(req["t"], dtype=np.float64)
+    x = np.asarray(req["x"], dtype=np.float64)
+    j = np.gradient(np.gradient(np.gradient(x, t, axis=0), t, axis=0), t, axis=0)
+    return {"jerk": np.linalg.norm(j, axis=1)[3:-3].tolist()}
+
+
+def kde(req):
+    k = scipy.stats.gaussian_kde(np.asarray(req["samples"], dtype=np.float64))
+    return {"density": k(np.asarray(req["points"], dtype=np.float64)).tolist(),
+            "factor": float(k.factor)}
+
+
+def statistics(req):
+    v = np.asarray(req["values"], dtype=np.float64)
+    return {"percentiles": [float(np.percentile(v, q)) for q in req["q"]],
+            "median": float(np.median(v)), "mean": float(np.mean(v)),
+            "std1": float(np.std(v, ddof=1))}
+
+
+OPS = {"meanshift": meanshift, "bin_seeds": bin_seeds, "jerk": jerk, "kde": kde,
+       "statistics": statistics}
+
+if __name__ == "__main__":
+    with open(sys.argv[1]) as f:
+        request = json.load(f)
+    result = OPS[request["op"]](request)
+    with open(sys.argv[2], "w") as f:
+        json.dump(result, f)

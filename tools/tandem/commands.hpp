@@ -1,0 +1,17 @@
+#pragma once
+// The subcommands of the tandem tool; each registers itself on the app and runs when chosen.
+
+#include <CLI/CLI.hpp>
+
+namespace tandem::cli {
+
+/// `tandem basins`: MeanShift basins from a CSV of waiting positions.
+void add_basins_command(CLI::App& app);
+/// `tandem jerk`: per-sample jerk of a trajectory CSV.
+void add_jerk_command(CLI::App& app);
+/// `tandem drift`: path length of a trajectory CSV.
+void add_drift_command(CLI::App& app);
+/// `tandem demo`: the core demo (basins from generated waiting data, steered vs unsteered).
+void add_demo_command(CLI::App& app);
+
+}  // namespace tandem::cli

@@ -1,0 +1,25 @@
+// tandem: one binary, one file per subcommand.
+
+#include <iostream>
+
+#include "commands.hpp"
+#include "tandem/core/error.hpp"
+
+int main(int argc, char** argv) {
+  CLI::App app{"tandem: steered action-chunking policies for human-robot collaboration"};
+  app.set_version_flag("--version", std::string("tandem ") + TANDEM_VERSION);
+  app.require_subcommand(1);
+  tandem::cli::add_basins_command(app);
+  tandem::cli::add_jerk_command(app);
+  tandem::cli::add_drift_command(app);
+  tandem::cli::add_demo_command(app);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  } catch (const tandem::Error& e) {
+    std::cerr << "tandem: error: " << e.what() << "\n";
+    return 1;
+  }
+  return 0;
+}
