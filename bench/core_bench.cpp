@@ -9,28 +9,36 @@
 namespace tandem {
 namespace {
 
-// A sampler whose network costs nothing: what remains of FkSteering::sample is the steering
-// itself (rewards, weights, resampling, pull) plus copying particles into chunks.
+// A sampler whose network and noise cost nothing (particles and outputs are drawn once, up
+// front): what remains of FkSteering::sample is the steering itself (rewards, weights,
+// resampling, best pick, pull) plus copying particles into chunks.
 class FreeSampler final : public Sampler {
  public:
+  FreeSampler() : particles_(16, 16 * kStateDim), zeros_(ParticleBatch::Zero(16, 16 * kStateDim)) {
+    Rng rng(0);
+    for (Eigen::Index i = 0; i < particles_.size(); ++i) particles_.data()[i] = 0.01 * rng.normal();
+  }
   int steps() const override { return 10; }
   int horizon() const override { return 16; }
   ActionMask mask() const override { return ActionMask::delta_position(); }
-  ParticleBatch prior(int particles, Rng& rng) override {
-    ParticleBatch x(particles, 16 * kStateDim);
-    for (Eigen::Index i = 0; i < x.size(); ++i) x.data()[i] = 0.01 * rng.normal();
-    return x;
+  ParticleBatch prior(int particles, Rng&) override { return particles_.topRows(particles); }
+  ParticleBatch predict(const ParticleBatch& x, int) override { return zeros_.topRows(x.rows()); }
+  std::vector<ActionChunk> clean(const ParticleBatch& x, const ParticleBatch&, int) override {
+    return decode(x);
   }
-  ParticleBatch predict(const ParticleBatch& x, int) override { return ParticleBatch::Zero(x.rows(), x.cols()); }
-  std::vector<ActionChunk> clean(const ParticleBatch& x, const ParticleBatch&, int) override { return decode(x); }
   void step(ParticleBatch&, const ParticleBatch&, int, Rng&) override {}
   std::vector<ActionChunk> decode(const ParticleBatch& x) override {
     std::vector<ActionChunk> chunks;
+    chunks.reserve(static_cast<std::size_t>(x.rows()));
     for (Eigen::Index i = 0; i < x.rows(); ++i) {
       chunks.push_back(Eigen::Map<const ActionChunk>(x.row(i).data(), 16, kStateDim));
     }
     return chunks;
   }
+
+ private:
+  ParticleBatch particles_;
+  ParticleBatch zeros_;
 };
 
 void BM_AlignChunk(benchmark::State& state) {

@@ -24,7 +24,8 @@ CliResult run_shell(const std::string& command) {
   std::string output;
   std::array<char, 4096> buffer{};
   std::size_t n = 0;
-  while ((n = std::fread(buffer.data(), 1, buffer.size(), pipe)) > 0) output.append(buffer.data(), n);
+  while ((n = std::fread(buffer.data(), 1, buffer.size(), pipe)) > 0)
+    output.append(buffer.data(), n);
   const int status = ::pclose(pipe);
   return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, output};
 }
@@ -38,9 +39,9 @@ nlohmann::json run_oracle(const nlohmann::json& request) {
   const CliResult r = run_shell(std::string(TANDEM_PYTHON) + " " + TANDEM_ORACLE_DIR +
                                 "/oracle.py " + in.string() + " " + out.string());
   if (r.exit_code != 0) {
-    throw std::runtime_error("oracle failed (is " + std::string(TANDEM_PYTHON) +
-                             " with numpy, scipy and sklearn installed? run scripts/install-deps):\n" +
-                             r.output);
+    throw std::runtime_error(
+        "oracle failed (is " + std::string(TANDEM_PYTHON) +
+        " with numpy, scipy and sklearn installed? run scripts/install-deps):\n" + r.output);
   }
   std::ifstream answer(out);
   nlohmann::json result = nlohmann::json::parse(answer);
@@ -60,7 +61,8 @@ nlohmann::json to_json_rows(const Eigen::MatrixXd& m) {
 
 Eigen::MatrixXd matrix_from_json(const nlohmann::json& rows) {
   if (rows.empty()) return {};
-  Eigen::MatrixXd m(static_cast<Eigen::Index>(rows.size()), static_cast<Eigen::Index>(rows[0].size()));
+  Eigen::MatrixXd m(static_cast<Eigen::Index>(rows.size()),
+                    static_cast<Eigen::Index>(rows[0].size()));
   for (std::size_t i = 0; i < rows.size(); ++i) {
     for (std::size_t j = 0; j < rows[i].size(); ++j) {
       m(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j)) = rows[i][j].get<double>();
@@ -69,6 +71,8 @@ Eigen::MatrixXd matrix_from_json(const nlohmann::json& rows) {
   return m;
 }
 
-CliResult run_cli(const std::string& args) { return run_shell(std::string(TANDEM_CLI) + " " + args); }
+CliResult run_cli(const std::string& args) {
+  return run_shell(std::string(TANDEM_CLI) + " " + args);
+}
 
 }  // namespace tandem::test

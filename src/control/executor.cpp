@@ -1,9 +1,9 @@
 #include "tandem/control/executor.hpp"
 
-#include <cmath>
-
 #include <fmt/format.h>
 #include <fmt/ranges.h>
+
+#include <cmath>
 
 #include "tandem/control/aligner.hpp"
 #include "tandem/core/error.hpp"
@@ -11,10 +11,11 @@
 namespace tandem {
 
 void ExecutorConfig::validate() const {
-  if (t_pred < 1) throw ConfigError(fmt::format("executor.t_pred (T_p) must be >= 1, got {}", t_pred));
+  if (t_pred < 1)
+    throw ConfigError(fmt::format("executor.t_pred (T_p) must be >= 1, got {}", t_pred));
   if (t_exec < 1 || t_exec > t_pred) {
-    throw ConfigError(fmt::format("executor.t_exec (T_a) must be in 1..T_p = 1..{}, got {}",
-                                  t_pred, t_exec));
+    throw ConfigError(
+        fmt::format("executor.t_exec (T_a) must be in 1..T_p = 1..{}, got {}", t_pred, t_exec));
   }
   if (max_truncation < 1) {
     throw ConfigError(
@@ -52,8 +53,8 @@ bool Executor::needs_chunk() const {
   return remaining < config_.latency_s + config_.control_period() - 1e-9;
 }
 
-void Executor::submit(const ActionChunk& chunk, const ActionMask& mask,
-                      const RobotState& reference, double ready_at) {
+void Executor::submit(const ActionChunk& chunk, const ActionMask& mask, const RobotState& reference,
+                      double ready_at) {
   if (chunk.rows() < config_.t_pred) {
     throw DataError(fmt::format("executor: expected a chunk of T_p = {} actions x {}, got {} x {}",
                                 config_.t_pred, kStateDim, chunk.rows(), chunk.cols()));

@@ -1,10 +1,10 @@
 #include "tandem/control/safety_filter.hpp"
 
-#include <algorithm>
-#include <cmath>
-
 #include <fmt/format.h>
 #include <fmt/ranges.h>
+
+#include <algorithm>
+#include <cmath>
 
 #include "tandem/core/error.hpp"
 
@@ -20,8 +20,8 @@ void SafetyLimits::validate() const {
         workspace_max.y(), workspace_max.z()));
   }
   if (!std::isfinite(max_step_m) || max_step_m <= 0.0) {
-    throw ConfigError(fmt::format("safety.max_step_m must be a positive length in metres, got {}",
-                                  max_step_m));
+    throw ConfigError(
+        fmt::format("safety.max_step_m must be a positive length in metres, got {}", max_step_m));
   }
   if (!std::isfinite(max_gripper_step) || max_gripper_step <= 0.0) {
     throw ConfigError(
@@ -31,12 +31,18 @@ void SafetyLimits::validate() const {
 
 const char* to_string(SafetyEventKind kind) {
   switch (kind) {
-    case SafetyEventKind::kNonFiniteObservation: return "non-finite-observation";
-    case SafetyEventKind::kNonFiniteAction: return "non-finite-action";
-    case SafetyEventKind::kWorkspaceClamp: return "workspace-clamp";
-    case SafetyEventKind::kStepLimit: return "step-limit";
-    case SafetyEventKind::kGripperLimit: return "gripper-limit";
-    case SafetyEventKind::kDegenerateOrientation: return "degenerate-orientation";
+    case SafetyEventKind::kNonFiniteObservation:
+      return "non-finite-observation";
+    case SafetyEventKind::kNonFiniteAction:
+      return "non-finite-action";
+    case SafetyEventKind::kWorkspaceClamp:
+      return "workspace-clamp";
+    case SafetyEventKind::kStepLimit:
+      return "step-limit";
+    case SafetyEventKind::kGripperLimit:
+      return "gripper-limit";
+    case SafetyEventKind::kDegenerateOrientation:
+      return "degenerate-orientation";
   }
   return "unknown";
 }
@@ -82,7 +88,8 @@ FilteredCommand SafetyFilter::filter(const StateVector& target) {
   // position: the box is a hard limit, so the step limit acts inside it (the box is convex and the
   // last command lies in it, so the shortened step stays inside too)
   const Eigen::Vector3d wanted = c.head<3>();
-  const Eigen::Vector3d boxed = wanted.cwiseMax(limits_.workspace_min).cwiseMin(limits_.workspace_max);
+  const Eigen::Vector3d boxed =
+      wanted.cwiseMax(limits_.workspace_min).cwiseMin(limits_.workspace_max);
   if (boxed != wanted) {
     out.events.push_back({SafetyEventKind::kWorkspaceClamp,
                           fmt::format("[{}, {}, {}] -> [{}, {}, {}]", wanted.x(), wanted.y(),
@@ -104,8 +111,8 @@ FilteredCommand SafetyFilter::filter(const StateVector& target) {
   const double norm = c.segment<4>(kQx).stableNorm();
   if (!(norm >= 1e-6)) {
     c.segment<4>(kQx) = last_.segment<4>(kQx);
-    out.events.push_back({SafetyEventKind::kDegenerateOrientation,
-                          fmt::format("quaternion norm {}", norm)});
+    out.events.push_back(
+        {SafetyEventKind::kDegenerateOrientation, fmt::format("quaternion norm {}", norm)});
   } else {
     c.segment<4>(kQx) /= norm;
   }

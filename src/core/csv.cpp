@@ -1,12 +1,12 @@
 #include "tandem/core/csv.hpp"
 
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+
 #include <charconv>
 #include <cmath>
 #include <fstream>
 #include <sstream>
-
-#include <fmt/format.h>
-#include <fmt/ranges.h>
 
 #include "tandem/core/error.hpp"
 
@@ -36,8 +36,8 @@ Eigen::VectorXd CsvTable::column(const std::string& name) const {
   for (std::size_t c = 0; c < header.size(); ++c) {
     if (header[c] == name) return values.col(static_cast<Eigen::Index>(c));
   }
-  throw DataError(fmt::format("{}: no column '{}' (header: {})", source, name,
-                              fmt::join(header, ",")));
+  throw DataError(
+      fmt::format("{}: no column '{}' (header: {})", source, name, fmt::join(header, ",")));
 }
 
 void CsvTable::require_strictly_increasing(const std::string& name) const {
@@ -89,8 +89,8 @@ CsvTable read_csv(const std::filesystem::path& path,
       double value = 0.0;
       const auto [end, ec] = std::from_chars(f.data(), f.data() + f.size(), value);
       if (ec != std::errc() || end != f.data() + f.size()) {
-        throw DataError(fmt::format("{}:{}: column '{}': expected a number, got '{}'",
-                                    table.source, line_number, expected_header[c], f));
+        throw DataError(fmt::format("{}:{}: column '{}': expected a number, got '{}'", table.source,
+                                    line_number, expected_header[c], f));
       }
       if (!std::isfinite(value)) {
         throw DataError(fmt::format("{}:{}: column '{}': expected a finite number, got '{}'",
@@ -102,7 +102,8 @@ CsvTable read_csv(const std::filesystem::path& path,
     table.line_numbers.push_back(line_number);
   }
   if (!have_header) {
-    throw DataError(fmt::format("{}: empty file, expected the header '{}'", table.source, expected));
+    throw DataError(
+        fmt::format("{}: empty file, expected the header '{}'", table.source, expected));
   }
   if (static_cast<int>(rows.size()) < min_rows) {
     throw DataError(fmt::format("{}: expected at least {} data rows, got {}", table.source,

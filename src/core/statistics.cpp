@@ -1,10 +1,10 @@
 #include "tandem/core/statistics.hpp"
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <cmath>
 #include <vector>
-
-#include <fmt/format.h>
 
 #include "tandem/core/error.hpp"
 

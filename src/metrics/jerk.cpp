@@ -24,22 +24,24 @@ Eigen::MatrixXd gradient(const Eigen::MatrixXd& values, const Eigen::VectorXd& t
     out.row(i) = a * values.row(i - 1) + b * values.row(i) + c * values.row(i + 1);
   }
   out.row(0) = (values.row(1) - values.row(0)) / (timestamps[1] - timestamps[0]);
-  out.row(n - 1) = (values.row(n - 1) - values.row(n - 2)) / (timestamps[n - 1] - timestamps[n - 2]);
+  out.row(n - 1) =
+      (values.row(n - 1) - values.row(n - 2)) / (timestamps[n - 1] - timestamps[n - 2]);
   return out;
 }
 
 JerkSeries jerk(const Eigen::MatrixXd& positions, const Eigen::VectorXd& timestamps) {
   const Eigen::Index n = positions.rows();
   if (positions.cols() != 3 || timestamps.size() != n) {
-    throw DataError(fmt::format("jerk: expected N x 3 positions and N timestamps, got {} x {} and {}",
-                                n, positions.cols(), timestamps.size()));
+    throw DataError(
+        fmt::format("jerk: expected N x 3 positions and N timestamps, got {} x {} and {}", n,
+                    positions.cols(), timestamps.size()));
   }
   if (n < 7) {
-    throw DataError(fmt::format(
-        "jerk: expected at least 7 samples (3 at each end are dropped), got {}", n));
+    throw DataError(
+        fmt::format("jerk: expected at least 7 samples (3 at each end are dropped), got {}", n));
   }
-  const Eigen::MatrixXd j = gradient(gradient(gradient(positions, timestamps), timestamps),
-                                     timestamps);
+  const Eigen::MatrixXd j =
+      gradient(gradient(gradient(positions, timestamps), timestamps), timestamps);
   JerkSeries series;
   series.timestamps = timestamps.segment(3, n - 6);
   series.magnitude = j.middleRows(3, n - 6).rowwise().norm();

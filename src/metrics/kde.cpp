@@ -1,9 +1,9 @@
 #include "tandem/metrics/kde.hpp"
 
+#include <fmt/format.h>
+
 #include <cmath>
 #include <numbers>
-
-#include <fmt/format.h>
 
 #include "tandem/core/error.hpp"
 #include "tandem/core/statistics.hpp"

@@ -1,11 +1,11 @@
 #include "tandem/steering/basins.hpp"
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <limits>
-
-#include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
 #include "tandem/core/atomic_file.hpp"
@@ -30,8 +30,8 @@ Basins::Basins(double bandwidth, std::vector<Basin> basins)
   for (std::size_t j = 0; j < basins_.size(); ++j) {
     const Basin& b = basins_[j];
     if (!b.center.allFinite() || !std::isfinite(b.radius) || b.radius < 0.0) {
-      throw ConfigError(fmt::format("basin {}: centre must be finite and radius >= 0, got radius {}",
-                                    j, b.radius));
+      throw ConfigError(fmt::format(
+          "basin {}: centre must be finite and radius >= 0, got radius {}", j, b.radius));
     }
   }
   std::stable_sort(basins_.begin(), basins_.end(),
@@ -84,7 +84,8 @@ double number_field(const nlohmann::json& object, const char* key, const std::st
 
 Basins Basins::from_json(const nlohmann::json& json, const std::string& source) {
   if (!json.is_object()) {
-    throw DataError(fmt::format("{}: expected a JSON object with 'bandwidth' and 'basins'", source));
+    throw DataError(
+        fmt::format("{}: expected a JSON object with 'bandwidth' and 'basins'", source));
   }
   const double bandwidth = number_field(json, "bandwidth", source);
   if (!json.contains("basins") || !json["basins"].is_array()) {
@@ -102,10 +103,12 @@ Basins Basins::from_json(const nlohmann::json& json, const std::string& source) 
     const auto& center = entry.contains("center") ? entry["center"] : nlohmann::json();
     if (!center.is_array() || center.size() != 3 ||
         !std::all_of(center.begin(), center.end(), [](const auto& v) { return v.is_number(); })) {
-      throw DataError(fmt::format("{}: field 'center' must be a list of 3 numbers [x, y, z]", where));
+      throw DataError(
+          fmt::format("{}: field 'center' must be a list of 3 numbers [x, y, z]", where));
     }
     for (int d = 0; d < 3; ++d) b.center[d] = center[static_cast<std::size_t>(d)].get<double>();
-    if (!b.center.allFinite()) throw DataError(fmt::format("{}: field 'center' must be finite", where));
+    if (!b.center.allFinite())
+      throw DataError(fmt::format("{}: field 'center' must be finite", where));
     b.radius = number_field(entry, "radius", where);
     if (b.radius < 0.0) throw DataError(fmt::format("{}: field 'radius' must be >= 0", where));
     if (!entry.contains("support") || !entry["support"].is_number_integer() ||

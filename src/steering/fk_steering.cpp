@@ -1,10 +1,10 @@
 #include "tandem/steering/fk_steering.hpp"
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
-
-#include <fmt/format.h>
 
 #include "tandem/core/error.hpp"
 #include "tandem/steering/basin_pull.hpp"
@@ -23,12 +23,10 @@ void SteeringConfig::validate() const {
     throw ConfigError(fmt::format("steering.p must be in [0, 1], got {}", p));
   }
   if (resample_every < 1) {
-    throw ConfigError(
-        fmt::format("steering.resample_every must be >= 1, got {}", resample_every));
+    throw ConfigError(fmt::format("steering.resample_every must be >= 1, got {}", resample_every));
   }
   if (!(ess_fraction >= 0.0 && ess_fraction <= 1.0)) {
-    throw ConfigError(
-        fmt::format("steering.ess_fraction must be in [0, 1], got {}", ess_fraction));
+    throw ConfigError(fmt::format("steering.ess_fraction must be in [0, 1], got {}", ess_fraction));
   }
 }
 
@@ -122,7 +120,8 @@ SteeringResult FkSteering::sample(Sampler& sampler, const RobotState& current, R
   std::vector<double> lineage(count, 0.0);
   for (int tau = steps; tau >= 1; --tau) {
     ParticleBatch prediction = sampler.predict(x, tau);
-    const std::vector<RewardTerms> terms = score(sampler.clean(x, prediction, tau), mask, current, j);
+    const std::vector<RewardTerms> terms =
+        score(sampler.clean(x, prediction, tau), mask, current, j);
     for (std::size_t l = 0; l < count; ++l) {
       // log G_tau = lambda (r(x^_tau) - r(x^_{tau+1}))
       const double log_g = config_.lambda * (terms[l].total() - previous[l]);

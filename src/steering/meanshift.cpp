@@ -1,15 +1,15 @@
 #include "tandem/steering/meanshift.hpp"
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <array>
-#include <limits>
-#include <optional>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <map>
+#include <optional>
 #include <unordered_map>
-
-#include <fmt/format.h>
 
 #include "tandem/core/error.hpp"
 
@@ -19,8 +19,9 @@ namespace {
 
 void require_points(const PointSet& points, const char* what) {
   if (points.rows() == 0 || points.cols() == 0) {
-    throw DataError(fmt::format("{}: expected at least one point (N x D with N, D >= 1), got {} x {}",
-                                what, points.rows(), points.cols()));
+    throw DataError(
+        fmt::format("{}: expected at least one point (N x D with N, D >= 1), got {} x {}", what,
+                    points.rows(), points.cols()));
   }
   if (!points.allFinite()) {
     throw DataError(fmt::format("{}: the points contain NaN or Inf", what));
@@ -65,8 +66,8 @@ class RadiusIndex {
         for (std::int64_t dx = -1; dx <= 1; ++dx) {
           for (std::int64_t dy = -1; dy <= 1; ++dy) {
             for (std::int64_t dz = -1; dz <= 1; ++dz) {
-              const auto it = cells_.find(pack((*centre)[0] + dx, (*centre)[1] + dy,
-                                               (*centre)[2] + dz));
+              const auto it =
+                  cells_.find(pack((*centre)[0] + dx, (*centre)[1] + dy, (*centre)[2] + dz));
               if (it == cells_.end()) continue;
               for (int i : it->second) {
                 if (squared_distance(q, points_.row(i).data(), dim) <= radius2_) out.push_back(i);
@@ -120,8 +121,8 @@ class RadiusIndex {
 
 void MeanShiftConfig::validate() const {
   if (!std::isfinite(bandwidth) || bandwidth < 0.0) {
-    throw ConfigError(fmt::format(
-        "meanshift.bandwidth must be > 0 (or 0 to estimate it), got {}", bandwidth));
+    throw ConfigError(
+        fmt::format("meanshift.bandwidth must be > 0 (or 0 to estimate it), got {}", bandwidth));
   }
   if (!(quantile > 0.0 && quantile <= 1.0)) {
     throw ConfigError(fmt::format("meanshift.quantile must be in (0, 1], got {}", quantile));
@@ -140,8 +141,8 @@ double estimate_bandwidth(const PointSet& points, double quantile) {
     throw ConfigError(fmt::format("meanshift.quantile must be in (0, 1], got {}", quantile));
   }
   const Eigen::Index n = points.rows();
-  const auto k = std::max<Eigen::Index>(
-      1, static_cast<Eigen::Index>(static_cast<double>(n) * quantile));
+  const auto k =
+      std::max<Eigen::Index>(1, static_cast<Eigen::Index>(static_cast<double>(n) * quantile));
   std::vector<double> d2(static_cast<std::size_t>(n));
   double total = 0.0;
   for (Eigen::Index i = 0; i < n; ++i) {
@@ -246,7 +247,8 @@ MeanShiftResult mean_shift(const PointSet& points, const MeanShiftConfig& config
   for (std::size_t i = 0; i < sorted.size(); ++i) {
     if (!unique[i]) continue;
     for (std::size_t j = 0; j < sorted.size(); ++j) {
-      if (j != i && squared_distance(sorted[i].second.data(), sorted[j].second.data(), dim) <= bw2) {
+      if (j != i &&
+          squared_distance(sorted[i].second.data(), sorted[j].second.data(), dim) <= bw2) {
         unique[j] = false;
       }
     }
@@ -258,7 +260,8 @@ MeanShiftResult mean_shift(const PointSet& points, const MeanShiftConfig& config
   result.centers.resize(static_cast<Eigen::Index>(kept.size()), dim);
   for (std::size_t c = 0; c < kept.size(); ++c) {
     for (Eigen::Index d = 0; d < dim; ++d) {
-      result.centers(static_cast<Eigen::Index>(c), d) = sorted[kept[c]].second[static_cast<std::size_t>(d)];
+      result.centers(static_cast<Eigen::Index>(c), d) =
+          sorted[kept[c]].second[static_cast<std::size_t>(d)];
     }
     result.intensity.push_back(sorted[kept[c]].first);
   }

@@ -1,9 +1,9 @@
 #include "tandem/steering/mixture_flow_sampler.hpp"
 
+#include <fmt/format.h>
+
 #include <cmath>
 #include <limits>
-
-#include <fmt/format.h>
 
 #include "tandem/core/error.hpp"
 
@@ -19,15 +19,16 @@ MixtureFlowSampler::MixtureFlowSampler(std::vector<MixtureComponent> components,
                                        const ActionMask& mask, int steps)
     : components_(std::move(components)), mask_(mask), steps_(steps), horizon_(0) {
   if (components_.empty()) throw ConfigError("mixture sampler: expected at least one component");
-  if (steps_ < 1) throw ConfigError(fmt::format("mixture sampler: steps must be >= 1, got {}", steps_));
+  if (steps_ < 1)
+    throw ConfigError(fmt::format("mixture sampler: steps must be >= 1, got {}", steps_));
   horizon_ = static_cast<int>(components_.front().mean.rows());
   for (std::size_t k = 0; k < components_.size(); ++k) {
     const MixtureComponent& c = components_[k];
     if (!(c.weight > 0.0) || !(c.stddev > 0.0) || c.mean.rows() != horizon_ || horizon_ == 0 ||
         !c.mean.allFinite()) {
       throw ConfigError(fmt::format(
-          "mixture sampler: component {} needs weight > 0, stddev > 0 and a finite {} x {} mean",
-          k, horizon_, kStateDim));
+          "mixture sampler: component {} needs weight > 0, stddev > 0 and a finite {} x {} mean", k,
+          horizon_, kStateDim));
     }
     flat_means_.emplace_back(Eigen::Map<const Eigen::RowVectorXd>(c.mean.data(), c.mean.size()));
   }
@@ -36,9 +37,9 @@ MixtureFlowSampler::MixtureFlowSampler(std::vector<MixtureComponent> components,
 MixtureFlowSampler MixtureFlowSampler::stay_or_move(double stay_weight, const Eigen::Vector3d& move,
                                                     double stddev, int horizon, int steps) {
   if (!(stay_weight > 0.0 && stay_weight < 1.0) || horizon < 1) {
-    throw ConfigError(fmt::format(
-        "stay_or_move: stay_weight must be in (0, 1) and horizon >= 1, got {} and {}", stay_weight,
-        horizon));
+    throw ConfigError(
+        fmt::format("stay_or_move: stay_weight must be in (0, 1) and horizon >= 1, got {} and {}",
+                    stay_weight, horizon));
   }
   ActionChunk stay = ActionChunk::Zero(horizon, kStateDim);
   stay.col(kQw).setOnes();
@@ -73,8 +74,8 @@ ParticleBatch MixtureFlowSampler::predict(const ParticleBatch& x, int tau) {
       // x_t | k ~ N((1 - t) mu, s2 I) with s2 = (1 - t)^2 var + t^2
       const double s2 = (1.0 - t) * (1.0 - t) * var + t * t;
       const Eigen::RowVectorXd r = x.row(i) - (1.0 - t) * flat_means_[k];
-      log_w[k] = std::log(components_[k].weight) - 0.5 * dim * std::log(s2) -
-                 0.5 * r.squaredNorm() / s2;
+      log_w[k] =
+          std::log(components_[k].weight) - 0.5 * dim * std::log(s2) - 0.5 * r.squaredNorm() / s2;
       top = std::max(top, log_w[k]);
       const Eigen::RowVectorXd expected_a = flat_means_[k] + ((1.0 - t) * var / s2) * r;
       const Eigen::RowVectorXd expected_eps = (t / s2) * r;

@@ -1,9 +1,9 @@
 #include "tandem/steering/reward.hpp"
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <cmath>
-
-#include <fmt/format.h>
 
 #include "tandem/core/error.hpp"
 

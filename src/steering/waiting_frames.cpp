@@ -1,8 +1,8 @@
 #include "tandem/steering/waiting_frames.hpp"
 
-#include <cmath>
-
 #include <fmt/format.h>
+
+#include <cmath>
 
 #include "tandem/core/error.hpp"
 
@@ -18,8 +18,8 @@ void WaitingConfig::validate() const {
   }
 }
 
-std::vector<int> waiting_frames(const Eigen::VectorXd& timestamps,
-                                const Eigen::MatrixXd& positions, const WaitingConfig& config) {
+std::vector<int> waiting_frames(const Eigen::VectorXd& timestamps, const Eigen::MatrixXd& positions,
+                                const WaitingConfig& config) {
   config.validate();
   const Eigen::Index n = timestamps.size();
   if (positions.rows() != n || positions.cols() != 3) {

@@ -48,8 +48,8 @@ TEST(Aligner, BestIndexBeyondKStaysWithinK) {
 TEST(Aligner, UsesAllThreeAxes) {
   ActionChunk chunk = ActionChunk::Zero(3, kStateDim);
   chunk.row(0).head<3>() << 0.0, 0.0, 0.0;
-  chunk.row(1).head<3>() << 0.0, 0.03, 0.0;   // 3 cm along y
-  chunk.row(2).head<3>() << 0.02, 0.0, 0.02;  // 2.83 cm
+  chunk.row(1).head<3>() << 0.0, 0.03, 0.0;               // 3 cm along y
+  chunk.row(2).head<3>() << 0.02, 0.0, 0.02;              // 2.83 cm
   EXPECT_EQ(align_chunk(chunk, {0.0, 0.0, 0.05}, 3), 3);  // 5, 5.83, 3.6 cm
 }
 

@@ -101,7 +101,10 @@ TEST(SafetyFilter, PropertyNothingUnsafeEverLeaves) {
   Rng rng(2024);
   const double specials[] = {std::numeric_limits<double>::quiet_NaN(),
                              std::numeric_limits<double>::infinity(),
-                             -std::numeric_limits<double>::infinity(), 1e300, -1e300, 0.0};
+                             -std::numeric_limits<double>::infinity(),
+                             1e300,
+                             -1e300,
+                             0.0};
   StateVector previous = f.last_command();
   int held = 0;
   for (int i = 0; i < 100000; ++i) {

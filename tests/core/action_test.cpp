@@ -45,7 +45,7 @@ TEST(ActionChunk, DeltaToAbsoluteAddsTheReferenceOnMaskedDimensionsOnly) {
   EXPECT_DOUBLE_EQ(abs(0, kX), 0.41);
   EXPECT_DOUBLE_EQ(abs(1, kY), -0.09);
   EXPECT_DOUBLE_EQ(abs(1, kZ), 0.26);
-  EXPECT_DOUBLE_EQ(abs(1, kQw), 1.0);      // absolute: unchanged
+  EXPECT_DOUBLE_EQ(abs(1, kQw), 1.0);       // absolute: unchanged
   EXPECT_DOUBLE_EQ(abs(1, kGripper), 0.8);  // absolute: unchanged
   EXPECT_TRUE(to_relative(abs, ActionMask::delta_position(), ref).isApprox(chunk, 1e-15));
   const Eigen::Vector3d p = absolute_position(chunk, 1, ActionMask::delta_position(), ref);

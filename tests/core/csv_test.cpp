@@ -39,7 +39,8 @@ TEST(Csv, ReadsNumbersWithLineNumbers) {
 
 TEST(Csv, ErrorsNameFileLineAndExpectation) {
   const std::string header = write("h.csv", "a,b,c\n1,2,3\n");
-  EXPECT_EQ(error_of(header, {"x", "y", "z"}), header + ":1: expected the header 'x,y,z', got 'a,b,c'");
+  EXPECT_EQ(error_of(header, {"x", "y", "z"}),
+            header + ":1: expected the header 'x,y,z', got 'a,b,c'");
   const std::string word = write("w.csv", "x,y,z\n1,2,3\n1,two,3\n");
   EXPECT_EQ(error_of(word, {"x", "y", "z"}), word + ":3: column 'y': expected a number, got 'two'");
   const std::string nan = write("n.csv", "x,y,z\n1,2,nan\n");
@@ -63,8 +64,9 @@ TEST(Csv, StrictlyIncreasingNamesTheLine) {
     FAIL() << "no error";
   } catch (const DataError& e) {
     EXPECT_EQ(std::string(e.what()),
-              path + ":4: column 't' must increase strictly (timestamps sorted, no repeats), got "
-                     "0.1 after 0.1");
+              path +
+                  ":4: column 't' must increase strictly (timestamps sorted, no repeats), got "
+                  "0.1 after 0.1");
   }
 }
 

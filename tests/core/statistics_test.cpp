@@ -47,7 +47,7 @@ TEST(Rng, SameSeedSameNumbersAndSaneMoments) {
     sum += x;
     sum_sq += x * x;
   }
-  EXPECT_NEAR(sum / n, 0.0, 0.01);        // 4.5 standard errors
+  EXPECT_NEAR(sum / n, 0.0, 0.01);  // 4.5 standard errors
   EXPECT_NEAR(sum_sq / n, 1.0, 0.015);
   Rng c(1);
   int counts[3] = {0, 0, 0};

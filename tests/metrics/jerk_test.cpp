@@ -15,9 +15,9 @@ TEST(Gradient, HandWorkedUnevenSpacing) {
   f << 0.0, 1.0, 9.0;
   const Eigen::VectorXd t = (Eigen::VectorXd(3) << 0.0, 1.0, 3.0).finished();
   const Eigen::MatrixXd g = gradient(f, t);
-  EXPECT_DOUBLE_EQ(g(0, 0), 1.0);  // first order edge: (1 - 0) / 1
+  EXPECT_DOUBLE_EQ(g(0, 0), 1.0);    // first order edge: (1 - 0) / 1
   EXPECT_NEAR(g(1, 0), 2.0, 1e-15);  // exact derivative 2t at t = 1
-  EXPECT_DOUBLE_EQ(g(2, 0), 4.0);  // (9 - 1) / 2
+  EXPECT_DOUBLE_EQ(g(2, 0), 4.0);    // (9 - 1) / 2
 }
 
 TEST(Jerk, StraightLineAtConstantSpeedHasNoJerk) {
@@ -46,8 +46,10 @@ TEST(Jerk, MatchesNumpyGradientThreeTimesOnUnevenTimestamps) {
     t[i] = time;
     x.row(i) << std::sin(2.0 * time) + 0.001 * rng.normal(), std::cos(time), 0.3 * time * time;
   }
-  const nlohmann::json answer = test::run_oracle(
-      {{"op", "jerk"}, {"t", std::vector<double>(t.data(), t.data() + n)}, {"x", test::to_json_rows(x)}});
+  const nlohmann::json answer =
+      test::run_oracle({{"op", "jerk"},
+                        {"t", std::vector<double>(t.data(), t.data() + n)},
+                        {"x", test::to_json_rows(x)}});
   const JerkSeries j = jerk(x, t);
   ASSERT_EQ(static_cast<std::size_t>(j.magnitude.size()), answer["jerk"].size());
   for (Eigen::Index i = 0; i < j.magnitude.size(); ++i) {

@@ -24,7 +24,8 @@ TEST(Kde, HandWorkedTwoPoints) {
 TEST(Kde, MatchesScipyGaussianKde) {
   Rng rng(5);
   std::vector<double> samples;
-  for (int i = 0; i < 300; ++i) samples.push_back(i % 3 == 0 ? 4.0 + rng.normal() : std::exp(rng.normal()));
+  for (int i = 0; i < 300; ++i)
+    samples.push_back(i % 3 == 0 ? 4.0 + rng.normal() : std::exp(rng.normal()));
   std::vector<double> points;
   for (int i = 0; i <= 60; ++i) points.push_back(-1.0 + 0.15 * i);
   const nlohmann::json answer =

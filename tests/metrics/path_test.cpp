@@ -9,8 +9,8 @@ namespace {
 
 TEST(PathLength, HandWorked) {
   Eigen::MatrixXd x(4, 3);
-  x << 0, 0, 0,  //
-      0.03, 0.04, 0,  // 5 cm
+  x << 0, 0, 0,          //
+      0.03, 0.04, 0,     // 5 cm
       0.03, 0.04, 0.01,  // 1 cm
       0.03, 0.04, 0.01;  // still
   EXPECT_NEAR(path_length(x), 0.06, 1e-15);

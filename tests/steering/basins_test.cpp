@@ -75,12 +75,18 @@ TEST(Basins, BadJsonNamesTheField) {
   EXPECT_EQ(load_error(R"({"basins": []})"), ": field 'bandwidth' must be a number");
   EXPECT_EQ(load_error(R"({"bandwidth": 0.1})"),
             ": field 'basins' must be a list of {center: [x, y, z], radius, support}");
-  EXPECT_EQ(load_error(R"({"bandwidth": 0.1, "basins": [{"center": [1, 2], "radius": 0.1, "support": 3}]})"),
-            ": basins[0]: field 'center' must be a list of 3 numbers [x, y, z]");
-  EXPECT_EQ(load_error(R"({"bandwidth": 0.1, "basins": [{"center": [1, 2, 3], "radius": -1, "support": 3}]})"),
-            ": basins[0]: field 'radius' must be >= 0");
-  EXPECT_EQ(load_error(R"({"bandwidth": 0.1, "basins": [{"center": [1, 2, 3], "radius": 1, "support": 2.5}]})"),
-            ": basins[0]: field 'support' must be a non-negative integer");
+  EXPECT_EQ(
+      load_error(
+          R"({"bandwidth": 0.1, "basins": [{"center": [1, 2], "radius": 0.1, "support": 3}]})"),
+      ": basins[0]: field 'center' must be a list of 3 numbers [x, y, z]");
+  EXPECT_EQ(
+      load_error(
+          R"({"bandwidth": 0.1, "basins": [{"center": [1, 2, 3], "radius": -1, "support": 3}]})"),
+      ": basins[0]: field 'radius' must be >= 0");
+  EXPECT_EQ(
+      load_error(
+          R"({"bandwidth": 0.1, "basins": [{"center": [1, 2, 3], "radius": 1, "support": 2.5}]})"),
+      ": basins[0]: field 'support' must be a non-negative integer");
   EXPECT_NE(load_error("{oops").find("not valid JSON"), std::string::npos);
 }
 

@@ -97,7 +97,8 @@ TEST(FkSteering, CutsLeakedMovesFromAboutTwentyToUnderTwoPercent) {
   MixtureFlowSampler policy = leaky_policy();
   const int calls = 1000;
   const int base = count_moves(FkSteering(basins(), unsteered()), policy, at(kBasin), calls);
-  const int steered = count_moves(FkSteering(basins(), SteeringConfig{}), policy, at(kBasin), calls);
+  const int steered =
+      count_moves(FkSteering(basins(), SteeringConfig{}), policy, at(kBasin), calls);
   // 10 Euler steps draw "move" 17.6 % of the time (20 % with 200 steps, see above)
   EXPECT_GT(base, 140);
   EXPECT_LT(base, 230);

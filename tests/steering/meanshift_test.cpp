@@ -63,9 +63,10 @@ TEST(MeanShift, BinSeedsMatchSklearnIncludingFloat32Rounding) {
   const PointSet points = test::clustered_points(4);
   for (const double bin_size : {0.02, 0.0371}) {
     for (const int min_freq : {1, 3}) {
-      const nlohmann::json answer =
-          test::run_oracle({{"op", "bin_seeds"}, {"points", test::to_json_rows(points)},
-                            {"bin_size", bin_size}, {"min_bin_freq", min_freq}});
+      const nlohmann::json answer = test::run_oracle({{"op", "bin_seeds"},
+                                                      {"points", test::to_json_rows(points)},
+                                                      {"bin_size", bin_size},
+                                                      {"min_bin_freq", min_freq}});
       const Eigen::MatrixXd expected = test::matrix_from_json(answer["seeds"]);
       const PointSet seeds = bin_seeds(points, bin_size, min_freq);
       ASSERT_EQ(seeds.rows(), expected.rows());

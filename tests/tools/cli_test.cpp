@@ -39,7 +39,8 @@ TEST_F(Cli, BasinsWritesSortedJson) {
   }
   const std::string in = write("points.csv", csv);
   const std::string out = dir_ + "/basins.json";
-  const test::CliResult r = test::run_cli("basins --points " + in + " --out " + out + " --min-support 5");
+  const test::CliResult r =
+      test::run_cli("basins --points " + in + " --out " + out + " --min-support 5");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   std::ifstream f(out);
   const nlohmann::json json = nlohmann::json::parse(f);
@@ -87,10 +88,12 @@ TEST_F(Cli, BadInputNamesFileLineAndExpectation) {
        ":3: column 'y': expected a number, got 'oops'"},
       {"drift --trajectory", "t,x,y,z\n0,1,2,3\n0.1,1,NaN,3\n",
        ":3: column 'y': expected a finite number, got 'NaN'"},
-      {"jerk --trajectory", "t,x,y,z\n0,0,0,0\n0.1,0,0,0\n", ": expected at least 7 data rows, got 2"},
+      {"jerk --trajectory", "t,x,y,z\n0,0,0,0\n0.1,0,0,0\n",
+       ": expected at least 7 data rows, got 2"},
       {"drift --trajectory", "t,x,y,z\n0,0,0,0\n0.2,0,0,0\n0.1,0,0,0\n",
        ":4: column 't' must increase strictly (timestamps sorted, no repeats), got 0.1 after 0.2"},
-      {"basins --out /dev/null --points", "x,y\n1,2\n", ":1: expected the header 'x,y,z', got 'x,y'"},
+      {"basins --out /dev/null --points", "x,y\n1,2\n",
+       ":1: expected the header 'x,y,z', got 'x,y'"},
       {"basins --out /dev/null --points", "x,y,z\n", ": expected at least 1 data rows, got 0"},
   };
   for (std::size_t i = 0; i < cases.size(); ++i) {

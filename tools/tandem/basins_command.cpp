@@ -1,6 +1,6 @@
-#include <iostream>
-
 #include <fmt/format.h>
+
+#include <iostream>
 
 #include "commands.hpp"
 #include "tandem/core/csv.hpp"
@@ -25,8 +25,7 @@ void add_basins_command(CLI::App& app) {
   cmd->add_option("--quantile", options->config.meanshift.quantile,
                   "quantile for the bandwidth estimate")
       ->capture_default_str();
-  cmd->add_option("--min-support", options->config.min_support,
-                  "drop clusters with fewer members")
+  cmd->add_option("--min-support", options->config.min_support, "drop clusters with fewer members")
       ->capture_default_str();
   cmd->add_flag("--bin-seeding", options->config.meanshift.bin_seeding,
                 "seed MeanShift from grid bins instead of every point");

@@ -1,11 +1,11 @@
 // The core demo: basins from generated waiting data, then the same leaky waiting policy sampled
 // with and without steering, as a Markdown report.
 
+#include <fmt/format.h>
+
 #include <filesystem>
 #include <string>
 #include <vector>
-
-#include <fmt/format.h>
 
 #include "commands.hpp"
 #include "tandem/core/atomic_file.hpp"
@@ -92,8 +92,8 @@ void run_demo(const DemoOptions& o) {
   write_file_atomic(out / "waiting_points.csv", points_csv);
   const Basins basins = Basins::fit(data.waiting, BasinConfig{});
   basins.save(out / "basins.json");
-  fmt::print("demo: {} of {} generated frames are waiting frames; {} basins\n",
-             data.waiting.rows(), data.frames, basins.size());
+  fmt::print("demo: {} of {} generated frames are waiting frames; {} basins\n", data.waiting.rows(),
+             data.frames, basins.size());
 
   // the policy waits at the pre-hand-over basin, but 20 % of its chunks leak the hand-over motion
   MixtureFlowSampler policy = MixtureFlowSampler::stay_or_move(0.8, {0.0, 0.15, 0.05}, 0.003);
@@ -123,19 +123,19 @@ void run_demo(const DemoOptions& o) {
     ConditionSummary summary{conditions[c].name};
     for (int call = 0; call < o.calls; ++call) {
       Rng call_rng(o.seed * 1000003ULL + static_cast<std::uint64_t>(call));
-      const SteeringResult r = conditions[c].steering->sample(policy, *conditions[c].state, call_rng);
+      const SteeringResult r =
+          conditions[c].steering->sample(policy, *conditions[c].state, call_rng);
       const ActionChunk chosen = r.chunk;
       const int component = policy.nearest_component(chosen);
-      const Eigen::Vector3d end =
-          absolute_position(chosen, static_cast<int>(chosen.rows()) - 1, policy.mask(),
-                            *conditions[c].state);
+      const Eigen::Vector3d end = absolute_position(chosen, static_cast<int>(chosen.rows()) - 1,
+                                                    policy.mask(), *conditions[c].state);
       const double distance = (end - handover.center).norm();
       summary.moves += component == 1 ? 1 : 0;
       summary.end_distance += distance / o.calls;
       summary.pull_weight += r.pull_weight / o.calls;
-      choices += fmt::format("{},{},{},{:.6f},{:.6f},{:.6f}\n", c, call,
-                             component == 1 ? "move" : "stay", distance, r.chosen.total(),
-                             r.pull_weight);
+      choices +=
+          fmt::format("{},{},{},{:.6f},{:.6f},{:.6f}\n", c, call, component == 1 ? "move" : "stay",
+                      distance, r.chosen.total(), r.pull_weight);
     }
     summaries.push_back(summary);
   }

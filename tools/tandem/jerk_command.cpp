@@ -1,8 +1,8 @@
-#include <iostream>
-#include <string>
-
 #include <fmt/format.h>
+
+#include <iostream>
 #include <nlohmann/json.hpp>
+#include <string>
 
 #include "commands.hpp"
 #include "tandem/core/atomic_file.hpp"

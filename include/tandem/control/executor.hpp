@@ -25,7 +25,7 @@ struct ExecutorConfig {
   double policy_rate_hz = 10.0;  ///< rate of the actions in the training data
   double speed = 1.0;            ///< execution rate = speed x policy_rate_hz
   InferenceMode mode = InferenceMode::kBlocking;
-  double latency_s = 0.0;        ///< expected inference latency, for kAsync's request time
+  double latency_s = 0.0;  ///< expected inference latency, for kAsync's request time
 
   /// Throws ConfigError naming the field unless 1 <= T_a <= T_p, k >= 1, rates > 0 and
   /// latency >= 0.

@@ -21,12 +21,12 @@ struct SafetyLimits {
 
 /// What the safety filter changed or refused.
 enum class SafetyEventKind {
-  kNonFiniteObservation,  ///< the observation had NaN/Inf: the last safe command was held
-  kNonFiniteAction,       ///< the action had NaN/Inf: the last safe command was held
-  kWorkspaceClamp,        ///< the target was outside the box and was clamped onto it
-  kStepLimit,             ///< the position step was shortened to max_step_m
-  kGripperLimit,          ///< the gripper target was clamped to [0, 1] or rate-limited
-  kDegenerateOrientation, ///< the quaternion had (near) zero norm: the last orientation was kept
+  kNonFiniteObservation,   ///< the observation had NaN/Inf: the last safe command was held
+  kNonFiniteAction,        ///< the action had NaN/Inf: the last safe command was held
+  kWorkspaceClamp,         ///< the target was outside the box and was clamped onto it
+  kStepLimit,              ///< the position step was shortened to max_step_m
+  kGripperLimit,           ///< the gripper target was clamped to [0, 1] or rate-limited
+  kDegenerateOrientation,  ///< the quaternion had (near) zero norm: the last orientation was kept
 };
 
 /// The name of an event kind, e.g. "non-finite-action".

@@ -1,12 +1,11 @@
 #pragma once
 // Basin points: waiting positions found by MeanShift on demonstrations (paper Sec. 5, SPEC §4).
 
+#include <Eigen/Core>
 #include <filesystem>
+#include <nlohmann/json_fwd.hpp>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
-#include <nlohmann/json_fwd.hpp>
 
 #include "tandem/steering/meanshift.hpp"
 

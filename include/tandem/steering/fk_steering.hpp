@@ -28,13 +28,13 @@ struct SteeringConfig {
 
 /// What one steered sampling call chose, and why.
 struct SteeringResult {
-  ActionChunk chunk;          ///< the commanded chunk (mask's action space), pulled if enabled
-  int active_basin = -1;      ///< j
-  RewardTerms chosen;         ///< reward terms of the chosen particle, before the pull
-  double pull_weight = 0.0;   ///< w_pull applied (0 when the pull is off)
-  int chosen_particle = 0;    ///< l*, index among the final particles
-  int resamplings = 0;        ///< resampling steps performed
-  std::vector<RewardTerms> final_terms;        ///< per final particle
+  ActionChunk chunk;         ///< the commanded chunk (mask's action space), pulled if enabled
+  int active_basin = -1;     ///< j
+  RewardTerms chosen;        ///< reward terms of the chosen particle, before the pull
+  double pull_weight = 0.0;  ///< w_pull applied (0 when the pull is off)
+  int chosen_particle = 0;   ///< l*, index among the final particles
+  int resamplings = 0;       ///< resampling steps performed
+  std::vector<RewardTerms> final_terms;       ///< per final particle
   std::vector<double> lineage_log_potential;  ///< sum of log G_tau along each final lineage
 };
 

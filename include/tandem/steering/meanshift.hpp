@@ -1,9 +1,8 @@
 #pragma once
 // Flat-kernel MeanShift with scikit-learn's semantics (sklearn.cluster.MeanShift 1.2, SPEC §4).
 
-#include <vector>
-
 #include <Eigen/Core>
+#include <vector>
 
 namespace tandem {
 
@@ -25,10 +24,10 @@ struct MeanShiftConfig {
 /// Result of MeanShift: centres sorted by intensity, one label per point.
 struct MeanShiftResult {
   double bandwidth = 0.0;
-  PointSet centers;         ///< cluster_centers_
-  std::vector<int> labels;  ///< labels_: index of the nearest centre per point
+  PointSet centers;            ///< cluster_centers_
+  std::vector<int> labels;     ///< labels_: index of the nearest centre per point
   std::vector<int> intensity;  ///< points in each centre's last window
-  int n_iter = 0;           ///< n_iter_: the most iterations any seed ran
+  int n_iter = 0;              ///< n_iter_: the most iterations any seed ran
 };
 
 /// sklearn.cluster.estimate_bandwidth: mean over points of the distance to the k-th nearest

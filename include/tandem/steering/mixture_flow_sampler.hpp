@@ -32,8 +32,7 @@ class MixtureFlowSampler final : public Sampler {
   [[nodiscard]] ParticleBatch prior(int particles, Rng& rng) override;
   [[nodiscard]] ParticleBatch predict(const ParticleBatch& x, int tau) override;
   [[nodiscard]] std::vector<ActionChunk> clean(const ParticleBatch& x,
-                                               const ParticleBatch& prediction,
-                                               int tau) override;
+                                               const ParticleBatch& prediction, int tau) override;
   void step(ParticleBatch& x, const ParticleBatch& prediction, int tau, Rng& rng) override;
   [[nodiscard]] std::vector<ActionChunk> decode(const ParticleBatch& x) override;
 
@@ -42,9 +41,8 @@ class MixtureFlowSampler final : public Sampler {
   /// identity orientation, open gripper, isotropic `stddev`, delta-position mask. Component 0 is
   /// "stay", 1 is "move".
   [[nodiscard]] static MixtureFlowSampler stay_or_move(double stay_weight,
-                                                       const Eigen::Vector3d& move,
-                                                       double stddev, int horizon = 16,
-                                                       int steps = 10);
+                                                       const Eigen::Vector3d& move, double stddev,
+                                                       int horizon = 16, int steps = 10);
 
   /// Index of the component whose mean is nearest to `chunk` (to label samples in tests).
   [[nodiscard]] int nearest_component(const ActionChunk& chunk) const;

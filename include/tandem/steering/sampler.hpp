@@ -1,9 +1,8 @@
 #pragma once
 // The interface FK steering needs from any denoising sampler (DDIM, flow Euler, ...; SPEC §6).
 
-#include <vector>
-
 #include <Eigen/Core>
+#include <vector>
 
 #include "tandem/core/action.hpp"
 #include "tandem/core/random.hpp"

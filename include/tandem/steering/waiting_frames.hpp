@@ -1,9 +1,8 @@
 #pragma once
 // Selecting the frames of a demonstration where the robot waits (SPEC §4).
 
-#include <vector>
-
 #include <Eigen/Core>
+#include <vector>
 
 namespace tandem {
 
