@@ -31,6 +31,7 @@ add_library(tandem_core
   src/core/action.cpp
   src/core/atomic_file.cpp
   src/core/csv.cpp
+  src/core/min_jerk.cpp
   src/core/random.cpp
   src/core/robot_state.cpp
   src/core/statistics.cpp

@@ -39,10 +39,11 @@ Executor::Executor(const ExecutorConfig& config, const SafetyLimits& limits)
 }
 
 void Executor::reset(const RobotState& state, double /*now*/) {
-  filter_.reset(state);
+  // forget the old episode first, so that a refused start cannot resume it
   pending_.reset();
   queue_.clear();
   chunk_count_ = 0;
+  filter_.reset(state);
 }
 
 bool Executor::needs_chunk() const {
@@ -77,6 +78,9 @@ void Executor::install(const Pending& pending, ExecutorStep& out) {
 }
 
 ExecutorStep Executor::step(const RobotState& observed, double now) {
+  if (!filter_.started()) {
+    throw SafetyError("executor: reset() must succeed before step(); there is no safe command");
+  }
   ExecutorStep out;
   if (!observed.is_finite()) {
     // a chunk predicted before the fault may no longer fit the robot: ask for a fresh one
@@ -90,7 +94,8 @@ ExecutorStep Executor::step(const RobotState& observed, double now) {
     out.events = std::move(held.events);
     return out;
   }
-  if (pending_ && now >= pending_->ready_at) {
+  // a chunk due exactly on a tick must not miss it by a rounding error in the caller's clock
+  if (pending_ && now + 1e-9 >= pending_->ready_at) {
     install(*pending_, out);
     pending_.reset();
   }

@@ -11,10 +11,13 @@
 namespace tandem {
 
 void SafetyLimits::validate() const {
+  // a box beyond 100 m is a typo, and extents near the double range would overflow the step
   if (!workspace_min.allFinite() || !workspace_max.allFinite() ||
-      !(workspace_min.array() < workspace_max.array()).all()) {
+      !(workspace_min.array() < workspace_max.array()).all() ||
+      workspace_min.cwiseAbs().maxCoeff() > 100.0 || workspace_max.cwiseAbs().maxCoeff() > 100.0) {
     throw ConfigError(fmt::format(
-        "safety.workspace_min must be finite and below safety.workspace_max on every axis, got "
+        "safety.workspace_min must be below safety.workspace_max on every axis, both within "
+        "100 m of the origin, got "
         "min [{}, {}, {}] max [{}, {}, {}]",
         workspace_min.x(), workspace_min.y(), workspace_min.z(), workspace_max.x(),
         workspace_max.y(), workspace_max.z()));
@@ -50,7 +53,9 @@ const char* to_string(SafetyEventKind kind) {
 SafetyFilter::SafetyFilter(const SafetyLimits& limits) : limits_(limits) { limits_.validate(); }
 
 void SafetyFilter::reset(const RobotState& state) {
-  const StateVector v = state.vector();
+  // nothing is committed until the whole state is known to be safe
+  started_ = false;
+  StateVector v = state.vector();
   if (!v.allFinite()) {
     throw SafetyError("safety filter: the initial robot state is not finite; refusing to start");
   }
@@ -62,22 +67,23 @@ void SafetyFilter::reset(const RobotState& state) {
         "inside or widen safety.workspace_min/max",
         p.x(), p.y(), p.z()));
   }
-  last_ = v;
-  const double norm = last_.segment<4>(kQx).norm();
-  if (norm < 1e-6) {
+  const double norm = v.segment<4>(kQx).stableNorm();
+  if (!(norm >= 1e-6) || !std::isfinite(norm)) {
     throw SafetyError("safety filter: the initial orientation quaternion has zero norm");
   }
-  last_.segment<4>(kQx) /= norm;
-  last_[kGripper] = std::clamp(last_[kGripper], 0.0, 1.0);
+  v.segment<4>(kQx) /= norm;
+  v[kGripper] = std::clamp(v[kGripper], 0.0, 1.0);
+  last_ = v;
   started_ = true;
 }
 
 FilteredCommand SafetyFilter::hold(SafetyEventKind reason, std::string detail) {
+  if (!started_) throw SafetyError("safety filter: reset() must succeed before hold()");
   return {last_, {{reason, std::move(detail)}}};
 }
 
 FilteredCommand SafetyFilter::filter(const StateVector& target) {
-  if (!started_) throw SafetyError("safety filter: reset() must be called before filter()");
+  if (!started_) throw SafetyError("safety filter: reset() must succeed before filter()");
   if (!target.allFinite()) {
     return hold(SafetyEventKind::kNonFiniteAction,
                 fmt::format("action [{}] has NaN/Inf", fmt::join(target, ", ")));
@@ -128,6 +134,10 @@ FilteredCommand SafetyFilter::filter(const StateVector& target) {
   }
   c[kGripper] = g;
 
+  if (!c.allFinite()) {
+    // unreachable with validated limits; a last line of defence all the same
+    return hold(SafetyEventKind::kNonFiniteAction, "the filtered command was not finite");
+  }
   last_ = c;
   return out;
 }

@@ -2,6 +2,8 @@
 
 #include <cmath>
 
+#include "tandem/core/error.hpp"
+
 namespace tandem {
 
 double Rng::uniform() { return static_cast<double>(engine_() >> 11) * 0x1.0p-53; }
@@ -26,6 +28,7 @@ double Rng::normal() {
 }
 
 std::uint64_t Rng::below(std::uint64_t n) {
+  if (n == 0) throw ConfigError("Rng::below(n) needs n >= 1");
   // rejection keeps the draw unbiased for any n
   const std::uint64_t limit = engine_.max() - engine_.max() % n;
   std::uint64_t x = engine_();

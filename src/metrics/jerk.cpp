@@ -13,7 +13,25 @@ Eigen::MatrixXd gradient(const Eigen::MatrixXd& values, const Eigen::VectorXd& t
         "gradient: expected N >= 2 samples with N timestamps, got {} samples and {} timestamps", n,
         timestamps.size()));
   }
+  for (Eigen::Index i = 1; i < n; ++i) {
+    if (!(timestamps[i] > timestamps[i - 1])) {
+      throw DataError(fmt::format(
+          "gradient: timestamps must increase strictly, got {} after {} at sample {}",
+          timestamps[i], timestamps[i - 1], i));
+    }
+  }
   Eigen::MatrixXd out(n, values.cols());
+  const Eigen::VectorXd steps = timestamps.tail(n - 1) - timestamps.head(n - 1);
+  if ((steps.array() == steps[0]).all()) {
+    // numpy's uniform-spacing branch: central differences
+    const double dx = steps[0];
+    for (Eigen::Index i = 1; i + 1 < n; ++i) {
+      out.row(i) = (values.row(i + 1) - values.row(i - 1)) / (2.0 * dx);
+    }
+    out.row(0) = (values.row(1) - values.row(0)) / dx;
+    out.row(n - 1) = (values.row(n - 1) - values.row(n - 2)) / dx;
+    return out;
+  }
   // the same expressions, in the same order, as numpy's uneven-spacing branch
   for (Eigen::Index i = 1; i + 1 < n; ++i) {
     const double dx1 = timestamps[i] - timestamps[i - 1];

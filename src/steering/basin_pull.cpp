@@ -19,12 +19,15 @@ double pull_weight(std::span<const RewardTerms> particles, double p) {
 ActionChunk apply_pull(const ActionChunk& chunk, const ActionMask& mask,
                        const RobotState& reference, const Eigen::Vector3d& basin, double weight) {
   if (weight == 0.0) return chunk;
-  ActionChunk absolute = to_absolute(chunk, mask, reference);
-  for (Eigen::Index h = 0; h < absolute.rows(); ++h) {
-    absolute.row(h).head<3>() =
-        (1.0 - weight) * absolute.row(h).head<3>() + weight * basin.transpose();
+  ActionChunk out = chunk;
+  for (Eigen::Index h = 0; h < out.rows(); ++h) {
+    const Eigen::Vector3d p = absolute_position(chunk, static_cast<int>(h), mask, reference);
+    const Eigen::Vector3d pulled = (1.0 - weight) * p + weight * basin;
+    for (int i = 0; i < 3; ++i) {
+      out(h, i) = mask.is_delta(i) ? pulled[i] - reference.pose.position[i] : pulled[i];
+    }
   }
-  return to_relative(absolute, mask, reference);
+  return out;
 }
 
 }  // namespace tandem

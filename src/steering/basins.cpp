@@ -112,7 +112,8 @@ Basins Basins::from_json(const nlohmann::json& json, const std::string& source) 
     b.radius = number_field(entry, "radius", where);
     if (b.radius < 0.0) throw DataError(fmt::format("{}: field 'radius' must be >= 0", where));
     if (!entry.contains("support") || !entry["support"].is_number_integer() ||
-        entry["support"].get<long long>() < 0) {
+        entry["support"].get<long long>() < 0 ||
+        entry["support"].get<long long>() > std::numeric_limits<int>::max()) {
       throw DataError(fmt::format("{}: field 'support' must be a non-negative integer", where));
     }
     b.support = entry["support"].get<int>();

@@ -97,6 +97,11 @@ void FkSteering::finish(SteeringResult& result, const ActionMask& mask,
 }
 
 SteeringResult FkSteering::sample(Sampler& sampler, const RobotState& current, Rng& rng) const {
+  if (!current.pose.position.allFinite()) {
+    throw DataError(
+        "steering: the current end-effector position is not finite; the executor holds the last "
+        "safe command until a finite observation arrives");
+  }
   SteeringResult result;
   const ActionMask mask = sampler.mask();
   const int j = reward_.basins().nearest(current.pose.position);
@@ -104,7 +109,8 @@ SteeringResult FkSteering::sample(Sampler& sampler, const RobotState& current, R
 
   // outside the basin every reward is 0: uniform resampling of i.i.d. particles then any pick is
   // distributed as one base sample, so take exactly that
-  if (!config_.steer || reward_.phi(current.pose.position, j) == 0.0) {
+  const bool outside = reward_.phi(current.pose.position, j) == 0.0;
+  if (!config_.steer || (outside && config_.base_outside_basin)) {
     result.chunk = sample_base(sampler, rng);
     result.final_terms = score({result.chunk}, mask, current, j);
     finish(result, mask, current);

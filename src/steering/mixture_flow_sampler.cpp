@@ -6,6 +6,7 @@
 #include <limits>
 
 #include "tandem/core/error.hpp"
+#include "tandem/core/min_jerk.hpp"
 
 namespace tandem {
 
@@ -46,9 +47,7 @@ MixtureFlowSampler MixtureFlowSampler::stay_or_move(double stay_weight, const Ei
   stay.col(kGripper).setOnes();
   ActionChunk moving = stay;
   for (int h = 0; h < horizon; ++h) {
-    const double u = static_cast<double>(h + 1) / horizon;
-    const double s = u * u * u * (10.0 - 15.0 * u + 6.0 * u * u);  // minimum-jerk profile
-    moving.row(h).head<3>() = s * move.transpose();
+    moving.row(h).head<3>() = min_jerk(static_cast<double>(h + 1) / horizon) * move.transpose();
   }
   return MixtureFlowSampler({{stay_weight, stay, stddev}, {1.0 - stay_weight, moving, stddev}},
                             ActionMask::delta_position(), steps);

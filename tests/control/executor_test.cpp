@@ -16,11 +16,11 @@ RobotState at(double x) {
   return s;
 }
 
-// a delta-position chunk moving 1 cm per step along x, starting with the given offset
-ActionChunk ramp(int t_p, double first_offset) {
+// a delta-position chunk moving `step` per action along x, starting with the given offset
+ActionChunk ramp(int t_p, double first_offset, double step = 0.01) {
   ActionChunk c = ActionChunk::Zero(t_p, kStateDim);
   for (int h = 0; h < t_p; ++h) {
-    c(h, kX) = first_offset + 0.01 * h;
+    c(h, kX) = first_offset + step * h;
     c(h, kQw) = 1.0;
     c(h, kGripper) = 1.0;
   }
@@ -136,6 +136,41 @@ TEST(Executor, AsyncRequestsEarlySoTheChunkArrivesAsTheOldOneEnds) {
   EXPECT_EQ(request_ticks[1], 8);
 }
 
+TEST(Executor, AsyncLatencyOfWholePeriodsNeverStallsAfterTheFirstChunk) {
+  // a chunk that holds still aligns at t_s = 1, so every chunk runs all T_a = 8 actions and any
+  // latency below 8 periods can be hidden
+  for (const int periods : {1, 2, 3, 5, 7}) {
+    ExecutorConfig c = config(8);
+    c.mode = InferenceMode::kAsync;
+    c.latency_s = 0.1 * periods;
+    Executor ex(c, SafetyLimits{});
+    ex.reset(at(0.4), 0.0);
+    int holds = 0;
+    for (int tick = 0; tick < 400; ++tick) {
+      const double now = 0.1 * tick;
+      if (ex.needs_chunk()) {
+        ex.submit(ramp(16, 0.0, 0.0), ActionMask::delta_position(), at(0.4), now + c.latency_s);
+      }
+      holds += ex.step(at(0.4), now).holding ? 1 : 0;
+    }
+    EXPECT_EQ(holds, periods) << "latency " << c.latency_s;
+  }
+}
+
+TEST(Executor, RefusesToStepWithoutASafeStart) {
+  Executor ex(config(4), SafetyLimits{});
+  EXPECT_THROW((void)ex.step(at(0.4), 0.0), SafetyError);
+  ex.reset(at(0.4), 0.0);
+  ex.submit(ramp(16, 0.01), ActionMask::delta_position(), at(0.4), 0.0);
+  (void)ex.step(at(0.4), 0.0);
+  // a refused restart must not resume the old chunk
+  EXPECT_THROW(ex.reset(at(5.0), 0.1), SafetyError);
+  EXPECT_THROW((void)ex.step(at(0.4), 0.1), SafetyError);
+  ex.reset(at(0.4), 0.2);
+  EXPECT_TRUE(ex.needs_chunk());
+  EXPECT_TRUE(ex.step(at(0.4), 0.2).holding);
+}
+
 TEST(Executor, NonFiniteActionIsHeldAndReported) {
   Executor ex(config(4), SafetyLimits{});
   ex.reset(at(0.4), 0.0);
@@ -173,14 +208,23 @@ TEST(Executor, RejectsShortChunksAndUnsafeStarts) {
   EXPECT_THROW(ex.submit(ramp(15, 0.0), ActionMask::delta_position(), at(0.4), 0.0), DataError);
 }
 
-// Property: random chunks with NaN/Inf and wild values never produce an unsafe command.
+// Property: random chunks with NaN/Inf and wild values, NaN observations and references far
+// outside the box never produce an unsafe command.
 TEST(Executor, PropertyEveryCommandIsFiniteAndInTheBox) {
   const SafetyLimits limits;
-  Executor ex(config(4), limits);
+  ExecutorConfig c = config(4);
+  c.mode = InferenceMode::kAsync;
+  c.latency_s = 0.15;
+  Executor ex(c, limits);
   ex.reset(at(0.4), 0.0);
   Rng rng(99);
-  RobotState observed = at(0.4);
+  RobotState tracked = at(0.4);
+  StateVector previous = ex.last_command();
   for (int tick = 0; tick < 20000; ++tick) {
+    RobotState observed = tracked;
+    const double u = rng.uniform();
+    if (u < 0.02) observed.pose.position.y() = std::numeric_limits<double>::quiet_NaN();
+    if (u > 0.98) observed.pose.position.x() = 40.0 * rng.normal();  // a wild reference
     if (ex.needs_chunk()) {
       ActionChunk chunk(16, kStateDim);
       for (Eigen::Index i = 0; i < chunk.size(); ++i) {
@@ -189,13 +233,15 @@ TEST(Executor, PropertyEveryCommandIsFiniteAndInTheBox) {
                           : u < 0.02 ? std::numeric_limits<double>::infinity()
                                      : 3.0 * rng.normal();
       }
-      ex.submit(chunk, ActionMask::delta_position(), observed, 0.1 * tick);
+      ex.submit(chunk, ActionMask::delta_position(), observed, 0.1 * tick + 0.15);
     }
     const ExecutorStep s = ex.step(observed, 0.1 * tick);
     ASSERT_TRUE(s.command.allFinite());
     ASSERT_TRUE((s.command.head<3>().array() >= limits.workspace_min.array()).all());
     ASSERT_TRUE((s.command.head<3>().array() <= limits.workspace_max.array()).all());
-    observed = RobotState::from_vector(s.command);  // a robot that tracks perfectly
+    ASSERT_LE((s.command.head<3>() - previous.head<3>()).norm(), limits.max_step_m * (1 + 1e-12));
+    previous = s.command;
+    tracked = RobotState::from_vector(s.command);  // a robot that tracks perfectly
   }
 }
 

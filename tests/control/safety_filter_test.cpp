@@ -93,6 +93,35 @@ TEST(SafetyFilter, RefusesToStartFromAnUnsafeState) {
   EXPECT_THROW(SafetyFilter{bad}, ConfigError);
 }
 
+TEST(SafetyFilter, AFailedResetLeavesNothingToEmit) {
+  SafetyFilter f(limits());
+  f.reset(start());
+  RobotState bad = start();
+  bad.pose.orientation.coeffs().setZero();
+  EXPECT_THROW(f.reset(bad), SafetyError);
+  EXPECT_FALSE(f.started());
+  EXPECT_THROW((void)f.filter(start().vector()), SafetyError);
+  EXPECT_THROW((void)f.hold(SafetyEventKind::kNonFiniteAction, ""), SafetyError);
+  f.reset(start());
+  EXPECT_EQ(f.last_command(), start().vector());
+}
+
+TEST(SafetyFilter, HugeFiniteQuaternionsAreNormalisedNotZeroed) {
+  SafetyFilter f(limits());
+  RobotState s = start();
+  s.pose.orientation.coeffs() << 1e200, 0.0, 0.0, 1e200;  // x y z w
+  f.reset(s);
+  EXPECT_NEAR(f.last_command()[kQx], std::sqrt(0.5), 1e-15);
+  EXPECT_NEAR(f.last_command()[kQw], std::sqrt(0.5), 1e-15);
+}
+
+TEST(SafetyFilter, RejectsBoxesThatCouldOverflow) {
+  SafetyLimits huge = limits();
+  huge.workspace_min = Eigen::Vector3d::Constant(-1e308);
+  huge.workspace_max = Eigen::Vector3d::Constant(1e308);
+  EXPECT_THROW(SafetyFilter{huge}, ConfigError);
+}
+
 // Property: whatever arrives, what leaves is finite, in the box and within the rate limits.
 TEST(SafetyFilter, PropertyNothingUnsafeEverLeaves) {
   const SafetyLimits l = limits();

@@ -53,6 +53,7 @@ TEST(Rng, SameSeedSameNumbersAndSaneMoments) {
   int counts[3] = {0, 0, 0};
   for (int i = 0; i < 30000; ++i) ++counts[c.below(3)];
   for (int k : counts) EXPECT_NEAR(k, 10000, 400);
+  EXPECT_THROW((void)c.below(0), ConfigError);
 }
 
 }  // namespace

@@ -58,6 +58,30 @@ TEST(Jerk, MatchesNumpyGradientThreeTimesOnUnevenTimestamps) {
   }
 }
 
+TEST(Jerk, MatchesNumpyOnUniformTimestamps) {
+  const int n = 50;
+  Eigen::VectorXd t(n);
+  Eigen::MatrixXd x(n, 3);
+  for (int i = 0; i < n; ++i) {
+    t[i] = 0.125 * i;  // exactly uniform: numpy's central-difference branch
+    x.row(i) << std::sin(t[i]), t[i] * t[i] * t[i], 0.2;
+  }
+  const nlohmann::json answer = test::run_oracle(
+      {{"op", "jerk"}, {"t", std::vector<double>(t.data(), t.data() + n)}, {"x", test::to_json_rows(x)}});
+  const JerkSeries j = jerk(x, t);
+  for (Eigen::Index i = 0; i < j.magnitude.size(); ++i) {
+    const double expected = answer["jerk"][static_cast<std::size_t>(i)].get<double>();
+    EXPECT_NEAR(j.magnitude[i], expected, 1e-12 * std::abs(expected)) << i;
+  }
+}
+
+TEST(Jerk, RejectsUnsortedTimestamps) {
+  Eigen::VectorXd t = Eigen::VectorXd::LinSpaced(8, 0.0, 0.7);
+  t[4] = t[3];
+  EXPECT_THROW((void)jerk(Eigen::MatrixXd::Zero(8, 3), t), DataError);
+  EXPECT_THROW((void)gradient(Eigen::MatrixXd::Zero(8, 1), t.reverse()), DataError);
+}
+
 TEST(Jerk, RejectsTooFewSamples) {
   EXPECT_THROW((void)jerk(Eigen::MatrixXd::Zero(6, 3), Eigen::VectorXd::LinSpaced(6, 0, 1)),
                DataError);

@@ -118,6 +118,101 @@ TEST(FkSteering, LeavesTheShareUnchangedWhenTheRobotStartsOutsideTheBasin) {
   EXPECT_GT(base, 140);
 }
 
+TEST(FkSteering, TheParticlePathOutsideTheBasinIsUniformAndMatchesTheBase) {
+  // with the shortcut off, M particles run with all-zero rewards: uniform resampling, an
+  // arbitrary pick, no pull; the chosen chunks are distributed as base samples
+  MixtureFlowSampler policy = leaky_policy();
+  SteeringConfig full;
+  full.base_outside_basin = false;
+  const FkSteering steering(basins(), full);
+  const RobotState outside = at(kBasin + Eigen::Vector3d(0.04, 0.0, 0.0));
+  int moves = 0;
+  const int calls = 1000;
+  for (int call = 0; call < calls; ++call) {
+    Rng rng(static_cast<std::uint64_t>(call) + 5000);
+    const SteeringResult r = steering.sample(policy, outside, rng);
+    ASSERT_EQ(r.final_terms.size(), 16u);
+    ASSERT_EQ(r.resamplings, 10);
+    ASSERT_EQ(r.pull_weight, 0.0);
+    for (const RewardTerms& t : r.final_terms) ASSERT_EQ(t.total(), 0.0);
+    moves += policy.nearest_component(r.chunk) == 1 ? 1 : 0;
+  }
+  const int base = count_moves(FkSteering(basins(), unsteered()), policy, outside, calls);
+  // two binomial(1000, ~0.18) counts: their difference has sd ~ 17
+  EXPECT_NEAR(moves, base, 55);
+}
+
+// A sampler with one step whose M particles are fixed chunks ending at known distances from the
+// basin: the resampling frequencies can be computed by hand.
+class FixedParticles final : public Sampler {
+ public:
+  explicit FixedParticles(std::vector<double> end_offsets) : offsets_(std::move(end_offsets)) {}
+  int steps() const override { return 1; }
+  int horizon() const override { return 1; }
+  ActionMask mask() const override { return ActionMask::delta_position(); }
+  ParticleBatch prior(int particles, Rng&) override {
+    ParticleBatch x = ParticleBatch::Zero(particles, kStateDim);
+    for (int l = 0; l < particles; ++l) x(l, kZ) = offsets_[static_cast<std::size_t>(l)];
+    return x;
+  }
+  ParticleBatch predict(const ParticleBatch& x, int) override { return x; }
+  std::vector<ActionChunk> clean(const ParticleBatch& x, const ParticleBatch&, int) override {
+    return decode(x);
+  }
+  void step(ParticleBatch&, const ParticleBatch&, int, Rng&) override {}
+  std::vector<ActionChunk> decode(const ParticleBatch& x) override {
+    std::vector<ActionChunk> chunks;
+    for (Eigen::Index l = 0; l < x.rows(); ++l) chunks.emplace_back(x.row(l));
+    return chunks;
+  }
+
+ private:
+  std::vector<double> offsets_;
+};
+
+TEST(FkSteering, ResamplingFrequenciesAreTheTiltedWeights) {
+  // four particles ending 0, 1, 2 and 4 cm above the basin centre (R = 3 cm); the robot is at
+  // the centre, so r_l = phi(0) phi(d_l) exp(-2 d_l) and the weights are exp(lambda r_l)
+  const std::vector<double> offsets = {0.0, 0.01, 0.02, 0.04};
+  FixedParticles sampler(offsets);
+  SteeringConfig config;
+  config.particles = 4;
+  config.pull = false;
+  const FkSteering steering(basins(), config);
+  std::vector<double> expected;
+  double total = 0.0;
+  for (double d : offsets) {
+    const RewardTerms t = steering.reward().evaluate(kBasin + Eigen::Vector3d(0, 0, d), kBasin, 0);
+    expected.push_back(std::exp(2.0 * t.total()));
+    total += expected.back();
+  }
+  std::vector<int> counts(4, 0);
+  const int calls = 20000;
+  for (int call = 0; call < calls; ++call) {
+    Rng rng(static_cast<std::uint64_t>(call));
+    const SteeringResult r = steering.sample(sampler, at(kBasin), rng);
+    for (const RewardTerms& t : r.final_terms) {
+      // identify each surviving particle's ancestor by its reward
+      for (std::size_t l = 0; l < 4; ++l) {
+        if (std::abs(t.total() - std::log(expected[l]) / 2.0) < 1e-12) ++counts[l];
+      }
+    }
+  }
+  for (std::size_t l = 0; l < 4; ++l) {
+    const double p = expected[l] / total;
+    const double n = 4.0 * calls;
+    EXPECT_NEAR(counts[l] / n, p, 5.0 * std::sqrt(p * (1 - p) / n)) << "particle " << l;
+  }
+  EXPECT_GT(expected[0] / total, 0.35);  // the tilt is visible: particle 0 is favoured
+}
+
+TEST(FkSteering, RejectsANonFiniteCurrentPosition) {
+  MixtureFlowSampler policy = leaky_policy();
+  const FkSteering steering(basins(), SteeringConfig{});
+  Rng rng(0);
+  EXPECT_THROW((void)steering.sample(policy, at({std::nan(""), 0.2, 0.25}), rng), DataError);
+}
+
 TEST(FkSteering, PullDrawsTheChosenChunkTowardTheBasin) {
   MixtureFlowSampler policy = leaky_policy();
   SteeringConfig no_pull;

@@ -65,6 +65,12 @@ TEST(BasinPull, WeightAndInterpolationHandWorked) {
   EXPECT_NEAR(pulled(1, kX), 0.02, 1e-15);
   EXPECT_NEAR(pulled(1, kY), 0.01, 1e-15);
   EXPECT_EQ(pulled.rightCols(5), chunk.rightCols(5));  // only positions move
+  // a delta gripper is not a position: it passes bit for bit
+  ActionMask delta_gripper({true, true, true, false, false, false, false, true});
+  ActionChunk odd = chunk;
+  odd(1, kGripper) = 0.1 + 0.2;  // not exactly representable after a round trip through +ref
+  ref.gripper = 0.7;
+  EXPECT_EQ(apply_pull(odd, delta_gripper, ref, basin, 0.3).col(kGripper), odd.col(kGripper));
   const ActionChunk full = apply_pull(chunk, ActionMask::delta_position(), ref, basin, 1.0);
   EXPECT_NEAR(full.leftCols(3).cwiseAbs().maxCoeff(), 0.0, 1e-15);
   EXPECT_EQ(apply_pull(chunk, ActionMask::delta_position(), ref, basin, 0.0), chunk);

@@ -10,6 +10,7 @@
 #include "commands.hpp"
 #include "tandem/core/atomic_file.hpp"
 #include "tandem/core/csv.hpp"
+#include "tandem/core/min_jerk.hpp"
 #include "tandem/core/random.hpp"
 #include "tandem/steering/fk_steering.hpp"
 #include "tandem/steering/mixture_flow_sampler.hpp"
@@ -45,12 +46,8 @@ WaitingData generate_waiting_data(int episodes, Rng& rng) {
       Eigen::Vector3d spot = nominal;
       for (int d = 0; d < 3; ++d) spot[d] += 0.01 * rng.normal();
       // a minimum-jerk move to the spot, then 2-5 s of waiting with sub-millimetre tremor
-      const Eigen::Vector3d start = x;
-      const int move_frames = 30;
-      for (int i = 1; i <= move_frames; ++i) {
-        const double u = static_cast<double>(i) / move_frames;
-        positions.push_back(start + u * u * u * (10 - 15 * u + 6 * u * u) * (spot - start));
-      }
+      const MinJerkSegment move{x, spot, 0.0, 1.5};
+      for (int i = 1; i <= 30; ++i) positions.push_back(move.at(i / kRate));
       const int wait_frames = static_cast<int>((2.0 + 3.0 * rng.uniform()) * kRate);
       x = spot;
       for (int i = 0; i < wait_frames; ++i) {

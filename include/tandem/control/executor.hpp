@@ -54,7 +54,8 @@ class Executor {
   /// Throws ConfigError when the configuration or limits are invalid.
   Executor(const ExecutorConfig& config, const SafetyLimits& limits);
 
-  /// Starts an episode from the measured state; throws SafetyError if it is unsafe.
+  /// Starts an episode from the measured state, dropping any queued or pending chunk; throws
+  /// SafetyError if the state is unsafe (the executor then refuses to step until a reset works).
   void reset(const RobotState& state, double now);
   /// True when the caller should run the policy on the newest observation and submit the chunk.
   [[nodiscard]] bool needs_chunk() const;
@@ -63,7 +64,8 @@ class Executor {
   /// rows.
   void submit(const ActionChunk& chunk, const ActionMask& mask, const RobotState& reference,
               double ready_at);
-  /// One control tick at time `now` with the newest measured state.
+  /// One control tick at time `now` with the newest measured state. Throws SafetyError unless
+  /// reset() succeeded.
   ExecutorStep step(const RobotState& observed, double now);
 
   /// The settings in force.

@@ -51,12 +51,17 @@ class SafetyFilter {
   explicit SafetyFilter(const SafetyLimits& limits);
 
   /// Starts from the robot's measured state. Throws SafetyError when it is not finite or outside
-  /// the workspace box: there is then no safe command to hold.
+  /// the workspace box: there is then no safe command to hold, and the filter refuses to filter
+  /// or hold until a reset succeeds.
   void reset(const RobotState& state);
   /// The safe version of `target`: NaN/Inf -> hold, then box clamp, step and gripper limits.
+  /// Throws SafetyError unless reset() succeeded.
   FilteredCommand filter(const StateVector& target);
-  /// The last safe command again, reporting why it is held.
+  /// The last safe command again, reporting why it is held. Throws SafetyError unless reset()
+  /// succeeded.
   FilteredCommand hold(SafetyEventKind reason, std::string detail);
+  /// True once reset() has succeeded.
+  [[nodiscard]] bool started() const { return started_; }
   /// The last command the filter let through.
   [[nodiscard]] const StateVector& last_command() const { return last_; }
   /// The limits in force.

@@ -16,7 +16,7 @@ class Rng {
   double uniform();
   /// Standard normal (Marsaglia's polar method).
   double normal();
-  /// Uniform integer in [0, n).
+  /// Uniform integer in [0, n); throws ConfigError for n = 0.
   std::uint64_t below(std::uint64_t n);
 
  private:

@@ -7,7 +7,8 @@ namespace tandem {
 
 /// numpy.gradient(values, timestamps, axis=0, edge_order=1) for N x D samples at strictly
 /// increasing timestamps (N >= 2): second-order central differences for uneven spacing inside,
-/// first-order differences at both ends. Throws DataError when the shapes disagree.
+/// first-order differences at both ends; numpy's central differences when the spacing is exactly
+/// uniform. Throws DataError when the shapes disagree or timestamps do not increase strictly.
 [[nodiscard]] Eigen::MatrixXd gradient(const Eigen::MatrixXd& values,
                                        const Eigen::VectorXd& timestamps);
 

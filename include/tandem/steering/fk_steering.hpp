@@ -21,6 +21,10 @@ struct SteeringConfig {
   double p = 0.05;          ///< pull exponent, in [0, 1]
   int resample_every = 1;   ///< resample at every n-th step (the potentials still telescope)
   double ess_fraction = 0;  ///< 0: always resample; else only when ESS < ess_fraction * M
+  /// Outside the basin, return the base policy's one-particle sample (exactly what the unsteered
+  /// policy does, and M times cheaper). Off: run the M-particle path there too, where uniform
+  /// weights make it equal in distribution; for ablations and tests.
+  bool base_outside_basin = true;
 
   /// Throws ConfigError naming the field when a value is out of range.
   void validate() const;
@@ -54,7 +58,9 @@ class FkSteering {
   FkSteering(Basins basins, const SteeringConfig& config);
 
   /// One chunk for the observation the sampler is bound to, the robot being at `current`.
-  /// Outside the active basin (r_curr = 0) this is exactly sample_base(sampler, rng).
+  /// Outside the active basin (r_curr = 0) this is exactly sample_base(sampler, rng) (unless
+  /// config().base_outside_basin is off). Throws DataError when `current`'s position is not
+  /// finite.
   [[nodiscard]] SteeringResult sample(Sampler& sampler, const RobotState& current, Rng& rng) const;
 
   /// The reward the steering uses.
