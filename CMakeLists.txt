@@ -1,5 +1,5 @@
 cmake_minimum_required(VERSION 3.25)
-project(tandem VERSION 0.1.0 LANGUAGES CXX)
+project(tandem VERSION 0.1.0 LANGUAGES C CXX)  # C: FindHDF5 probes with a C compiler
 
 # Components. The core library (core, control, steering, metrics) needs only header libraries and
 # fmt, so that a GPU machine with LibTorch alone can build the policy part later; each heavy
@@ -8,6 +8,8 @@ option(TANDEM_BUILD_TOOLS "Build the tandem command-line tool" ON)
 option(TANDEM_BUILD_TESTS "Build the unit and oracle tests" ON)
 option(TANDEM_BUILD_BENCH "Build the Google Benchmark programs" ON)
 option(TANDEM_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(TANDEM_WITH_SIM "Build the MuJoCo simulator (libmujoco-dev, libosmesa6-dev, libpng-dev)" ON)
+option(TANDEM_WITH_HDF5 "Build HDF5 dataset reading and writing (libhdf5-dev)" ON)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -30,6 +32,8 @@ find_package(fmt REQUIRED)
 add_library(tandem_core
   src/core/action.cpp
   src/core/atomic_file.cpp
+  src/data/episode.cpp
+  src/data/leakage.cpp
   src/core/csv.cpp
   src/core/min_jerk.cpp
   src/core/random.cpp
@@ -55,6 +59,33 @@ target_include_directories(tandem_core PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)
 target_link_libraries(tandem_core PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json fmt::fmt)
 target_compile_definitions(tandem_core PUBLIC TANDEM_VERSION="${PROJECT_VERSION}")
+
+if(TANDEM_WITH_HDF5)
+  find_package(HDF5 REQUIRED COMPONENTS C)
+  add_library(tandem_data src/data/dataset.cpp)
+  add_library(tandem::data ALIAS tandem_data)
+  target_link_libraries(tandem_data PUBLIC tandem::core PRIVATE hdf5::hdf5)
+endif()
+
+if(TANDEM_WITH_SIM)
+  find_package(mujoco REQUIRED)
+  find_package(PNG REQUIRED)
+  find_library(OSMESA_LIBRARY OSMesa REQUIRED)
+  add_library(tandem_sim
+    src/sim/cartesian_tracker.cpp
+    src/sim/collaborator.cpp
+    src/sim/env.cpp
+    src/sim/events.cpp
+    src/sim/mini_chair.cpp
+    src/sim/profile.cpp
+    src/sim/recorder.cpp
+    src/sim/renderer.cpp
+    src/sim/scene.cpp
+    src/sim/teleoperator.cpp
+  )
+  add_library(tandem::sim ALIAS tandem_sim)
+  target_link_libraries(tandem_sim PUBLIC tandem::core mujoco::mujoco PRIVATE PNG::PNG ${OSMESA_LIBRARY})
+endif()
 
 if(TANDEM_BUILD_TOOLS)
   add_subdirectory(tools/tandem)

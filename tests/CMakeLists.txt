@@ -3,7 +3,21 @@ include(GoogleTest)
 
 set(TANDEM_PYTHON /usr/bin/python3 CACHE FILEPATH "Python with numpy, scipy and sklearn (test oracles)")
 
-add_executable(tandem_tests
+# tandem_test(NAME LIBRARIES... SOURCES...): a GoogleTest program with the oracle helpers
+function(tandem_test name)
+  cmake_parse_arguments(ARG "" "" "LIBRARIES;SOURCES" ${ARGN})
+  add_executable(${name} ${ARG_SOURCES} oracle.cpp)
+  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_link_libraries(${name} PRIVATE ${ARG_LIBRARIES} GTest::gtest_main)
+  target_compile_definitions(${name} PRIVATE
+    TANDEM_PYTHON="${TANDEM_PYTHON}"
+    TANDEM_ORACLE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/oracles"
+    TANDEM_CLI="$<TARGET_FILE:tandem>")
+  add_dependencies(${name} tandem)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+endfunction()
+
+tandem_test(tandem_tests LIBRARIES tandem::core SOURCES
   core/action_test.cpp
   core/csv_test.cpp
   core/statistics_test.cpp
@@ -19,13 +33,16 @@ add_executable(tandem_tests
   steering/reward_test.cpp
   steering/waiting_frames_test.cpp
   tools/cli_test.cpp
-  oracle.cpp
 )
-target_include_directories(tandem_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(tandem_tests PRIVATE tandem::core GTest::gtest_main)
-target_compile_definitions(tandem_tests PRIVATE
-  TANDEM_PYTHON="${TANDEM_PYTHON}"
-  TANDEM_ORACLE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/oracles"
-  TANDEM_CLI="$<TARGET_FILE:tandem>")
-add_dependencies(tandem_tests tandem)
-gtest_discover_tests(tandem_tests DISCOVERY_TIMEOUT 60)
+
+if(TANDEM_WITH_HDF5)
+  tandem_test(tandem_data_tests LIBRARIES tandem::data SOURCES data/dataset_test.cpp)
+endif()
+
+if(TANDEM_WITH_SIM AND TANDEM_WITH_HDF5)
+  tandem_test(tandem_sim_tests LIBRARIES tandem::sim tandem::data SOURCES
+    sim/env_test.cpp
+    sim/record_test.cpp
+    sim/teleoperator_test.cpp
+  )
+endif()

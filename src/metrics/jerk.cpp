@@ -15,9 +15,9 @@ Eigen::MatrixXd gradient(const Eigen::MatrixXd& values, const Eigen::VectorXd& t
   }
   for (Eigen::Index i = 1; i < n; ++i) {
     if (!(timestamps[i] > timestamps[i - 1])) {
-      throw DataError(fmt::format(
-          "gradient: timestamps must increase strictly, got {} after {} at sample {}",
-          timestamps[i], timestamps[i - 1], i));
+      throw DataError(
+          fmt::format("gradient: timestamps must increase strictly, got {} after {} at sample {}",
+                      timestamps[i], timestamps[i - 1], i));
     }
   }
   Eigen::MatrixXd out(n, values.cols());

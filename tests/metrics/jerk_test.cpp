@@ -66,8 +66,10 @@ TEST(Jerk, MatchesNumpyOnUniformTimestamps) {
     t[i] = 0.125 * i;  // exactly uniform: numpy's central-difference branch
     x.row(i) << std::sin(t[i]), t[i] * t[i] * t[i], 0.2;
   }
-  const nlohmann::json answer = test::run_oracle(
-      {{"op", "jerk"}, {"t", std::vector<double>(t.data(), t.data() + n)}, {"x", test::to_json_rows(x)}});
+  const nlohmann::json answer =
+      test::run_oracle({{"op", "jerk"},
+                        {"t", std::vector<double>(t.data(), t.data() + n)},
+                        {"x", test::to_json_rows(x)}});
   const JerkSeries j = jerk(x, t);
   for (Eigen::Index i = 0; i < j.magnitude.size(); ++i) {
     const double expected = answer["jerk"][static_cast<std::size_t>(i)].get<double>();

@@ -64,7 +64,29 @@ def statistics(req):
             "std1": float(np.std(v, ddof=1))}
 
 
-OPS = {"meanshift": meanshift, "bin_seeds": bin_seeds, "jerk": jerk, "kde": kde,
+def h5_layout(req):
+    import h5py
+    out = {"groups": {}, "datasets": {}, "attrs": {}}
+    with h5py.File(req["path"], "r") as f:
+        def visit(name, obj):
+            if isinstance(obj, h5py.Dataset):
+                out["datasets"][name] = {"dtype": obj.dtype.str if obj.dtype.kind != "O" else "object",
+                                         "shape": list(obj.shape)}
+            else:
+                out["groups"][name] = True
+            out["attrs"][name] = {k: (v.item() if hasattr(v, "item") else v) for k, v in obj.attrs.items()}
+        f.visititems(visit)
+        out["attrs"]["/"] = {k: (v.item() if hasattr(v, "item") else v) for k, v in f.attrs.items()}
+        out["data_attrs"] = {k: (v.item() if hasattr(v, "item") else v) for k, v in f["data"].attrs.items()}
+        out["success_type"] = type(f["data/demo_0"].attrs["success"]).__name__
+        out["train"] = [s.decode() for s in f["mask/train"][()]]
+        out["valid"] = [s.decode() for s in f["mask/valid"][()]]
+        out["eef_pos_first"] = f["data/demo_0/obs/eef_pos"][0].tolist()
+        out["events"] = json.loads(f["data/demo_0/events"][()])
+    return out
+
+
+OPS = {"h5_layout": h5_layout, "meanshift": meanshift, "bin_seeds": bin_seeds, "jerk": jerk, "kde": kde,
        "statistics": statistics}
 
 if __name__ == "__main__":

@@ -88,8 +88,10 @@ TEST(Basins, BadJsonNamesTheField) {
           R"({"bandwidth": 0.1, "basins": [{"center": [1, 2, 3], "radius": 1, "support": 2.5}]})"),
       ": basins[0]: field 'support' must be a non-negative integer");
   EXPECT_NE(load_error("{oops").find("not valid JSON"), std::string::npos);
-  EXPECT_EQ(load_error(R"({"bandwidth": 0.1, "basins": [{"center": [1, 2, 3], "radius": 1, "support": 3000000000}]})"),
-            ": basins[0]: field 'support' must be a non-negative integer");
+  EXPECT_EQ(
+      load_error(
+          R"({"bandwidth": 0.1, "basins": [{"center": [1, 2, 3], "radius": 1, "support": 3000000000}]})"),
+      ": basins[0]: field 'support' must be a non-negative integer");
 }
 
 }  // namespace

@@ -6,5 +6,17 @@ add_executable(tandem
   demo_command.cpp
   drift_command.cpp
   jerk_command.cpp
+  progress.cpp
 )
 target_link_libraries(tandem PRIVATE tandem::core CLI11::CLI11)
+
+if(TANDEM_WITH_HDF5)
+  target_sources(tandem PRIVATE dataset_command.cpp)
+  target_link_libraries(tandem PRIVATE tandem::data)
+  target_compile_definitions(tandem PRIVATE TANDEM_WITH_HDF5)
+endif()
+if(TANDEM_WITH_SIM AND TANDEM_WITH_HDF5)
+  target_sources(tandem PRIVATE record_command.cpp render_command.cpp)
+  target_link_libraries(tandem PRIVATE tandem::sim)
+  target_compile_definitions(tandem PRIVATE TANDEM_WITH_SIM)
+endif()

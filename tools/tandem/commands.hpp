@@ -13,5 +13,11 @@ void add_jerk_command(CLI::App& app);
 void add_drift_command(CLI::App& app);
 /// `tandem demo`: the core demo (basins from generated waiting data, steered vs unsteered).
 void add_demo_command(CLI::App& app);
+/// `tandem record`: teleoperated demonstrations from the simulator to HDF5.
+void add_record_command(CLI::App& app);
+/// `tandem dataset info`: what a dataset holds, and its action leakage.
+void add_dataset_command(CLI::App& app);
+/// `tandem render`: a recorded episode as PNG frames and a contact sheet.
+void add_render_command(CLI::App& app);
 
 }  // namespace tandem::cli

@@ -13,6 +13,13 @@ int main(int argc, char** argv) {
   tandem::cli::add_jerk_command(app);
   tandem::cli::add_drift_command(app);
   tandem::cli::add_demo_command(app);
+#ifdef TANDEM_WITH_HDF5
+  tandem::cli::add_dataset_command(app);
+#endif
+#if defined(TANDEM_WITH_SIM) && defined(TANDEM_WITH_HDF5)
+  tandem::cli::add_record_command(app);
+  tandem::cli::add_render_command(app);
+#endif
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

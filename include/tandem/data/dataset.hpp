@@ -1,0 +1,77 @@
+#pragma once
+// HDF5 datasets of demonstrations and rollouts in robomimic's layout (SPEC §10), readable with
+// h5py: /data (attributes task, fps, tandem_version, env_config), /data/demo_<i>/{obs/<key>,
+// actions, timestamps, phase, robot_phase, events}, /mask/{train, valid}.
+
+#include <filesystem>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "tandem/data/episode.hpp"
+
+namespace tandem {
+
+/// Metadata of a whole dataset file.
+struct DatasetInfo {
+  std::string task;
+  double fps = 20.0;
+  std::string env_config_json = "{}";            ///< the simulator settings, as JSON
+  std::map<std::string, int> phase_codes;        ///< collaborator phase name -> code
+  std::map<std::string, int> robot_phase_codes;  ///< robot phase name -> code
+};
+
+/// Writes a dataset episode by episode. Everything goes to `<path>.partial`, flushed after each
+/// episode (after a crash it holds every completed episode and opens in h5py); close() writes the
+/// train/valid masks and renames it to `path`.
+class DatasetWriter {
+ public:
+  /// Creates `<path>.partial`; throws DataError naming the path when it cannot be created.
+  DatasetWriter(const std::filesystem::path& path, const DatasetInfo& info);
+  ~DatasetWriter();
+  DatasetWriter(const DatasetWriter&) = delete;
+  DatasetWriter& operator=(const DatasetWriter&) = delete;
+
+  /// Appends /data/demo_<n>; throws DataError when the episode is inconsistent.
+  void append(const EpisodeRecord& episode);
+  /// Writes /mask/train and /mask/valid (every `valid_every`-th demo is a validation demo),
+  /// closes the file and renames it into place.
+  void close(int valid_every = 10);
+  /// Episodes written so far.
+  [[nodiscard]] int episodes() const { return count_; }
+
+ private:
+  std::filesystem::path path_;
+  std::filesystem::path partial_;
+  long long file_ = -1;  // hid_t
+  int count_ = 0;
+  std::vector<std::string> names_;
+};
+
+/// A dataset file opened for reading.
+class Dataset {
+ public:
+  /// Opens `path`; throws DataError naming the file when it is not a tandem/robomimic dataset.
+  explicit Dataset(const std::filesystem::path& path);
+  ~Dataset();
+  Dataset(const Dataset&) = delete;
+  Dataset& operator=(const Dataset&) = delete;
+
+  /// File-level metadata.
+  [[nodiscard]] const DatasetInfo& info() const { return info_; }
+  /// Demo names (demo_0, demo_1, ...) in numeric order.
+  [[nodiscard]] const std::vector<std::string>& demos() const { return demos_; }
+  /// Names listed in /mask/<name> ("train" or "valid"); throws DataError if absent.
+  [[nodiscard]] std::vector<std::string> mask(const std::string& name) const;
+  /// Reads one demo completely (images included when `with_images`); throws DataError naming the
+  /// demo and key on a missing or malformed array.
+  [[nodiscard]] EpisodeRecord read(const std::string& demo, bool with_images = false) const;
+
+ private:
+  std::filesystem::path path_;
+  long long file_ = -1;  // hid_t
+  DatasetInfo info_;
+  std::vector<std::string> demos_;
+};
+
+}  // namespace tandem

@@ -1,0 +1,27 @@
+#pragma once
+// Action leakage in demonstrations (SPEC §9): training windows whose observation shows the robot
+// waiting while their action chunk already contains the motion that followed the person's signal.
+
+#include <cstdint>
+#include <vector>
+
+namespace tandem {
+
+/// Counts of waiting windows and of those whose chunk leaves the waiting phase.
+struct LeakageCount {
+  int waiting_windows = 0;  ///< windows whose observation frame is in the waiting phase
+  int leaking_windows = 0;  ///< of those, windows whose chunk reaches a non-waiting frame
+  /// leaking / waiting (0 when nothing waits).
+  [[nodiscard]] double fraction() const {
+    return waiting_windows == 0 ? 0.0 : static_cast<double>(leaking_windows) / waiting_windows;
+  }
+  LeakageCount& operator+=(const LeakageCount& other);
+};
+
+/// Windows start every `stride` frames (2: 20 Hz recordings at 10 Hz) and their chunk covers
+/// frames i, i + stride, ..., i + (t_pred - 1) stride, past the end repeating the last frame (as
+/// the training windows do). A window waits when robot_phase[i] == waiting_code.
+[[nodiscard]] LeakageCount action_leakage(const std::vector<std::int32_t>& robot_phase,
+                                          std::int32_t waiting_code, int stride, int t_pred);
+
+}  // namespace tandem

@@ -1,0 +1,45 @@
+#pragma once
+// Offscreen rendering of the scene and wrist cameras with OSMesa (no display needed).
+
+#include <cstdint>
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <vector>
+
+namespace tandem::sim {
+
+class Env;
+class Scene;
+
+/// An RGB image, rows top to bottom.
+struct Image {
+  int width = 0;
+  int height = 0;
+  std::vector<std::uint8_t> pixels;  ///< width * height * 3
+};
+
+/// Writes `image` as a PNG file, atomically; throws tandem::Error naming the path on failure.
+void write_png(const std::filesystem::path& path, const Image& image);
+
+/// Tiles images (all the same size) into a grid `columns` wide, with a 2-pixel dark border.
+[[nodiscard]] Image contact_sheet(const std::vector<Image>& frames, int columns);
+
+/// Renders an Env's cameras ("scene", "wrist") at the scene's image size.
+class Renderer {
+ public:
+  /// Creates the OSMesa context; throws ConfigError when it cannot be created.
+  explicit Renderer(const Scene& scene);
+  ~Renderer();
+  Renderer(const Renderer&) = delete;
+  Renderer& operator=(const Renderer&) = delete;
+
+  /// The camera's view of the current state; throws ConfigError for an unknown camera.
+  [[nodiscard]] Image render(const Env& env, const std::string& camera);
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace tandem::sim

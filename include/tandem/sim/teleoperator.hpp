@@ -1,0 +1,97 @@
+#pragma once
+// The scripted teleoperator (the expert that records demonstrations) for Mini-Chair: reacts to
+// what it sees after a human-like delay, moves in minimum-jerk segments with small noise, stays
+// still at waiting poses, fetches proactively once the intent is visible, and sometimes recovers
+// from a missed grasp (SPEC §9).
+
+#include <deque>
+#include <optional>
+#include <vector>
+
+#include "tandem/core/min_jerk.hpp"
+#include "tandem/core/random.hpp"
+#include "tandem/sim/env.hpp"
+
+namespace tandem::sim {
+
+/// Teleoperator settings.
+struct TeleoperatorConfig {
+  Range reaction{0.3, 0.8};       ///< delay between seeing a signal and acting on it (s)
+  double speed = 0.25;            ///< mean speed of a minimum-jerk segment (m/s)
+  double noise = 0.003;           ///< standard deviation of via-point noise (m)
+  double miss_probability = 0.2;  ///< chance per episode that the first grasp misses
+};
+
+/// What the teleoperator is doing (recorded per frame as robot_phase).
+enum class TeleopPhase : int {
+  kHome = 0,     ///< at home, watching for intent or a hand-back
+  kFetch = 1,    ///< picking an item from its tray
+  kCarry = 2,    ///< bringing it to the pre-hand-over pose
+  kWait = 3,     ///< holding still at the pre-hand-over pose until the person asks
+  kDeliver = 4,  ///< moving the item into the person's hand and letting go
+  kRetreat = 5,  ///< going back home
+  kReceive = 6,  ///< taking an item the person hands back
+  kReturn = 7,   ///< putting it back in its tray
+  kDone = 8,     ///< all steps done
+};
+
+/// Name of a teleoperator phase, e.g. "wait".
+[[nodiscard]] const char* to_string(TeleopPhase phase);
+
+/// A scripted expert that drives Env from observations only (never from the latent truth).
+class Teleoperator {
+ public:
+  explicit Teleoperator(const TeleoperatorConfig& config = {});
+
+  /// Starts an episode; its randomness is drawn from `seed`.
+  void reset(std::uint64_t seed, const Observation& first, const Env& env);
+  /// The absolute target for the next step.
+  [[nodiscard]] StateVector act(const Observation& observation);
+  /// What it is doing now.
+  [[nodiscard]] TeleopPhase phase() const { return phase_; }
+
+ private:
+  struct Waypoint {
+    Eigen::Vector3d position;
+    double gripper;  ///< commanded opening once the waypoint is reached
+    double dwell;    ///< s to stay after reaching it
+    bool noisy;      ///< add via-point noise (not for grasp and release points)
+  };
+
+  void plan(std::vector<Waypoint> waypoints, double now);
+  bool moving(double now);
+  [[nodiscard]] std::vector<Waypoint> fetch_waypoints(int object);
+  [[nodiscard]] std::vector<Waypoint> receive_waypoints(const Eigen::Vector3d& item) const;
+  void start_fetch(int object, double now);
+  [[nodiscard]] Eigen::Vector3d noise();
+  [[nodiscard]] std::optional<int> visible_part(const Observation& o) const;
+  [[nodiscard]] bool hand_ready(const Observation& o, int hand) const;
+  [[nodiscard]] bool hand_gripping(const Observation& o, int hand) const;
+  [[nodiscard]] bool handing_back(const Observation& o, int hand) const;
+  [[nodiscard]] bool holding(const Observation& o, int object) const;
+
+  TeleoperatorConfig config_;
+  Rng rng_{0};
+  std::vector<Eigen::Vector2d> homes_;  ///< tray spots of the objects
+  std::vector<double> half_heights_;
+
+  TeleopPhase phase_ = TeleopPhase::kHome;
+  std::deque<Waypoint> waypoints_;
+  MinJerkSegment segment_;
+  double segment_gripper_ = 1.0;
+  double dwell_until_ = -1.0;
+  bool segment_active_ = false;
+  Eigen::Vector3d command_ = Eigen::Vector3d::Zero();
+  double gripper_ = 1.0;
+
+  std::deque<int> deliveries_;  ///< items to bring for the part in progress
+  std::vector<int> parts_done_;
+  int carrying_ = -1;
+  int receiving_ = -1;
+  int returns_left_ = 2;
+  bool miss_next_grasp_ = false;
+  double react_at_ = -1.0;  ///< when a seen signal will be acted on
+  double seen_since_ = -1.0;
+};
+
+}  // namespace tandem::sim

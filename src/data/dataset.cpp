@@ -1,0 +1,452 @@
+#include "tandem/data/dataset.hpp"
+
+#include <fmt/format.h>
+#include <hdf5.h>
+
+#include <algorithm>
+#include <cstdio>
+#include <nlohmann/json.hpp>
+
+#include "tandem/core/error.hpp"
+
+namespace tandem {
+
+namespace {
+
+// closes an HDF5 handle when it goes out of scope
+class Handle {
+ public:
+  Handle(hid_t id, herr_t (*close)(hid_t)) : id_(id), close_(close) {}
+  ~Handle() {
+    if (id_ >= 0) close_(id_);
+  }
+  Handle(Handle&& other) noexcept : id_(other.id_), close_(other.close_) { other.id_ = -1; }
+  Handle(const Handle&) = delete;
+  Handle& operator=(const Handle&) = delete;
+  Handle& operator=(Handle&&) = delete;
+  operator hid_t() const { return id_; }  // NOLINT: a handle is used where the id is
+  [[nodiscard]] bool valid() const { return id_ >= 0; }
+
+ private:
+  hid_t id_;
+  herr_t (*close_)(hid_t);
+};
+
+void quiet() { H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr); }
+
+hid_t string_type() {
+  const hid_t t = H5Tcopy(H5T_C_S1);
+  H5Tset_size(t, H5T_VARIABLE);
+  H5Tset_cset(t, H5T_CSET_UTF8);
+  return t;
+}
+
+void check(herr_t status, const std::string& what) {
+  if (status < 0) throw DataError("HDF5: " + what + " failed");
+}
+
+Handle group(hid_t parent, const std::string& name) {
+  Handle g(H5Gcreate2(parent, name.c_str(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose);
+  if (!g.valid()) throw DataError("HDF5: creating group " + name + " failed");
+  return g;
+}
+
+void attr_string(hid_t loc, const char* name, const std::string& value) {
+  Handle type(string_type(), H5Tclose);
+  Handle space(H5Screate(H5S_SCALAR), H5Sclose);
+  Handle a(H5Acreate2(loc, name, type, space, H5P_DEFAULT, H5P_DEFAULT), H5Aclose);
+  const char* data = value.c_str();
+  check(H5Awrite(a, type, &data), std::string("writing attribute ") + name);
+}
+
+template <typename T>
+void attr_number(hid_t loc, const char* name, hid_t file_type, hid_t memory_type, T value) {
+  Handle space(H5Screate(H5S_SCALAR), H5Sclose);
+  Handle a(H5Acreate2(loc, name, file_type, space, H5P_DEFAULT, H5P_DEFAULT), H5Aclose);
+  check(H5Awrite(a, memory_type, &value), std::string("writing attribute ") + name);
+}
+
+// h5py reads an int8 enum {FALSE, TRUE} as numpy.bool_
+void attr_bool(hid_t loc, const char* name, bool value) {
+  Handle type(H5Tenum_create(H5T_NATIVE_INT8), H5Tclose);
+  std::int8_t f = 0;
+  std::int8_t t = 1;
+  H5Tenum_insert(type, "FALSE", &f);
+  H5Tenum_insert(type, "TRUE", &t);
+  const std::int8_t v = value ? 1 : 0;
+  Handle space(H5Screate(H5S_SCALAR), H5Sclose);
+  Handle a(H5Acreate2(loc, name, type, space, H5P_DEFAULT, H5P_DEFAULT), H5Aclose);
+  check(H5Awrite(a, type, &v), std::string("writing attribute ") + name);
+}
+
+void dataset(hid_t loc, const std::string& name, hid_t file_type, hid_t memory_type,
+             const std::vector<hsize_t>& dims, const void* data, bool compress = false) {
+  Handle space(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr), H5Sclose);
+  Handle properties(H5Pcreate(H5P_DATASET_CREATE), H5Pclose);
+  if (compress && dims[0] > 0) {
+    std::vector<hsize_t> chunk = dims;
+    chunk[0] = 1;
+    H5Pset_chunk(properties, static_cast<int>(chunk.size()), chunk.data());
+    H5Pset_deflate(properties, 4);
+  }
+  Handle d(H5Dcreate2(loc, name.c_str(), file_type, space, H5P_DEFAULT, properties, H5P_DEFAULT),
+           H5Dclose);
+  if (!d.valid()) throw DataError("HDF5: creating dataset " + name + " failed");
+  if (dims[0] > 0)
+    check(H5Dwrite(d, memory_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data), "writing " + name);
+}
+
+void strings(hid_t loc, const std::string& name, const std::vector<std::string>& values) {
+  Handle type(string_type(), H5Tclose);
+  std::vector<const char*> pointers;
+  for (const std::string& v : values) pointers.push_back(v.c_str());
+  dataset(loc, name, type, type, {values.size()}, pointers.data());
+}
+
+void scalar_string(hid_t loc, const std::string& name, const std::string& value) {
+  Handle type(string_type(), H5Tclose);
+  Handle space(H5Screate(H5S_SCALAR), H5Sclose);
+  Handle d(H5Dcreate2(loc, name.c_str(), type, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
+           H5Dclose);
+  const char* data = value.c_str();
+  check(H5Dwrite(d, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, &data), "writing " + name);
+}
+
+nlohmann::json codes_json(const std::map<std::string, int>& codes) {
+  nlohmann::json j = nlohmann::json::object();
+  for (const auto& [name, code] : codes) j[name] = code;
+  return j;
+}
+
+// --- reading
+
+std::string read_attr_string(hid_t loc, const char* name, const std::string& where) {
+  if (H5Aexists(loc, name) <= 0)
+    throw DataError(fmt::format("{}: missing attribute '{}'", where, name));
+  Handle a(H5Aopen(loc, name, H5P_DEFAULT), H5Aclose);
+  Handle type(H5Aget_type(a), H5Tclose);
+  if (H5Tget_class(type) != H5T_STRING) {
+    throw DataError(fmt::format("{}: attribute '{}' must be a string", where, name));
+  }
+  Handle memory(string_type(), H5Tclose);
+  if (H5Tis_variable_str(type) > 0) {
+    char* value = nullptr;
+    check(H5Aread(a, memory, &value), std::string("reading attribute ") + name);
+    std::string out = value ? value : "";
+    H5free_memory(value);
+    return out;
+  }
+  std::string out(H5Tget_size(type), '\0');
+  check(H5Aread(a, type, out.data()), std::string("reading attribute ") + name);
+  out.erase(std::find(out.begin(), out.end(), '\0'), out.end());
+  return out;
+}
+
+double read_attr_double(hid_t loc, const char* name, const std::string& where) {
+  if (H5Aexists(loc, name) <= 0)
+    throw DataError(fmt::format("{}: missing attribute '{}'", where, name));
+  Handle a(H5Aopen(loc, name, H5P_DEFAULT), H5Aclose);
+  double v = 0.0;
+  check(H5Aread(a, H5T_NATIVE_DOUBLE, &v), std::string("reading attribute ") + name);
+  return v;
+}
+
+std::vector<hsize_t> dims_of(hid_t d) {
+  Handle space(H5Dget_space(d), H5Sclose);
+  const int rank = H5Sget_simple_extent_ndims(space);
+  std::vector<hsize_t> dims(static_cast<std::size_t>(std::max(rank, 0)));
+  if (rank > 0) H5Sget_simple_extent_dims(space, dims.data(), nullptr);
+  return dims;
+}
+
+Handle open_dataset(hid_t loc, const std::string& name, const std::string& where) {
+  if (H5Lexists(loc, name.c_str(), H5P_DEFAULT) <= 0) {
+    throw DataError(fmt::format("{}: missing dataset '{}'", where, name));
+  }
+  Handle d(H5Dopen2(loc, name.c_str(), H5P_DEFAULT), H5Dclose);
+  if (!d.valid()) throw DataError(fmt::format("{}: cannot open dataset '{}'", where, name));
+  return d;
+}
+
+template <typename T>
+std::vector<T> read_all(hid_t loc, const std::string& name, hid_t memory_type, std::size_t rank,
+                        const std::string& where, std::vector<hsize_t>* dims_out = nullptr) {
+  Handle d = open_dataset(loc, name, where);
+  const std::vector<hsize_t> dims = dims_of(d);
+  if (dims.size() != rank) {
+    throw DataError(
+        fmt::format("{}: '{}' must have {} dimensions, has {}", where, name, rank, dims.size()));
+  }
+  std::size_t count = 1;
+  for (hsize_t v : dims) count *= static_cast<std::size_t>(v);
+  std::vector<T> values(count);
+  if (count > 0)
+    check(H5Dread(d, memory_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, values.data()), "reading " + name);
+  if (dims_out) *dims_out = dims;
+  return values;
+}
+
+std::vector<std::string> read_strings(hid_t loc, const std::string& name,
+                                      const std::string& where) {
+  Handle d = open_dataset(loc, name, where);
+  Handle type(H5Dget_type(d), H5Tclose);
+  const std::vector<hsize_t> dims = dims_of(d);
+  const std::size_t n = dims.empty() ? 1 : static_cast<std::size_t>(dims[0]);
+  std::vector<std::string> out;
+  if (H5Tis_variable_str(type) > 0) {
+    Handle memory(string_type(), H5Tclose);
+    std::vector<char*> values(n, nullptr);
+    if (n > 0)
+      check(H5Dread(d, memory, H5S_ALL, H5S_ALL, H5P_DEFAULT, values.data()), "reading " + name);
+    for (char* v : values) {
+      out.emplace_back(v ? v : "");
+      H5free_memory(v);
+    }
+  } else {
+    const std::size_t size = H5Tget_size(type);
+    std::vector<char> buffer(n * size);
+    if (n > 0)
+      check(H5Dread(d, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, buffer.data()), "reading " + name);
+    for (std::size_t i = 0; i < n; ++i) {
+      std::string s(buffer.data() + i * size, size);
+      s.erase(std::find(s.begin(), s.end(), '\0'), s.end());
+      out.push_back(s);
+    }
+  }
+  return out;
+}
+
+std::map<std::string, int> codes_from(const std::string& json, const std::string& where) {
+  std::map<std::string, int> codes;
+  try {
+    const nlohmann::json parsed = nlohmann::json::parse(json);
+    for (auto it = parsed.begin(); it != parsed.end(); ++it)
+      codes[it.key()] = it.value().get<int>();
+  } catch (const nlohmann::json::exception& e) {
+    throw DataError(
+        fmt::format("{}: phase names are not a JSON object of codes ({})", where, e.what()));
+  }
+  return codes;
+}
+
+}  // namespace
+
+DatasetWriter::DatasetWriter(const std::filesystem::path& path, const DatasetInfo& info)
+    : path_(path), partial_(path.string() + ".partial") {
+  quiet();
+  file_ = H5Fcreate(partial_.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+  if (file_ < 0) {
+    throw DataError(
+        fmt::format("{}: cannot create the dataset file (is the folder writable?)", path.string()));
+  }
+  Handle data = group(file_, "data");
+  attr_string(data, "task", info.task);
+  attr_number(data, "fps", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, info.fps);
+  attr_string(data, "tandem_version", TANDEM_VERSION);
+  attr_string(data, "env_args", info.env_config_json);  // robomimic's name for the env config
+  attr_string(data, "phase_names", codes_json(info.phase_codes).dump());
+  attr_string(data, "robot_phase_names", codes_json(info.robot_phase_codes).dump());
+  attr_number(data, "total", H5T_STD_I64LE, H5T_NATIVE_INT64, std::int64_t{0});
+  H5Fflush(file_, H5F_SCOPE_GLOBAL);
+}
+
+DatasetWriter::~DatasetWriter() {
+  if (file_ >= 0) H5Fclose(file_);  // the .partial file keeps every completed episode
+}
+
+void DatasetWriter::append(const EpisodeRecord& e) {
+  e.validate();
+  const std::string name = fmt::format("demo_{}", count_);
+  Handle data(H5Gopen2(file_, "data", H5P_DEFAULT), H5Gclose);
+  Handle demo = group(data, name);
+  const hsize_t n = e.size();
+  dataset(demo, "timestamps", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {n}, e.timestamps.data());
+  dataset(demo, "actions", H5T_IEEE_F32LE, H5T_NATIVE_FLOAT,
+          {n, static_cast<hsize_t>(e.actions.cols())}, e.actions.data());
+  dataset(demo, "phase", H5T_STD_I32LE, H5T_NATIVE_INT32, {n}, e.phase.data());
+  dataset(demo, "robot_phase", H5T_STD_I32LE, H5T_NATIVE_INT32, {n}, e.robot_phase.data());
+  scalar_string(demo, "events", e.events_json);
+  Handle obs = group(demo, "obs");
+  for (const auto& [key, m] : e.obs) {
+    dataset(obs, key, H5T_IEEE_F32LE, H5T_NATIVE_FLOAT, {n, static_cast<hsize_t>(m.cols())},
+            m.data());
+  }
+  for (const auto& [key, images] : e.images) {
+    dataset(obs, key, H5T_STD_U8LE, H5T_NATIVE_UINT8,
+            {n, static_cast<hsize_t>(images.height), static_cast<hsize_t>(images.width), 3},
+            images.pixels.data(), true);
+  }
+  attr_number(demo, "num_samples", H5T_STD_I64LE, H5T_NATIVE_INT64, static_cast<std::int64_t>(n));
+  attr_string(demo, "task", e.task);
+  attr_string(demo, "profile", e.profile);
+  attr_number(demo, "seed", H5T_STD_U64LE, H5T_NATIVE_UINT64, e.seed);
+  attr_bool(demo, "success", e.success);
+  attr_number(demo, "progress", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, e.progress);
+  names_.push_back(name);
+  ++count_;
+  H5Fflush(file_, H5F_SCOPE_GLOBAL);
+}
+
+void DatasetWriter::close(int valid_every) {
+  if (file_ < 0) return;
+  std::vector<std::string> train;
+  std::vector<std::string> valid;
+  for (std::size_t i = 0; i < names_.size(); ++i) {
+    (valid_every > 0 &&
+             i % static_cast<std::size_t>(valid_every) == static_cast<std::size_t>(valid_every - 1)
+         ? valid
+         : train)
+        .push_back(names_[i]);
+  }
+  {
+    Handle mask = group(file_, "mask");
+    strings(mask, "train", train);
+    strings(mask, "valid", valid);
+    Handle data(H5Gopen2(file_, "data", H5P_DEFAULT), H5Gclose);
+    Handle total(H5Aopen(data, "total", H5P_DEFAULT), H5Aclose);
+    std::int64_t frames = 0;
+    for (const std::string& n : names_) {
+      Handle demo(H5Gopen2(data, n.c_str(), H5P_DEFAULT), H5Gclose);
+      Handle a(H5Aopen(demo, "num_samples", H5P_DEFAULT), H5Aclose);
+      std::int64_t v = 0;
+      H5Aread(a, H5T_NATIVE_INT64, &v);
+      frames += v;
+    }
+    check(H5Awrite(total, H5T_NATIVE_INT64, &frames), "writing attribute total");
+  }
+  const herr_t closed = H5Fclose(file_);
+  file_ = -1;
+  if (closed < 0) throw DataError(fmt::format("{}: closing the dataset failed", partial_.string()));
+  std::error_code ec;
+  std::filesystem::rename(partial_, path_, ec);
+  if (ec) {
+    throw DataError(fmt::format("{}: cannot rename {} into place: {}", path_.string(),
+                                partial_.string(), ec.message()));
+  }
+}
+
+Dataset::Dataset(const std::filesystem::path& path) : path_(path) {
+  quiet();
+  const std::string where = path.string();
+  if (!std::filesystem::exists(path)) throw DataError(where + ": no such file");
+  if (H5Fis_hdf5(path.c_str()) <= 0) throw DataError(where + ": not an HDF5 file");
+  file_ = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  if (file_ < 0) throw DataError(where + ": cannot open the HDF5 file");
+  if (H5Lexists(file_, "data", H5P_DEFAULT) <= 0) {
+    H5Fclose(file_);
+    file_ = -1;
+    throw DataError(where + ": no /data group (expected robomimic's layout: /data/demo_<i>)");
+  }
+  try {
+    Handle data(H5Gopen2(file_, "data", H5P_DEFAULT), H5Gclose);
+    info_.task = read_attr_string(data, "task", where + ": /data");
+    info_.fps = read_attr_double(data, "fps", where + ": /data");
+    if (H5Aexists(data, "env_args") > 0)
+      info_.env_config_json = read_attr_string(data, "env_args", where);
+    if (H5Aexists(data, "phase_names") > 0) {
+      info_.phase_codes = codes_from(read_attr_string(data, "phase_names", where), where);
+    }
+    if (H5Aexists(data, "robot_phase_names") > 0) {
+      info_.robot_phase_codes =
+          codes_from(read_attr_string(data, "robot_phase_names", where), where);
+    }
+    H5G_info_t group_info;
+    H5Gget_info(data, &group_info);
+    std::vector<std::pair<int, std::string>> numbered;
+    for (hsize_t i = 0; i < group_info.nlinks; ++i) {
+      const ssize_t size =
+          H5Lget_name_by_idx(data, ".", H5_INDEX_NAME, H5_ITER_INC, i, nullptr, 0, H5P_DEFAULT);
+      std::string name(static_cast<std::size_t>(size), '\0');
+      H5Lget_name_by_idx(data, ".", H5_INDEX_NAME, H5_ITER_INC, i, name.data(), name.size() + 1,
+                         H5P_DEFAULT);
+      if (name.rfind("demo_", 0) == 0) {
+        int index = -1;
+        if (std::sscanf(name.c_str() + 5, "%d", &index) == 1) numbered.emplace_back(index, name);
+      }
+    }
+    std::sort(numbered.begin(), numbered.end());
+    for (auto& [index, name] : numbered) demos_.push_back(name);
+  } catch (...) {
+    H5Fclose(file_);
+    file_ = -1;
+    throw;
+  }
+}
+
+Dataset::~Dataset() {
+  if (file_ >= 0) H5Fclose(file_);
+}
+
+std::vector<std::string> Dataset::mask(const std::string& name) const {
+  const std::string where = path_.string() + ": /mask";
+  if (H5Lexists(file_, "mask", H5P_DEFAULT) <= 0) throw DataError(where + " is missing");
+  Handle mask(H5Gopen2(file_, "mask", H5P_DEFAULT), H5Gclose);
+  return read_strings(mask, name, where);
+}
+
+EpisodeRecord Dataset::read(const std::string& demo, bool with_images) const {
+  const std::string where = fmt::format("{}: /data/{}", path_.string(), demo);
+  Handle data(H5Gopen2(file_, "data", H5P_DEFAULT), H5Gclose);
+  if (H5Lexists(data, demo.c_str(), H5P_DEFAULT) <= 0) throw DataError(where + " does not exist");
+  Handle g(H5Gopen2(data, demo.c_str(), H5P_DEFAULT), H5Gclose);
+  EpisodeRecord e;
+  e.timestamps = read_all<double>(g, "timestamps", H5T_NATIVE_DOUBLE, 1, where);
+  const std::size_t n = e.timestamps.size();
+  std::vector<hsize_t> dims;
+  const std::vector<float> actions =
+      read_all<float>(g, "actions", H5T_NATIVE_FLOAT, 2, where, &dims);
+  e.actions = Eigen::Map<const FrameMatrix>(actions.data(), static_cast<Eigen::Index>(dims[0]),
+                                            static_cast<Eigen::Index>(dims[1]));
+  e.phase = read_all<std::int32_t>(g, "phase", H5T_NATIVE_INT32, 1, where);
+  if (H5Lexists(g, "robot_phase", H5P_DEFAULT) > 0) {
+    e.robot_phase = read_all<std::int32_t>(g, "robot_phase", H5T_NATIVE_INT32, 1, where);
+  } else {
+    e.robot_phase.assign(n, -1);
+  }
+  if (H5Lexists(g, "events", H5P_DEFAULT) > 0)
+    e.events_json = read_strings(g, "events", where).front();
+  Handle obs(H5Gopen2(g, "obs", H5P_DEFAULT), H5Gclose);
+  if (!obs.valid()) throw DataError(where + ": missing group 'obs'");
+  H5G_info_t info;
+  H5Gget_info(obs, &info);
+  for (hsize_t i = 0; i < info.nlinks; ++i) {
+    const ssize_t size =
+        H5Lget_name_by_idx(obs, ".", H5_INDEX_NAME, H5_ITER_INC, i, nullptr, 0, H5P_DEFAULT);
+    std::string key(static_cast<std::size_t>(size), '\0');
+    H5Lget_name_by_idx(obs, ".", H5_INDEX_NAME, H5_ITER_INC, i, key.data(), key.size() + 1,
+                       H5P_DEFAULT);
+    Handle d = open_dataset(obs, key, where + "/obs");
+    const std::vector<hsize_t> kd = dims_of(d);
+    if (kd.size() == 4) {
+      if (!with_images) continue;
+      ImageSeries s;
+      s.height = static_cast<int>(kd[1]);
+      s.width = static_cast<int>(kd[2]);
+      s.pixels = read_all<std::uint8_t>(obs, key, H5T_NATIVE_UINT8, 4, where + "/obs");
+      e.images[key] = std::move(s);
+    } else {
+      const std::vector<float> v =
+          read_all<float>(obs, key, H5T_NATIVE_FLOAT, 2, where + "/obs", &dims);
+      e.obs[key] = Eigen::Map<const FrameMatrix>(v.data(), static_cast<Eigen::Index>(dims[0]),
+                                                 static_cast<Eigen::Index>(dims[1]));
+    }
+  }
+  e.task = read_attr_string(g, "task", where);
+  e.profile = read_attr_string(g, "profile", where);
+  e.progress = read_attr_double(g, "progress", where);
+  {
+    Handle a(H5Aopen(g, "seed", H5P_DEFAULT), H5Aclose);
+    if (a.valid()) H5Aread(a, H5T_NATIVE_UINT64, &e.seed);
+    Handle s(H5Aopen(g, "success", H5P_DEFAULT), H5Aclose);
+    std::int8_t v = 0;
+    if (s.valid()) {
+      Handle type(H5Aget_type(s), H5Tclose);  // the int8 enum it was written with
+      H5Aread(s, type, &v);
+    }
+    e.success = v != 0;
+  }
+  e.validate();
+  return e;
+}
+
+}  // namespace tandem

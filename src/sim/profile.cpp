@@ -1,0 +1,79 @@
+#include "tandem/sim/profile.hpp"
+
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+
+#include <sstream>
+
+#include "tandem/core/error.hpp"
+
+namespace tandem::sim {
+
+namespace {
+CollaboratorProfile make(std::string name, double height, double reach, double speed, Range work,
+                         Range pause) {
+  CollaboratorProfile p;
+  p.name = std::move(name);
+  p.hand_height = height;
+  p.reach = reach;
+  p.speed = speed;
+  p.work = work;
+  p.pause = pause;
+  return p;
+}
+}  // namespace
+
+const std::vector<CollaboratorProfile>& training_profiles() {
+  static const std::vector<CollaboratorProfile> profiles = {
+      make("train-1", 0.14, 0.10, 0.35, {3.0, 6.0}, {0.5, 3.0}),
+      make("train-2", 0.17, 0.12, 0.30, {4.0, 7.0}, {0.5, 3.5}),
+      make("train-3", 0.12, 0.08, 0.45, {2.5, 5.0}, {0.3, 2.5}),
+  };
+  return profiles;
+}
+
+const std::vector<CollaboratorProfile>& held_out_profiles() {
+  static const std::vector<CollaboratorProfile> profiles = {
+      make("held-out-1", 0.20, 0.13, 0.25, {3.5, 6.5}, {0.5, 3.0}),  // high hand, slow
+      make("held-out-2", 0.10, 0.07, 0.55, {2.0, 4.5}, {0.3, 2.0}),  // low hand, fast
+  };
+  return profiles;
+}
+
+const CollaboratorProfile& profile_by_name(const std::string& name) {
+  std::vector<std::string> known;
+  for (const auto* group : {&training_profiles(), &held_out_profiles()}) {
+    for (const CollaboratorProfile& p : *group) {
+      if (p.name == name) return p;
+      known.push_back(p.name);
+    }
+  }
+  throw ConfigError(
+      fmt::format("unknown collaborator profile '{}'; known: {} (or the groups "
+                  "'train' and 'held-out')",
+                  name, fmt::join(known, ", ")));
+}
+
+std::vector<CollaboratorProfile> resolve_profiles(const std::string& list) {
+  std::vector<CollaboratorProfile> out;
+  std::stringstream stream(list);
+  std::string item;
+  while (std::getline(stream, item, ',')) {
+    if (item == "train") {
+      out.insert(out.end(), training_profiles().begin(), training_profiles().end());
+    } else if (item == "held-out") {
+      out.insert(out.end(), held_out_profiles().begin(), held_out_profiles().end());
+    } else if (!item.empty()) {
+      out.push_back(profile_by_name(item));
+    }
+  }
+  if (out.empty()) {
+    throw ConfigError(
+        fmt::format("--profiles '{}' names no profile (use e.g. train, held-out or "
+                    "train-1,held-out-2)",
+                    list));
+  }
+  return out;
+}
+
+}  // namespace tandem::sim

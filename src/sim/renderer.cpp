@@ -1,0 +1,142 @@
+#include "tandem/sim/renderer.hpp"
+
+#include <GL/osmesa.h>
+#include <fmt/format.h>
+#include <mujoco/mujoco.h>
+#include <png.h>
+
+#include <algorithm>
+
+#include "tandem/core/atomic_file.hpp"
+#include "tandem/core/error.hpp"
+#include "tandem/sim/env.hpp"
+
+namespace tandem::sim {
+
+void write_png(const std::filesystem::path& path, const Image& image) {
+  if (image.width < 1 || image.height < 1 ||
+      image.pixels.size() != static_cast<std::size_t>(image.width) * image.height * 3) {
+    throw Error(
+        fmt::format("{}: not a valid {} x {} RGB image", path.string(), image.width, image.height));
+  }
+  png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, nullptr, nullptr, nullptr);
+  png_infop info = png ? png_create_info_struct(png) : nullptr;
+  if (!png || !info) {
+    png_destroy_write_struct(&png, nullptr);
+    throw Error(fmt::format("{}: cannot start the PNG encoder", path.string()));
+  }
+  std::string bytes;
+  if (setjmp(png_jmpbuf(png))) {
+    png_destroy_write_struct(&png, &info);
+    throw Error(fmt::format("{}: PNG encoding failed", path.string()));
+  }
+  png_set_write_fn(
+      png, &bytes,
+      [](png_structp p, png_bytep data, png_size_t n) {
+        static_cast<std::string*>(png_get_io_ptr(p))
+            ->append(reinterpret_cast<const char*>(data), n);
+      },
+      nullptr);
+  png_set_IHDR(png, info, static_cast<png_uint_32>(image.width),
+               static_cast<png_uint_32>(image.height), 8, PNG_COLOR_TYPE_RGB, PNG_INTERLACE_NONE,
+               PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
+  png_write_info(png, info);
+  for (int y = 0; y < image.height; ++y) {
+    png_write_row(png, const_cast<png_bytep>(image.pixels.data() +
+                                             static_cast<std::size_t>(y) * image.width * 3));
+  }
+  png_write_end(png, nullptr);
+  png_destroy_write_struct(&png, &info);
+  write_file_atomic(path, bytes);
+}
+
+Image contact_sheet(const std::vector<Image>& frames, int columns) {
+  if (frames.empty() || columns < 1) return {};
+  const int w = frames.front().width;
+  const int h = frames.front().height;
+  const int rows = (static_cast<int>(frames.size()) + columns - 1) / columns;
+  const int cols = std::min<int>(columns, static_cast<int>(frames.size()));
+  constexpr int kBorder = 2;
+  Image sheet;
+  sheet.width = cols * (w + kBorder) + kBorder;
+  sheet.height = rows * (h + kBorder) + kBorder;
+  sheet.pixels.assign(static_cast<std::size_t>(sheet.width) * sheet.height * 3, 30);
+  for (std::size_t f = 0; f < frames.size(); ++f) {
+    const int ox = kBorder + static_cast<int>(f % static_cast<std::size_t>(cols)) * (w + kBorder);
+    const int oy = kBorder + static_cast<int>(f / static_cast<std::size_t>(cols)) * (h + kBorder);
+    for (int y = 0; y < h; ++y) {
+      std::copy_n(
+          frames[f].pixels.begin() + static_cast<std::ptrdiff_t>(y) * w * 3, w * 3,
+          sheet.pixels.begin() + (static_cast<std::ptrdiff_t>(oy + y) * sheet.width + ox) * 3);
+    }
+  }
+  return sheet;
+}
+
+struct Renderer::Impl {
+  OSMesaContext context = nullptr;
+  std::vector<unsigned char> buffer;
+  mjvScene scene;
+  mjrContext gl;
+  mjvOption option;
+  int width = 0;
+  int height = 0;
+};
+
+Renderer::Renderer(const Scene& scene) : impl_(std::make_unique<Impl>()) {
+  impl_->width = scene.spec().image_width;
+  impl_->height = scene.spec().image_height;
+  impl_->context = OSMesaCreateContextExt(OSMESA_RGBA, 24, 8, 0, nullptr);
+  if (!impl_->context) throw ConfigError("renderer: OSMesaCreateContextExt failed");
+  impl_->buffer.resize(static_cast<std::size_t>(impl_->width) * impl_->height * 4);
+  if (!OSMesaMakeCurrent(impl_->context, impl_->buffer.data(), GL_UNSIGNED_BYTE, impl_->width,
+                         impl_->height)) {
+    OSMesaDestroyContext(impl_->context);
+    throw ConfigError("renderer: OSMesaMakeCurrent failed");
+  }
+  mjv_defaultScene(&impl_->scene);
+  mjv_makeScene(scene.model(), &impl_->scene, 2000);
+  mjr_defaultContext(&impl_->gl);
+  mjr_makeContext(scene.model(), &impl_->gl, mjFONTSCALE_100);
+  mjr_setBuffer(mjFB_OFFSCREEN, &impl_->gl);
+  mjv_defaultOption(&impl_->option);
+}
+
+Renderer::~Renderer() {
+  OSMesaMakeCurrent(impl_->context, impl_->buffer.data(), GL_UNSIGNED_BYTE, impl_->width,
+                    impl_->height);
+  mjr_freeContext(&impl_->gl);
+  mjv_freeScene(&impl_->scene);
+  OSMesaDestroyContext(impl_->context);
+}
+
+Image Renderer::render(const Env& env, const std::string& camera) {
+  const mjModel* m = env.scene().model();
+  const int id = mj_name2id(m, mjOBJ_CAMERA, camera.c_str());
+  if (id < 0)
+    throw ConfigError(fmt::format("renderer: no camera '{}' (cameras: scene, wrist)", camera));
+  OSMesaMakeCurrent(impl_->context, impl_->buffer.data(), GL_UNSIGNED_BYTE, impl_->width,
+                    impl_->height);
+  mjvCamera cam;
+  mjv_defaultCamera(&cam);
+  cam.type = mjCAMERA_FIXED;
+  cam.fixedcamid = id;
+  mjv_updateScene(m, env.data(), &impl_->option, nullptr, &cam, mjCAT_ALL, &impl_->scene);
+  const mjrRect viewport = {0, 0, impl_->width, impl_->height};
+  mjr_render(viewport, &impl_->scene, &impl_->gl);
+  Image image;
+  image.width = impl_->width;
+  image.height = impl_->height;
+  std::vector<unsigned char> flipped(static_cast<std::size_t>(image.width) * image.height * 3);
+  mjr_readPixels(flipped.data(), nullptr, viewport, &impl_->gl);
+  // OpenGL reads bottom-up
+  image.pixels.resize(flipped.size());
+  const std::size_t row = static_cast<std::size_t>(image.width) * 3;
+  for (int y = 0; y < image.height; ++y) {
+    std::copy_n(flipped.begin() + static_cast<std::ptrdiff_t>((image.height - 1 - y) * row), row,
+                image.pixels.begin() + static_cast<std::ptrdiff_t>(y * row));
+  }
+  return image;
+}
+
+}  // namespace tandem::sim

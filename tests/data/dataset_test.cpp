@@ -1,0 +1,148 @@
+#include "tandem/data/dataset.hpp"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include "oracle.hpp"
+#include "tandem/core/error.hpp"
+#include "tandem/data/leakage.hpp"
+
+namespace tandem {
+namespace {
+
+EpisodeRecord episode(int frames, float offset) {
+  EpisodeRecord e;
+  for (int i = 0; i < frames; ++i) e.timestamps.push_back(0.05 * i);
+  FrameMatrix pos(frames, 3);
+  for (int i = 0; i < frames; ++i) pos.row(i) << offset + 0.001f * i, 0.2f, 0.3f;
+  e.obs["eef_pos"] = pos;
+  e.actions = FrameMatrix::Constant(frames, 8, offset);
+  e.phase.assign(static_cast<std::size_t>(frames), 1);
+  e.robot_phase.assign(static_cast<std::size_t>(frames), 3);
+  ImageSeries images;
+  images.height = 4;
+  images.width = 5;
+  for (int i = 0; i < frames * 4 * 5 * 3; ++i)
+    images.pixels.push_back(static_cast<std::uint8_t>(i % 251));
+  e.images["scene_image"] = images;
+  e.events_json = R"([{"t": 0.1, "kind": "signal"}])";
+  e.task = "mini-chair";
+  e.profile = "train-1";
+  e.seed = 42;
+  e.success = true;
+  e.progress = 0.5;
+  return e;
+}
+
+DatasetInfo info() {
+  DatasetInfo i;
+  i.task = "mini-chair";
+  i.phase_codes = {{"work", 1}};
+  i.robot_phase_codes = {{"wait", 3}};
+  return i;
+}
+
+TEST(Dataset, RoundTripsEveryArrayAndAttribute) {
+  const std::string path = test::temp_dir() + "/demos.h5";
+  DatasetWriter writer(path, info());
+  for (int d = 0; d < 12; ++d) writer.append(episode(30 + d, static_cast<float>(d)));
+  EXPECT_FALSE(std::filesystem::exists(path));  // only the .partial file until close()
+  writer.close();
+  EXPECT_TRUE(std::filesystem::exists(path));
+  EXPECT_FALSE(std::filesystem::exists(path + ".partial"));
+
+  const Dataset dataset(path);
+  EXPECT_EQ(dataset.info().task, "mini-chair");
+  EXPECT_EQ(dataset.info().robot_phase_codes.at("wait"), 3);
+  ASSERT_EQ(dataset.demos().size(), 12u);
+  EXPECT_EQ(dataset.demos()[10], "demo_10");  // numeric, not lexicographic, order
+  EXPECT_EQ(dataset.mask("valid"), (std::vector<std::string>{"demo_9"}));
+  EXPECT_EQ(dataset.mask("train").size(), 11u);
+  const EpisodeRecord original = episode(33, 3.0f);
+  const EpisodeRecord back = dataset.read("demo_3", true);
+  EXPECT_EQ(back.timestamps, original.timestamps);
+  EXPECT_EQ(back.obs.at("eef_pos"), original.obs.at("eef_pos"));
+  EXPECT_EQ(back.actions, original.actions);
+  EXPECT_EQ(back.phase, original.phase);
+  EXPECT_EQ(back.images.at("scene_image").pixels, original.images.at("scene_image").pixels);
+  EXPECT_EQ(back.events_json, original.events_json);
+  EXPECT_EQ(back.seed, 42u);
+  EXPECT_TRUE(back.success);
+  EXPECT_EQ(back.progress, 0.5);
+  EXPECT_TRUE(dataset.read("demo_3", false).images.empty());
+}
+
+TEST(Dataset, H5pyReadsTheDocumentedLayout) {
+  const std::string path = test::temp_dir() + "/demos.h5";
+  DatasetWriter writer(path, info());
+  writer.append(episode(20, 1.0f));
+  writer.append(episode(25, 2.0f));
+  writer.close(2);
+  const nlohmann::json layout = test::run_oracle({{"op", "h5_layout"}, {"path", path}});
+  const auto& ds = layout["datasets"];
+  EXPECT_EQ(ds["data/demo_0/obs/eef_pos"]["dtype"], "<f4");
+  EXPECT_EQ(ds["data/demo_0/obs/eef_pos"]["shape"], nlohmann::json::array({20, 3}));
+  EXPECT_EQ(ds["data/demo_1/actions"]["shape"], nlohmann::json::array({25, 8}));
+  EXPECT_EQ(ds["data/demo_0/actions"]["dtype"], "<f4");
+  EXPECT_EQ(ds["data/demo_0/timestamps"]["dtype"], "<f8");
+  EXPECT_EQ(ds["data/demo_0/phase"]["dtype"], "<i4");
+  EXPECT_EQ(ds["data/demo_0/obs/scene_image"]["dtype"], "|u1");
+  EXPECT_EQ(ds["data/demo_0/obs/scene_image"]["shape"], nlohmann::json::array({20, 4, 5, 3}));
+  const auto& demo = layout["attrs"]["data/demo_1"];
+  EXPECT_EQ(demo["num_samples"], 25);
+  EXPECT_EQ(demo["task"], "mini-chair");
+  EXPECT_EQ(demo["profile"], "train-1");
+  EXPECT_EQ(demo["seed"], 42);
+  EXPECT_EQ(demo["progress"], 0.5);
+  EXPECT_EQ(layout["success_type"], "bool_");
+  EXPECT_EQ(layout["data_attrs"]["task"], "mini-chair");
+  EXPECT_EQ(layout["data_attrs"]["fps"], 20.0);
+  EXPECT_EQ(layout["data_attrs"]["total"], 45);
+  EXPECT_EQ(layout["train"], nlohmann::json::array({"demo_0"}));
+  EXPECT_EQ(layout["valid"], nlohmann::json::array({"demo_1"}));
+  EXPECT_EQ(layout["eef_pos_first"][0].get<double>(), 1.0);
+  EXPECT_EQ(layout["events"][0]["kind"], "signal");
+}
+
+TEST(Dataset, ErrorsNameTheFileAndWhatIsMissing) {
+  EXPECT_THROW(Dataset("/nonexistent/x.h5"), DataError);
+  const std::string text = test::temp_dir() + "/x.h5";
+  std::ofstream(text) << "not hdf5";
+  try {
+    Dataset d(text);
+    FAIL();
+  } catch (const DataError& e) {
+    EXPECT_EQ(std::string(e.what()), text + ": not an HDF5 file");
+  }
+  EXPECT_THROW(DatasetWriter("/nonexistent/folder/d.h5", info()), DataError);
+  EXPECT_FALSE(std::filesystem::exists("/nonexistent/folder/d.h5.partial"));
+  const std::string path = test::temp_dir() + "/d.h5";
+  DatasetWriter writer(path, info());
+  EpisodeRecord bad = episode(10, 0.0f);
+  bad.phase.pop_back();
+  try {
+    writer.append(bad);
+    FAIL();
+  } catch (const DataError& e) {
+    EXPECT_EQ(std::string(e.what()), "episode: 'phase' has 9 frames, the timestamps 10");
+  }
+}
+
+TEST(Leakage, HandWorkedWindows) {
+  // 20 Hz frames: waiting (3) for 10 frames, then moving (4); windows every 2 frames, T_p = 3
+  // cover i, i+2, i+4: the windows at 0, 2, 4 stay waiting, those at 6 and 8 reach frame 10+
+  std::vector<std::int32_t> phase(10, 3);
+  phase.insert(phase.end(), 6, 4);
+  const LeakageCount c = action_leakage(phase, 3, 2, 3);
+  EXPECT_EQ(c.waiting_windows, 5);
+  EXPECT_EQ(c.leaking_windows, 2);
+  EXPECT_DOUBLE_EQ(c.fraction(), 0.4);
+  // past the end the last frame repeats: a recording that ends waiting never leaks
+  EXPECT_EQ(action_leakage(std::vector<std::int32_t>(7, 3), 3, 2, 16).leaking_windows, 0);
+  EXPECT_THROW((void)action_leakage(phase, 3, 0, 3), ConfigError);
+}
+
+}  // namespace
+}  // namespace tandem

@@ -1,0 +1,172 @@
+// The simulator's physics, its determinism and its automatic labels on constructed cases.
+
+#include "tandem/sim/env.hpp"
+
+#include <gtest/gtest.h>
+
+#include "tandem/core/error.hpp"
+#include "tandem/sim/cartesian_tracker.hpp"
+#include "tandem/sim/recorder.hpp"
+#include "tandem/sim/teleoperator.hpp"
+
+namespace tandem::sim {
+namespace {
+
+StateVector target(const Eigen::Vector3d& p, double gripper) {
+  StateVector a;
+  a << p, 0.0, 0.0, 0.0, 1.0, gripper;
+  return a;
+}
+
+int count(const std::vector<Event>& events, EventKind kind) {
+  return static_cast<int>(std::count_if(events.begin(), events.end(),
+                                        [kind](const Event& e) { return e.kind == kind; }));
+}
+
+// steps toward `p` with the gripper at `g` for `seconds`, collecting events
+std::vector<Event> hold(Env& env, const Eigen::Vector3d& p, double g, double seconds) {
+  std::vector<Event> all;
+  const int steps = static_cast<int>(std::lround(seconds * env.options().control_hz));
+  for (int i = 0; i < steps; ++i) {
+    const StepResult r = env.step(target(p, g));
+    all.insert(all.end(), r.events.begin(), r.events.end());
+  }
+  return all;
+}
+
+TEST(CartesianTracker, RespectsSpeedAndAccelerationAndStopsOnTarget) {
+  CartesianTracker t({0.5, 2.0});
+  t.reset(Eigen::Vector3d::Zero());
+  const Eigen::Vector3d goal(0.3, -0.2, 0.1);
+  Eigen::Vector3d v_prev = Eigen::Vector3d::Zero();
+  const double dt = 0.005;
+  for (int i = 0; i < 600; ++i) {
+    t.update(goal, dt);
+    ASSERT_LE(t.velocity().norm(), 0.5 + 1e-9);
+    ASSERT_LE((t.velocity() - v_prev).norm(), 2.0 * dt + 1e-9);
+    v_prev = t.velocity();
+  }
+  EXPECT_LT((t.position() - goal).norm(), 1e-9);
+  EXPECT_LT(t.velocity().norm(), 0.02);
+}
+
+TEST(Env, RejectsBadOptions) {
+  EnvOptions o;
+  o.task = "chess";
+  try {
+    o.validate();
+    FAIL();
+  } catch (const ConfigError& e) {
+    EXPECT_EQ(std::string(e.what()),
+              "unknown task 'chess'; known tasks: mini-chair, abstract-assembly, radio");
+  }
+  o.task = "radio";
+  EXPECT_THROW(o.validate(), ConfigError);
+  o = EnvOptions{};
+  o.control_hz = 0.0;
+  EXPECT_THROW(Env{o}, ConfigError);
+  EXPECT_THROW((void)profile_by_name("nobody"), ConfigError);
+  EXPECT_EQ(resolve_profiles("train").size(), 3u);
+  EXPECT_EQ(resolve_profiles("held-out,train-2").size(), 3u);
+  EXPECT_THROW((void)resolve_profiles(","), ConfigError);
+}
+
+TEST(Env, SameSeedSameEpisodeOtherSeedOtherTiming) {
+  Env env(EnvOptions{});
+  const EpisodeRecord a = record_episode(env, 5, teleoperator_driver(env, 6));
+  const std::vector<double> timing_a = env.collaborator().timing().work;
+  const EpisodeRecord b = record_episode(env, 5, teleoperator_driver(env, 6));
+  ASSERT_EQ(a.size(), b.size());
+  for (const auto& [key, m] : a.obs) EXPECT_EQ(m, b.obs.at(key)) << key;
+  EXPECT_EQ(a.actions, b.actions);
+  EXPECT_EQ(a.phase, b.phase);
+  EXPECT_EQ(a.events_json, b.events_json);
+  const EpisodeRecord c = record_episode(env, 8, teleoperator_driver(env, 6));
+  EXPECT_NE(env.collaborator().timing().work, timing_a);
+  EXPECT_NE(a.size(), c.size());
+}
+
+TEST(Env, ForcedReleaseInTheZoneWithoutSignalIsAFalseCommitment) {
+  EnvOptions options;
+  options.idle = true;
+  Env env(options);
+  env.reset(1);
+  ASSERT_EQ(env.ground_truth().robot_holding, mini_chair::kSeatScrewdriver);
+  const Eigen::Vector3d point = env.collaborator().handover_point(1);
+  std::vector<Event> events = hold(env, point + Eigen::Vector3d(0, -0.02, 0.05), 0.0, 2.0);
+  EXPECT_EQ(count(events, EventKind::kFalseCommitment), 0);
+  events = hold(env, point + Eigen::Vector3d(0, -0.02, 0.05), 1.0, 0.5);
+  EXPECT_EQ(count(events, EventKind::kFalseCommitment), 1);
+  EXPECT_EQ(env.stats().false_commitments, 1);
+  // the idle trial then puts the robot back in the waiting state, holding the tool (a driver
+  // sees the reset event and starts again from there)
+  events = hold(env, mini_chair::layout().wait_pose, 0.0, 2.0);
+  EXPECT_EQ(count(events, EventKind::kReset), 1);
+  EXPECT_EQ(count(events, EventKind::kFalseCommitment), 0);
+  EXPECT_EQ(env.ground_truth().robot_holding, mini_chair::kSeatScrewdriver);
+  EXPECT_LT((env.observe().robot.pose.position - mini_chair::layout().wait_pose).norm(), 0.01);
+}
+
+TEST(Env, ReleaseAwayFromTheZoneIsNotAFalseCommitment) {
+  EnvOptions options;
+  options.idle = true;
+  Env env(options);
+  env.reset(1);
+  const std::vector<Event> events = hold(env, mini_chair::layout().wait_pose, 1.0, 2.0);
+  EXPECT_EQ(count(events, EventKind::kFalseCommitment), 0);
+  EXPECT_EQ(count(events, EventKind::kDrop), 1);  // it fell onto the table, not into a hand
+}
+
+// runs the teleoperator until `stop` holds
+Observation run_until(Env& env, Teleoperator& teleop, Observation o,
+                      const std::function<bool(const Env&)>& stop) {
+  for (int i = 0; i < 20 * 120 && !stop(env); ++i) o = env.step(teleop.act(o)).observation;
+  return o;
+}
+
+TEST(Env, PushingIntoTheHandIsOneHandoverCollision) {
+  Env env(EnvOptions{});
+  Observation o = env.reset(2);
+  Teleoperator teleop;
+  teleop.reset(3, o, env);
+  o = run_until(env, teleop, o,
+                [](const Env& e) { return e.ground_truth().signal[1] == HandSignal::kReady; });
+  ASSERT_EQ(env.ground_truth().signal[1], HandSignal::kReady);
+  const Eigen::Vector3d palm = o.hands[1].position;
+  // press down on the palm for a second (many frames in contact), then lift
+  std::vector<Event> events = hold(env, palm + Eigen::Vector3d(0, 0.0, 0.02), 0.0, 1.5);
+  const std::vector<Event> lifted = hold(env, palm + Eigen::Vector3d(0, -0.1, 0.15), 0.0, 1.0);
+  events.insert(events.end(), lifted.begin(), lifted.end());
+  EXPECT_EQ(count(events, EventKind::kHandoverCollision), 1);
+  EXPECT_EQ(env.stats().handover_collisions, 1);
+}
+
+TEST(Env, ADroppedObjectOffTheTableIsAFailureWithAReset) {
+  Env env(EnvOptions{});
+  Observation o = env.reset(2);
+  Teleoperator teleop;
+  teleop.reset(3, o, env);
+  o = run_until(env, teleop, o, [](const Env& e) { return e.ground_truth().robot_holding >= 0; });
+  const int held = env.ground_truth().robot_holding;
+  ASSERT_GE(held, 0);
+  std::vector<Event> events = hold(env, {0.0, -0.15, 0.3}, 0.0, 1.5);
+  const std::vector<Event> more = hold(env, {0.0, -0.68, 0.3}, 0.0, 2.0);  // past the edge
+  events.insert(events.end(), more.begin(), more.end());
+  const std::vector<Event> dropped = hold(env, {0.0, -0.68, 0.3}, 1.0, 3.0);
+  events.insert(events.end(), dropped.begin(), dropped.end());
+  ASSERT_EQ(count(events, EventKind::kDrop), 1);
+  const auto drop = std::find_if(events.begin(), events.end(),
+                                 [](const Event& e) { return e.kind == EventKind::kDrop; });
+  EXPECT_EQ(drop->severity, Severity::kFailure);
+  EXPECT_EQ(drop->detail, "fell off the table");
+  EXPECT_EQ(count(events, EventKind::kReset), 1);
+  EXPECT_EQ(env.stats().failures, 1);
+  // the experimenter put it back on its tray
+  const ObjectSpec& spec = env.scene().spec().objects[static_cast<std::size_t>(held)];
+  EXPECT_LT(
+      (env.observe().objects[static_cast<std::size_t>(held)].position.head<2>() - spec.home).norm(),
+      1e-4);
+}
+
+}  // namespace
+}  // namespace tandem::sim

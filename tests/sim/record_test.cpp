@@ -1,0 +1,86 @@
+// `tandem record`, `tandem dataset info` and `tandem render` end to end.
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+
+#include "oracle.hpp"
+#include "tandem/data/dataset.hpp"
+
+namespace tandem {
+namespace {
+
+TEST(Record, WritesADatasetThatH5pyReadsAndInfoSummarises) {
+  const std::string dir = test::temp_dir();
+  const std::string out = dir + "/demos.h5";
+  const test::CliResult r = test::run_cli(
+      "record --task mini-chair --episodes 3 --profiles train-1,held-out-2 --seed 4 --out " + out);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("3 episodes (3 successful"), std::string::npos) << r.output;
+  const nlohmann::json layout = test::run_oracle({{"op", "h5_layout"}, {"path", out}});
+  for (const char* key :
+       {"eef_pos", "eef_quat", "gripper", "hand_left_pos", "hand_left_quat", "hand_right_pos",
+        "hand_right_quat", "seat_screwdriver_pos", "back_bolts_quat"}) {
+    EXPECT_EQ(layout["datasets"][std::string("data/demo_0/obs/") + key]["dtype"], "<f4") << key;
+  }
+  EXPECT_EQ(layout["datasets"]["data/demo_0/obs/eef_quat"]["shape"][1], 4);
+  EXPECT_EQ(layout["attrs"]["data/demo_1"]["profile"], "held-out-2");
+  EXPECT_EQ(layout["success_type"], "bool_");
+  const Dataset dataset(out);
+  const EpisodeRecord e = dataset.read("demo_0");
+  EXPECT_EQ(e.profile, "train-1");
+  EXPECT_TRUE(e.success);
+  EXPECT_EQ(e.actions.cols(), 8);
+
+  const test::CliResult info = test::run_cli("dataset info " + out);
+  ASSERT_EQ(info.exit_code, 0) << info.output;
+  EXPECT_NE(info.output.find("task mini-chair, 3 episodes at 20 Hz"), std::string::npos)
+      << info.output;
+  EXPECT_NE(info.output.find("successful: 3 of 3"), std::string::npos);
+  EXPECT_NE(info.output.find("action leakage (T_p = 16 at 10 Hz)"), std::string::npos);
+}
+
+TEST(Record, BadOptionsFailClearlyAndLeaveNoFile) {
+  const std::string dir = test::temp_dir();
+  struct Case {
+    std::string args;
+    std::string message;
+  };
+  const std::vector<Case> cases = {
+      {"--task chess --episodes 2",
+       "tandem: error: unknown task 'chess'; known tasks: mini-chair, abstract-assembly, radio\n"},
+      {"--episodes 0", "tandem: error: --episodes must be >= 1, got 0\n"},
+      {"--episodes 2 --profiles train-9",
+       "tandem: error: unknown collaborator profile 'train-9'; known: train-1, train-2, train-3, "
+       "held-out-1, held-out-2 (or the groups 'train' and 'held-out')\n"},
+  };
+  for (const Case& c : cases) {
+    const test::CliResult r = test::run_cli("record " + c.args + " --out " + dir + "/d.h5");
+    EXPECT_NE(r.exit_code, 0) << c.args;
+    EXPECT_EQ(r.output, c.message) << c.args;
+  }
+  const test::CliResult unwritable = test::run_cli("record --episodes 1 --out /proc/nowhere/d.h5");
+  EXPECT_NE(unwritable.exit_code, 0);
+  EXPECT_NE(unwritable.output.find("/proc/nowhere/d.h5"), std::string::npos) << unwritable.output;
+  EXPECT_TRUE(std::filesystem::is_empty(dir));  // not even a .partial file
+}
+
+TEST(Render, ReplaysAnEpisodeIntoFramesAndAContactSheet) {
+  const std::string dir = test::temp_dir();
+  const std::string out = dir + "/demos.h5";
+  ASSERT_EQ(test::run_cli("record --episodes 1 --seed 9 --out " + out).exit_code, 0);
+  const test::CliResult r =
+      test::run_cli("render --dataset " + out + " --episode 0 --every 40 --image-size 64 --out " +
+                    dir + "/frames");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(std::filesystem::exists(dir + "/frames/contact_sheet.png"));
+  EXPECT_TRUE(std::filesystem::exists(dir + "/frames/frame_00000.png"));
+  EXPECT_EQ(r.output.find("warning"), std::string::npos) << r.output;  // the replay is exact
+  const test::CliResult missing =
+      test::run_cli("render --dataset " + out + " --episode 5 --out " + dir + "/x");
+  EXPECT_NE(missing.exit_code, 0);
+  EXPECT_NE(missing.output.find("holds episodes 0..0"), std::string::npos) << missing.output;
+}
+
+}  // namespace
+}  // namespace tandem

@@ -1,0 +1,71 @@
+// The scripted teleoperator against the simulated person: success rates per profile, and the
+// idle trial.
+
+#include "tandem/sim/teleoperator.hpp"
+
+#include <gtest/gtest.h>
+
+#include "tandem/metrics/path.hpp"
+#include "tandem/sim/recorder.hpp"
+
+namespace tandem::sim {
+namespace {
+
+int successes(const CollaboratorProfile& profile, int episodes) {
+  EnvOptions options;
+  options.profile = profile;
+  Env env(options);
+  int ok = 0;
+  for (int e = 0; e < episodes; ++e) {
+    const std::uint64_t seed = 100 + static_cast<std::uint64_t>(e);
+    const EpisodeRecord r = record_episode(env, seed, teleoperator_driver(env, seed + 1));
+    ok += r.success ? 1 : 0;
+    EXPECT_EQ(env.stats().false_commitments, 0) << profile.name << " seed " << seed;
+    EXPECT_EQ(env.stats().failures, 0) << profile.name << " seed " << seed;
+  }
+  return ok;
+}
+
+TEST(Teleoperator, CompletesMiniChairWithEveryTrainingProfile) {
+  for (const CollaboratorProfile& p : training_profiles()) {
+    EXPECT_GE(successes(p, 20), 19) << p.name;  // >= 95 %
+  }
+}
+
+TEST(Teleoperator, CompletesMiniChairWithHeldOutProfiles) {
+  for (const CollaboratorProfile& p : held_out_profiles()) {
+    EXPECT_GE(successes(p, 20), 18) << p.name;  // >= 90 %
+  }
+}
+
+TEST(Teleoperator, IdleTrialNeverCommitsAndBarelyDrifts) {
+  EnvOptions options;
+  options.idle = true;
+  options.profile = held_out_profiles().front();
+  Env env(options);
+  const EpisodeRecord r = record_episode(env, 3, teleoperator_driver(env, 4));
+  EXPECT_NEAR(r.timestamps.back(), 300.0, 0.06);  // 5 simulated minutes
+  EXPECT_EQ(env.stats().false_commitments, 0);
+  EXPECT_EQ(env.stats().false_starts, 0);
+  const FrameMatrix& p = r.obs.at("eef_pos");
+  EXPECT_LT(path_length(p.cast<double>()), 0.01);
+}
+
+TEST(Teleoperator, SometimesRecoversFromAMissedGrasp) {
+  EnvOptions options;
+  Env env(options);
+  int misses = 0;
+  int recovered = 0;
+  for (std::uint64_t seed = 0; seed < 20; ++seed) {
+    const EpisodeRecord r = record_episode(env, seed, teleoperator_driver(env, seed + 1));
+    if (env.stats().mistakes > 0) {
+      ++misses;
+      recovered += r.success ? 1 : 0;
+    }
+  }
+  EXPECT_GE(misses, 1);  // 20 % per episode: P(no miss in 20) = 1 %
+  EXPECT_EQ(recovered, misses);
+}
+
+}  // namespace
+}  // namespace tandem::sim

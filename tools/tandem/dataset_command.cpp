@@ -1,0 +1,110 @@
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <map>
+#include <nlohmann/json.hpp>
+
+#include "commands.hpp"
+#include "tandem/core/error.hpp"
+#include "tandem/data/dataset.hpp"
+#include "tandem/data/leakage.hpp"
+
+namespace tandem::cli {
+
+namespace {
+
+struct InfoOptions {
+  std::string file;
+  int t_pred = 16;
+  double policy_hz = 10.0;
+};
+
+std::string name_of(const std::map<std::string, int>& codes, int code) {
+  for (const auto& [name, c] : codes) {
+    if (c == code) return name;
+  }
+  return fmt::format("code {}", code);
+}
+
+void run_info(const InfoOptions& o) {
+  const Dataset dataset(o.file);
+  const DatasetInfo& info = dataset.info();
+  const int stride = std::max(1, static_cast<int>(std::lround(info.fps / o.policy_hz)));
+  fmt::print("{}: task {}, {} episodes at {} Hz\n", o.file, info.task, dataset.demos().size(),
+             info.fps);
+  try {
+    fmt::print("  train {}  valid {}\n", dataset.mask("train").size(),
+               dataset.mask("valid").size());
+  } catch (const DataError&) {
+    fmt::print("  no /mask (not closed: a .partial recording?)\n");
+  }
+  double total = 0.0;
+  double shortest = 1e300;
+  double longest = 0.0;
+  int successes = 0;
+  std::map<int, int> phase_frames;
+  std::map<int, int> robot_frames;
+  std::map<std::string, int> events;
+  LeakageCount leakage;
+  const auto wait = info.robot_phase_codes.find("wait");
+  std::size_t frames = 0;
+  for (const std::string& demo : dataset.demos()) {
+    const EpisodeRecord e = dataset.read(demo);
+    const double duration = e.timestamps.empty() ? 0.0 : e.timestamps.back() + 1.0 / info.fps;
+    total += duration;
+    shortest = std::min(shortest, duration);
+    longest = std::max(longest, duration);
+    successes += e.success ? 1 : 0;
+    for (int p : e.phase) ++phase_frames[p];
+    for (int p : e.robot_phase) ++robot_frames[p];
+    frames += e.size();
+    for (const auto& ev : nlohmann::json::parse(e.events_json))
+      ++events[ev["kind"].get<std::string>()];
+    if (wait != info.robot_phase_codes.end())
+      leakage += action_leakage(e.robot_phase, wait->second, stride, o.t_pred);
+  }
+  const std::size_t n = dataset.demos().size();
+  if (n == 0) return;
+  fmt::print("  duration: mean {:.1f} s, min {:.1f} s, max {:.1f} s, total {:.1f} min\n", total / n,
+             shortest, longest, total / 60.0);
+  fmt::print("  successful: {} of {}\n", successes, n);
+  fmt::print("  collaborator phases (share of frames):");
+  for (const auto& [code, count] : phase_frames) {
+    fmt::print(" {} {:.1f}%", name_of(info.phase_codes, code), 100.0 * count / frames);
+  }
+  fmt::print("\n  robot phases (share of frames):");
+  for (const auto& [code, count] : robot_frames) {
+    fmt::print(" {} {:.1f}%", name_of(info.robot_phase_codes, code), 100.0 * count / frames);
+  }
+  fmt::print("\n  events:");
+  for (const auto& [kind, count] : events) fmt::print(" {} {}", kind, count);
+  fmt::print("\n");
+  if (wait == info.robot_phase_codes.end()) {
+    fmt::print("  action leakage: the file names no 'wait' robot phase\n");
+  } else {
+    fmt::print(
+        "  action leakage (T_p = {} at {} Hz): {} of {} waiting windows ({:.1f} %) contain motion "
+        "that followed the signal\n",
+        o.t_pred, o.policy_hz, leakage.leaking_windows, leakage.waiting_windows,
+        100.0 * leakage.fraction());
+  }
+}
+
+}  // namespace
+
+void add_dataset_command(CLI::App& app) {
+  CLI::App* cmd = app.add_subcommand("dataset", "Inspect a dataset file");
+  cmd->require_subcommand(1);
+  auto options = std::make_shared<InfoOptions>();
+  CLI::App* info = cmd->add_subcommand("info", "Episodes, durations, phases and action leakage");
+  info->add_option("file", options->file, "dataset (.h5)")->required();
+  info->add_option("--t-pred", options->t_pred, "chunk length T_p for the leakage figure")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  info->add_option("--policy-hz", options->policy_hz, "rate of the training windows")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  info->callback([options] { run_info(*options); });
+}
+
+}  // namespace tandem::cli

@@ -1,0 +1,118 @@
+#include <fmt/format.h>
+
+#include <filesystem>
+#include <memory>
+#include <sstream>
+
+#include "commands.hpp"
+#include "progress.hpp"
+#include "tandem/core/error.hpp"
+#include "tandem/data/dataset.hpp"
+#include "tandem/sim/recorder.hpp"
+#include "tandem/sim/renderer.hpp"
+
+namespace tandem::cli {
+
+namespace {
+
+struct RecordOptions {
+  std::string task = "mini-chair";
+  int episodes = 0;
+  std::string profiles = "train";
+  std::uint64_t seed = 0;
+  std::string out;
+  std::string cameras;
+  int image_size = 96;
+  bool idle = false;
+};
+
+std::vector<std::string> split_list(const std::string& list) {
+  std::vector<std::string> items;
+  std::stringstream stream(list);
+  std::string item;
+  while (std::getline(stream, item, ',')) {
+    if (!item.empty()) items.push_back(item);
+  }
+  return items;
+}
+
+void run_record(const RecordOptions& o) {
+  // everything is checked before the output file exists, so a bad option leaves nothing behind
+  if (o.episodes < 1) throw ConfigError(fmt::format("--episodes must be >= 1, got {}", o.episodes));
+  const std::vector<sim::CollaboratorProfile> profiles = sim::resolve_profiles(o.profiles);
+  const std::vector<std::string> cameras = split_list(o.cameras);
+  for (const std::string& c : cameras) {
+    if (c != "scene" && c != "wrist") {
+      throw ConfigError(fmt::format("--cameras: unknown camera '{}' (scene, wrist)", c));
+    }
+  }
+  sim::EnvOptions env_options;
+  env_options.task = o.task;
+  env_options.idle = o.idle;
+  env_options.image_width = env_options.image_height = o.image_size;
+  env_options.validate();
+  const std::filesystem::path out(o.out);
+  if (out.has_parent_path() && !std::filesystem::is_directory(out.parent_path())) {
+    throw DataError(
+        fmt::format("{}: the folder {} does not exist", o.out, out.parent_path().string()));
+  }
+
+  DatasetInfo info;
+  info.task = o.task;
+  info.fps = env_options.control_hz;
+  info.env_config_json = sim::env_config_json(env_options);
+  info.phase_codes = sim::collaborator_phase_codes();
+  info.robot_phase_codes = sim::teleoperator_phase_codes();
+  DatasetWriter writer(out, info);
+
+  std::unique_ptr<sim::Env> env;
+  std::unique_ptr<sim::Renderer> renderer;
+  std::string last_profile;
+  Progress progress("recording", o.episodes);
+  int successes = 0;
+  double simulated = 0.0;
+  for (int e = 0; e < o.episodes; ++e) {
+    const sim::CollaboratorProfile& profile =
+        profiles[static_cast<std::size_t>(e) % profiles.size()];
+    if (!env || profile.name != last_profile) {
+      env_options.profile = profile;
+      renderer.reset();
+      env = std::make_unique<sim::Env>(env_options);
+      if (!cameras.empty()) renderer = std::make_unique<sim::Renderer>(env->scene());
+      last_profile = profile.name;
+    }
+    const std::uint64_t seed = o.seed * 1000003ULL + static_cast<std::uint64_t>(e);
+    const EpisodeRecord record = sim::record_episode(
+        *env, seed, sim::teleoperator_driver(*env, seed + 7919), renderer.get(), cameras);
+    writer.append(record);
+    successes += record.success ? 1 : 0;
+    simulated += record.timestamps.empty() ? 0.0 : record.timestamps.back();
+    progress.update(e + 1, fmt::format("{} ok", successes));
+  }
+  progress.finish();
+  writer.close();
+  fmt::print("{} episodes ({} successful, {:.1f} simulated minutes) -> {}\n", o.episodes, successes,
+             simulated / 60.0, o.out);
+}
+
+}  // namespace
+
+void add_record_command(CLI::App& app) {
+  auto options = std::make_shared<RecordOptions>();
+  CLI::App* cmd = app.add_subcommand("record", "Record teleoperated demonstrations to HDF5");
+  cmd->add_option("--task", options->task, "mini-chair (abstract-assembly, radio: later)")
+      ->capture_default_str();
+  cmd->add_option("--episodes", options->episodes, "number of episodes")->required();
+  cmd->add_option("--profiles", options->profiles,
+                  "collaborator profiles: names or the groups train / held-out, comma-separated")
+      ->capture_default_str();
+  cmd->add_option("--seed", options->seed, "base seed")->capture_default_str();
+  cmd->add_option("--out", options->out, "dataset file (.h5)")->required();
+  cmd->add_option("--cameras", options->cameras, "cameras to record: scene,wrist (default none)");
+  cmd->add_option("--image-size", options->image_size, "camera resolution (square)")
+      ->capture_default_str();
+  cmd->add_flag("--idle", options->idle, "idle trials: robot waits holding the tool, person idle");
+  cmd->callback([options] { run_record(*options); });
+}
+
+}  // namespace tandem::cli
