@@ -65,7 +65,7 @@ std::string scene_mjcf(const SceneSpec& spec) {
   <worldbody>
     <light pos="0 0 1.5" dir="0 0 -1" directional="true"/>
     <geom name="table" type="box" pos="0 0 -0.02" size="0.7 0.6 0.02" rgba="0.82 0.78 0.70 1" {2}/>
-    <camera name="scene" pos="0.0 -0.85 0.75" xyaxes="1 0 0 0 0.66 0.75" fovy="55"/>
+    <camera name="scene" pos="0.72 0.02 0.42" xyaxes="0 1 0 -0.447 0 0.894" fovy="58"/>
 {3}{4}    <body name="gripper_target" mocap="true" pos="0 -0.15 0.32"/>
     <body name="gripper" pos="0 -0.15 0.32">
       <freejoint name="gripper"/>

@@ -83,6 +83,8 @@ def h5_layout(req):
         out["valid"] = [s.decode() for s in f["mask/valid"][()]]
         out["eef_pos_first"] = f["data/demo_0/obs/eef_pos"][0].tolist()
         out["events"] = json.loads(f["data/demo_0/events"][()])
+        out["image_std"] = {k: float(np.std(f["data/demo_0/obs"][k][()]))
+                            for k in f["data/demo_0/obs"] if k.endswith("_image")}
     return out
 
 

@@ -40,6 +40,22 @@ TEST(Record, WritesADatasetThatH5pyReadsAndInfoSummarises) {
   EXPECT_NE(info.output.find("action leakage (T_p = 16 at 10 Hz)"), std::string::npos);
 }
 
+TEST(Record, CamerasAreRenderedIntoTheFile) {
+  const std::string out = test::temp_dir() + "/cams.h5";
+  const test::CliResult r = test::run_cli("record --episodes 1 --seed 1 --cameras scene,wrist --image-size 32 --out " + out);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const nlohmann::json layout = test::run_oracle({{"op", "h5_layout"}, {"path", out}});
+  for (const char* key : {"data/demo_0/obs/scene_image", "data/demo_0/obs/wrist_image"}) {
+    EXPECT_EQ(layout["datasets"][key]["dtype"], "|u1") << key;
+    EXPECT_EQ(layout["datasets"][key]["shape"][1], 32) << key;
+    EXPECT_EQ(layout["datasets"][key]["shape"][3], 3) << key;
+    EXPECT_EQ(layout["datasets"][key]["shape"][0], layout["attrs"]["data/demo_0"]["num_samples"]);
+  }
+  // real pictures, not blank buffers
+  EXPECT_GT(layout["image_std"]["scene_image"].get<double>(), 10.0);
+  EXPECT_GT(layout["image_std"]["wrist_image"].get<double>(), 10.0);
+}
+
 TEST(Record, BadOptionsFailClearlyAndLeaveNoFile) {
   const std::string dir = test::temp_dir();
   struct Case {
