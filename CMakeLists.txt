@@ -72,19 +72,24 @@ if(TANDEM_WITH_SIM)
   find_package(PNG REQUIRED)
   find_library(OSMESA_LIBRARY OSMesa REQUIRED)
   add_library(tandem_sim
+    src/sim/abstract_assembly.cpp
+    src/sim/abstract_assembly_teleoperator.cpp
     src/sim/cartesian_tracker.cpp
     src/sim/collaborator.cpp
     src/sim/env.cpp
     src/sim/events.cpp
     src/sim/mini_chair.cpp
+    src/sim/mini_chair_teleoperator.cpp
     src/sim/profile.cpp
     src/sim/recorder.cpp
     src/sim/renderer.cpp
     src/sim/scene.cpp
+    src/sim/task.cpp
     src/sim/teleoperator.cpp
   )
   add_library(tandem::sim ALIAS tandem_sim)
   target_link_libraries(tandem_sim PUBLIC tandem::core mujoco::mujoco PRIVATE PNG::PNG ${OSMESA_LIBRARY})
+  target_include_directories(tandem_sim PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 endif()
 
 if(TANDEM_BUILD_TOOLS)

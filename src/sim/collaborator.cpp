@@ -20,6 +20,13 @@ constexpr double kCaptureRadius = 0.07;  // an item this close to the open palm 
 
 }  // namespace
 
+Eigen::Vector3d held_item_offset(HandSignal signal, const Eigen::Quaterniond& hand) {
+  const double up = (hand * Eigen::Vector3d::UnitZ()).z();
+  if (signal == HandSignal::kHandBack || std::abs(up) < 0.5) return {0.0, -0.02, 0.07};
+  if (up < 0.0) return {0.0, -0.01, 0.026};  // on the open palm
+  return {0.0, 0.0, -0.03};                  // under a palm-down hand
+}
+
 const char* to_string(CollaboratorPhase phase) {
   switch (phase) {
     case CollaboratorPhase::kRest:
@@ -48,6 +55,8 @@ const char* to_string(CollaboratorPhase phase) {
       return "release";
     case CollaboratorPhase::kDone:
       return "done";
+    case CollaboratorPhase::kAwaitRobot:
+      return "await-robot";
   }
   return "unknown";
 }
@@ -66,7 +75,7 @@ double Collaborator::draw(const Range& range, std::vector<double>& log) {
 }
 
 Eigen::Vector3d Collaborator::handover_point(int hand) const {
-  return {zone_.x() + (hand == 0 ? -0.035 : 0.035), profile_.reach, profile_.hand_height};
+  return {zone_.x() + (hand == 0 ? -0.035 : 0.035), reach_, hand_height_};
 }
 
 Eigen::Vector3d Collaborator::sway(int hand, double time) const {
@@ -80,6 +89,10 @@ void Collaborator::reset(std::uint64_t seed, const int initially_held[2]) {
   rng_ = Rng(seed);
   timing_ = {};
   for (double& p : sway_phase_) p = 2.0 * std::numbers::pi * rng_.uniform();
+  // the same person is not the same every time: +-1.5 cm of height and reach, +-15 % speed
+  hand_height_ = profile_.hand_height + 0.015 * (2.0 * rng_.uniform() - 1.0);
+  reach_ = profile_.reach + 0.015 * (2.0 * rng_.uniform() - 1.0);
+  speed_ = profile_.speed * (1.0 + 0.15 * (2.0 * rng_.uniform() - 1.0));
   for (int h = 0; h < 2; ++h) {
     hands_.position[h] = rest_[h];
     hands_.orientation[h] = kPalmDown;
@@ -103,7 +116,16 @@ void Collaborator::enter(CollaboratorPhase phase, double time) {
 
 void Collaborator::move_hand(int hand, const Eigen::Vector3d& to, double time) {
   const Eigen::Vector3d from = motion_[hand].at(time);
-  motion_[hand] = {from, to, time, move_duration((to - from).norm(), profile_.speed, 0.4)};
+  motion_[hand] = {from, to, time, move_duration((to - from).norm(), speed_, 0.4)};
+}
+
+void Collaborator::put_down(int hand, const Eigen::Vector3d& rest, double time) {
+  // release the item 5 mm above where it should rest
+  move_hand(hand,
+            rest + Eigen::Vector3d(0.0, 0.0, 0.005) -
+                held_item_offset(hands_.signal[hand], hands_.orientation[hand]),
+            time);
+  enter(CollaboratorPhase::kPutDown, time);
 }
 
 void Collaborator::next_step(double time) {
@@ -125,13 +147,16 @@ void Collaborator::next_step(double time) {
       break;
     case ScriptStep::Kind::kRequest:
     case ScriptStep::Kind::kHandBack:
+    case ScriptStep::Kind::kPlace:
       // keeps working: nothing visible says how long this lasts
       phase_duration_ = draw(profile_.pause, timing_.pause);
       enter(CollaboratorPhase::kPause, time);
       break;
     case ScriptStep::Kind::kPutDown:
-      move_hand(s.hand, s.place, time);
-      enter(CollaboratorPhase::kPutDown, time);
+      put_down(s.hand, s.place, time);
+      break;
+    case ScriptStep::Kind::kAwaitRobot:
+      enter(CollaboratorPhase::kAwaitRobot, time);
       break;
     case ScriptStep::Kind::kRest:
       working_ = false;
@@ -170,10 +195,12 @@ const HandsState& Collaborator::update(const PersonView& view) {
           hands_.orientation[s->hand] = kPalmUp;
           enter(CollaboratorPhase::kReach, t);
         } else {
+          // reach for the item from above, palm down
           const int object = s->object;
+          hands_.orientation[s->hand] = kPalmDown;
           move_hand(s->hand,
-                    view.object_positions[static_cast<std::size_t>(object)] +
-                        Eigen::Vector3d(0.0, 0.0, 0.02),
+                    view.object_positions[static_cast<std::size_t>(object)] -
+                        held_item_offset(HandSignal::kNone, kPalmDown),
                     t);
           enter(CollaboratorPhase::kPickUp, t);
         }
@@ -201,10 +228,17 @@ const HandsState& Collaborator::update(const PersonView& view) {
     case CollaboratorPhase::kPickUp:
       if (motion_[s->hand].done(t)) {
         hands_.holding[s->hand] = s->object;
-        hands_.orientation[s->hand] = kSideways;
-        move_hand(s->hand, handover_point(s->hand), t);
-        enter(CollaboratorPhase::kOffer, t);
+        if (s->kind == ScriptStep::Kind::kPlace) {
+          put_down(s->hand, s->place, t);
+        } else {
+          hands_.orientation[s->hand] = kSideways;
+          move_hand(s->hand, handover_point(s->hand), t);
+          enter(CollaboratorPhase::kOffer, t);
+        }
       }
+      break;
+    case CollaboratorPhase::kAwaitRobot:
+      if (view.robot_steps_done >= s->robot_steps) finish_step();
       break;
     case CollaboratorPhase::kOffer:
       if (motion_[s->hand].done(t)) enter(CollaboratorPhase::kAwaitGrasp, t);
@@ -242,9 +276,9 @@ const HandsState& Collaborator::update(const PersonView& view) {
     retract(s->hand);
   }
 
-  const bool waiting_for_robot = phase_ == CollaboratorPhase::kAwait ||
-                                 phase_ == CollaboratorPhase::kTake ||
-                                 phase_ == CollaboratorPhase::kAwaitGrasp;
+  const bool waiting_for_robot =
+      phase_ == CollaboratorPhase::kAwait || phase_ == CollaboratorPhase::kTake ||
+      phase_ == CollaboratorPhase::kAwaitGrasp || phase_ == CollaboratorPhase::kAwaitRobot;
   if (waiting_for_robot) wait_time_ += dt;
   for (int h = 0; h < 2; ++h) {
     hands_.signal[h] = HandSignal::kNone;

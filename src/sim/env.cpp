@@ -18,28 +18,12 @@ constexpr double kFalseStartDistance = 0.05;
 constexpr double kStuckAfter = 90.0;  // s without progress
 constexpr double kIdleTrialLength = 300.0;
 
-// where a held item sits relative to the hand holding it (world frame)
-Eigen::Vector3d held_offset(HandSignal signal, const Eigen::Quaterniond& hand) {
-  const double up = (hand * Eigen::Vector3d::UnitZ()).z();
-  if (signal == HandSignal::kHandBack || std::abs(up) < 0.5) return {0.0, -0.02, 0.07};
-  return {0.0, -0.01, 0.026};
-}
-
 }  // namespace
 
-const std::vector<std::string>& task_names() {
-  static const std::vector<std::string> names = {"mini-chair", "abstract-assembly", "radio"};
-  return names;
-}
-
 void EnvOptions::validate() const {
-  if (std::find(task_names().begin(), task_names().end(), task) == task_names().end()) {
-    throw ConfigError(
-        fmt::format("unknown task '{}'; known tasks: {}", task, fmt::join(task_names(), ", ")));
-  }
-  if (task != "mini-chair") {
-    throw ConfigError(fmt::format(
-        "task '{}' is not simulated yet (only mini-chair is); see the simulator issue", task));
+  const std::unique_ptr<Task> t = make_task(task);  // throws for an unknown task
+  if (idle && t->idle_item() < 0) {
+    throw ConfigError(fmt::format("task '{}' has no idle trial (mini-chair has)", task));
   }
   if (!(control_hz >= 1.0 && control_hz <= 200.0)) {
     throw ConfigError(fmt::format("env.control_hz must be in 1..200 Hz, got {}", control_hz));
@@ -56,7 +40,8 @@ void EnvOptions::validate() const {
 
 Env::Env(const EnvOptions& options)
     : options_((options.validate(), options)),
-      scene_(mini_chair::scene(options.image_width, options.image_height)),
+      task_(make_task(options.task)),
+      scene_(task_->scene(options.image_width, options.image_height)),
       tracker_(options.arm) {
   data_ = mj_makeData(scene_.model());
   substeps_ = std::max(
@@ -68,7 +53,7 @@ Env::~Env() { mj_deleteData(data_); }
 
 double Env::time_limit() const {
   if (options_.time_limit > 0.0) return options_.time_limit;
-  return options_.idle ? kIdleTrialLength : mini_chair::kTimeLimit;
+  return options_.idle ? kIdleTrialLength : task_->time_limit();
 }
 
 Eigen::Vector3d Env::tcp() const {
@@ -128,17 +113,16 @@ void Env::reset_object(int object) {
 Observation Env::reset(std::uint64_t seed) {
   mj_resetData(scene_.model(), data_);
   Rng rng(seed);
-  seat_first_ = rng.uniform() < 0.5;
-  const mini_chair::Layout& layout = mini_chair::layout();
-  steps_ = options_.idle ? std::vector<mini_chair::TaskStep>{} : mini_chair::steps(seat_first_);
-  std::vector<ScriptStep> script;
+  EpisodePlan plan = task_->plan(rng);
+  const TaskLayout& layout = task_->layout();
   if (options_.idle) {
     ScriptStep rest;
     rest.kind = ScriptStep::Kind::kRest;
-    script.push_back(rest);
-  } else {
-    script = mini_chair::script(seat_first_);
+    plan = {{}, {rest}, "idle"};
   }
+  intent_ = plan.intent;
+  steps_ = plan.steps;
+  std::vector<ScriptStep> script = std::move(plan.script);
   collaborator_ = std::make_unique<Collaborator>(options_.profile, std::move(script),
                                                  layout.hand_rest, layout.zone);
   const int none[2] = {-1, -1};
@@ -165,7 +149,7 @@ Observation Env::reset(std::uint64_t seed) {
   } else {
     place_gripper(layout.robot_home, 1.0);
   }
-  hands_ = collaborator_->update({0.0, robot_holding_, {}});
+  hands_ = collaborator_->update({0.0, robot_holding_, 0, {}});
   follow_attachments();
   mj_forward(scene_.model(), data_);
   last_tcp_ = tcp();
@@ -174,8 +158,8 @@ Observation Env::reset(std::uint64_t seed) {
 
 void Env::reset_to_waiting() {
   // the robot holds the seat screwdriver at the pre-hand-over pose, fingers on it
-  const int tool = mini_chair::kSeatScrewdriver;
-  const Eigen::Vector3d wait = mini_chair::layout().wait_pose;
+  const int tool = task_->idle_item();
+  const Eigen::Vector3d wait = task_->layout().wait_pose;
   const double width = scene_.spec().objects[tool].half_size.y();
   place_gripper(wait, std::max(0.0, (width - 0.002) / GripperGeometry::kFingerTravel));
   gripper_command_ = 0.0;
@@ -199,6 +183,7 @@ void Env::attach_to_robot(int object) {
   const Eigen::Vector3d po = Eigen::Map<const Eigen::Vector3d>(data_->xpos + 3 * b);
   const Eigen::Quaterniond qo(data_->xquat[4 * b], data_->xquat[4 * b + 1], data_->xquat[4 * b + 2],
                               data_->xquat[4 * b + 3]);
+  for (int f = 0; f < 2; ++f) grip_q_[f] = data_->qpos[scene_.finger_joint_qpos[f]];
   robot_rel_pos_ = qg.conjugate() * (po - pg);
   robot_rel_quat_ = qg.conjugate() * qo;
   robot_holding_ = object;
@@ -219,7 +204,7 @@ void Env::follow_attachments() {
   for (int h = 0; h < 2; ++h) {
     const int held = hands_.holding[h];
     if (held >= 0 && held != robot_holding_) {
-      set_pose(held, hands_.position[h] + held_offset(hands_.signal[h], hands_.orientation[h]),
+      set_pose(held, hands_.position[h] + held_item_offset(hands_.signal[h], hands_.orientation[h]),
                Eigen::Quaterniond::Identity());
     }
   }
@@ -262,10 +247,10 @@ void Env::scan_contacts(std::vector<Event>& events) {
       if (touches[o] != 3) continue;
       attach_to_robot(static_cast<int>(o));
       grasped_while_closed_ = true;
-      if (next_step_ < steps_.size() && steps_[next_step_].object != static_cast<int>(o)) {
+      if (next_step_ < steps_.size() && !steps_[next_step_].accepts(static_cast<int>(o))) {
         add(events, EventKind::kWrongCommitment, Severity::kMistake, static_cast<int>(o),
             fmt::format("picked {} while the next step needs {}", object_name(static_cast<int>(o)),
-                        object_name(steps_[next_step_].object)));
+                        object_name(steps_[next_step_].objects.front())));
       }
       break;
     }
@@ -301,7 +286,10 @@ void Env::release_from_robot(std::vector<Event>& events) {
   }
   const bool signalled =
       hands_.signal[0] == HandSignal::kReady || hands_.signal[1] == HandSignal::kReady;
-  if (near_zone && !signalled) {
+  // a hand-over is only due when the next step is one; the zone means nothing otherwise
+  const bool handover_task = options_.idle || (next_step_ < steps_.size() &&
+                                               steps_[next_step_].kind == TaskStep::Kind::kDeliver);
+  if (handover_task && near_zone && !signalled) {
     add(events, EventKind::kFalseCommitment, Severity::kFailure, object,
         "released in the hand-over zone with no hand out");
     if (options_.idle) reset_due_ = time_ + 1.0;
@@ -332,9 +320,31 @@ void Env::settle_free_objects(std::vector<Event>& events) {
     const ObjectSpec& spec = scene_.spec().objects[o];
     const bool home = (p.head<2>() - spec.home).norm() < kHomeTolerance;
     free_[o].reset();
+    const TaskStep* next = next_step_ < steps_.size() ? &steps_[next_step_] : nullptr;
+    if (next && next->kind == TaskStep::Kind::kPlace &&
+        (p.head<2>() - next->place).norm() < kHomeTolerance) {
+      if (r.by_robot && collaborator_->phase() != CollaboratorPhase::kAwaitRobot) {
+        // the person has not shown what comes next: placing now is a guess
+        add(events, EventKind::kFalseCommitment, Severity::kFailure, object,
+            "placed before the person showed which block comes next");
+        reset_object(object);
+        add(events, EventKind::kReset, Severity::kInfo, object, "experimenter put it back");
+      } else if (next->accepts(object)) {
+        ++next_step_;
+        ++stats_.steps_done;
+        last_progress_time_ = time_;
+        add(events, EventKind::kStepDone, Severity::kInfo, object, "placed");
+      } else if (r.by_robot) {
+        add(events, EventKind::kWrongCommitment, Severity::kFailure, object,
+            fmt::format("placed {} where {} belongs", object_name(object),
+                        object_name(next->objects.front())));
+        reset_object(object);
+        add(events, EventKind::kReset, Severity::kInfo, object, "experimenter put it back");
+      }
+      continue;
+    }
     if (home) {
-      if (next_step_ < steps_.size() && steps_[next_step_].object == object &&
-          steps_[next_step_].kind == mini_chair::TaskStep::Kind::kTakeBack) {
+      if (next && next->accepts(object) && next->kind == TaskStep::Kind::kTakeBack) {
         ++next_step_;
         ++stats_.steps_done;
         last_progress_time_ = time_;
@@ -353,13 +363,13 @@ void Env::settle_free_objects(std::vector<Event>& events) {
 
 void Env::update_steps(std::vector<Event>& events) {
   if (next_step_ >= steps_.size()) return;
-  const mini_chair::TaskStep& s = steps_[next_step_];
-  if (s.kind == mini_chair::TaskStep::Kind::kDeliver && hands_.holding[s.hand] == s.object &&
-      robot_holding_ != s.object) {
+  const TaskStep& s = steps_[next_step_];
+  const int held = hands_.holding[s.hand];
+  if (s.kind == TaskStep::Kind::kDeliver && s.accepts(held) && robot_holding_ != held) {
     ++next_step_;
     ++stats_.steps_done;
     last_progress_time_ = time_;
-    add(events, EventKind::kStepDone, Severity::kInfo, s.object, "delivered");
+    add(events, EventKind::kStepDone, Severity::kInfo, held, "delivered");
     false_start_armed_ = true;
   }
 }
@@ -367,16 +377,15 @@ void Env::update_steps(std::vector<Event>& events) {
 void Env::label_false_start(std::vector<Event>& events) {
   // waiting context: the robot holds the item of the next delivery and the person has not asked
   if (next_step_ >= steps_.size() && !options_.idle) return;
-  const bool deliver_next =
-      options_.idle || (steps_[next_step_].kind == mini_chair::TaskStep::Kind::kDeliver &&
-                        steps_[next_step_].object == robot_holding_);
+  const bool deliver_next = options_.idle || (steps_[next_step_].kind == TaskStep::Kind::kDeliver &&
+                                              steps_[next_step_].accepts(robot_holding_));
   const bool signalled =
       hands_.signal[0] != HandSignal::kNone || hands_.signal[1] != HandSignal::kNone;
   if (!deliver_next || robot_holding_ < 0 || signalled) {
     if (signalled) false_start_armed_ = false;  // it asked: moving now is right
     return;
   }
-  const Eigen::Vector3d wait = mini_chair::layout().wait_pose;
+  const Eigen::Vector3d wait = task_->layout().wait_pose;
   const Eigen::Vector3d p = tcp();
   if (false_start_armed_ && p.y() > wait.y() + kFalseStartDistance) {
     add(events, EventKind::kFalseStart, Severity::kInfo, robot_holding_,
@@ -422,8 +431,13 @@ StepResult Env::step(const StateVector& action) {
   for (int k = 0; k < substeps_; ++k) {
     const Eigen::Vector3d mocap = tracker_.update(body_target, dt);
     for (int i = 0; i < 3; ++i) data_->mocap_pos[3 * scene_.gripper_mocap + i] = mocap[i];
-    for (int f = 0; f < 2; ++f) data_->ctrl[f] = gripper_command_ * GripperGeometry::kFingerTravel;
-    PersonView view{time_ + dt, robot_holding_, {}};
+    for (int f = 0; f < 2; ++f) {
+      // holding an item, the fingers stop where they closed on it: squeezing a kinematically
+      // held item only builds up penetration that would fling it on release
+      const double wanted = gripper_command_ * GripperGeometry::kFingerTravel;
+      data_->ctrl[f] = robot_holding_ >= 0 ? std::max(wanted, grip_q_[f] - 0.0005) : wanted;
+    }
+    PersonView view{time_ + dt, robot_holding_, stats_.steps_done, {}};
     for (int o : scene_.object_body) {
       view.object_positions.emplace_back(Eigen::Map<const Eigen::Vector3d>(data_->xpos + 3 * o));
     }
@@ -459,7 +473,7 @@ StepResult Env::step(const StateVector& action) {
   if (options_.idle && reset_due_ >= 0.0 && time_ >= reset_due_) {
     reset_due_ = -1.0;
     reset_to_waiting();
-    add(events, EventKind::kReset, Severity::kInfo, mini_chair::kSeatScrewdriver,
+    add(events, EventKind::kReset, Severity::kInfo, task_->idle_item(),
         "idle trial: back to the waiting state");
   }
 
@@ -525,7 +539,7 @@ GroundTruth Env::ground_truth() const {
   t.robot_holding = robot_holding_;
   t.hand_holding[0] = hands_.holding[0];
   t.hand_holding[1] = hands_.holding[1];
-  t.seat_first = seat_first_;
+  t.intent = intent_;
   return t;
 }
 

@@ -1,17 +1,24 @@
 #include "tandem/sim/mini_chair.hpp"
 
-namespace tandem::sim::mini_chair {
+namespace tandem::sim {
 
-const Layout& layout() {
-  static const Layout l;
+namespace {
+const Eigen::Vector3d kMounts[2] = {{-0.10, 0.30, 0.0}, {0.10, 0.30, 0.0}};
+const Eigen::Vector3d kToolPutDown[2] = {{-0.27, 0.30, 0.012}, {0.27, 0.30, 0.012}};
+}  // namespace
+
+const Eigen::Vector3d& MiniChair::mount(int part) { return kMounts[part]; }
+int MiniChair::screwdriver_for(int part) {
+  return part == kSeat ? kSeatScrewdriver : kBackScrewdriver;
+}
+int MiniChair::bolts_for(int part) { return part == kSeat ? kSeatBolts : kBackBolts; }
+
+const TaskLayout& MiniChair::layout() const {
+  static const TaskLayout l;
   return l;
 }
 
-const char* part_name(int part) { return part == kSeat ? "seat" : "back"; }
-int screwdriver_for(int part) { return part == kSeat ? kSeatScrewdriver : kBackScrewdriver; }
-int bolts_for(int part) { return part == kSeat ? kSeatBolts : kBackBolts; }
-
-SceneSpec scene(int image_width, int image_height) {
+SceneSpec MiniChair::scene(int image_width, int image_height) const {
   SceneSpec spec;
   spec.image_width = image_width;
   spec.image_height = image_height;
@@ -23,15 +30,14 @@ SceneSpec scene(int image_width, int image_height) {
       {"seat_bolts", bolts, {0.95, 0.55, 0.10, 1.0}, 0.05, {-0.10, -0.30}},
       {"back_bolts", bolts, {0.10, 0.75, 0.80, 1.0}, 0.05, {0.10, -0.30}},
   };
-  const Layout& l = layout();
   spec.fixtures = {
       {"chair_base", {0.0, 0.36, 0.01}, {0.16, 0.05, 0.01}, {0.55, 0.40, 0.25, 1.0}},
       {"seat_mount",
-       l.mount[kSeat] + Eigen::Vector3d(0, 0, 0.004),
+       kMounts[kSeat] + Eigen::Vector3d(0, 0, 0.004),
        {0.05, 0.04, 0.004},
        {0.85, 0.45, 0.40, 1.0}},
       {"back_mount",
-       l.mount[kBack] + Eigen::Vector3d(0, 0, 0.004),
+       kMounts[kBack] + Eigen::Vector3d(0, 0, 0.004),
        {0.05, 0.04, 0.004},
        {0.40, 0.50, 0.85, 1.0}},
       {"tool_tray", {0.0, -0.25, 0.001}, {0.30, 0.08, 0.001}, {0.35, 0.35, 0.38, 1.0}},
@@ -39,58 +45,41 @@ SceneSpec scene(int image_width, int image_height) {
   return spec;
 }
 
-std::vector<TaskStep> steps(bool seat_first) {
+EpisodePlan MiniChair::plan(Rng& rng) const { return plan(rng.uniform() < 0.5); }
+
+EpisodePlan MiniChair::plan(bool seat_first) const {
+  EpisodePlan p;
+  p.intent = seat_first ? "seat first" : "back first";
   const int first = seat_first ? kSeat : kBack;
   const int second = 1 - first;
-  return {{TaskStep::Kind::kDeliver, screwdriver_for(first), 1},
-          {TaskStep::Kind::kDeliver, bolts_for(first), 0},
-          {TaskStep::Kind::kDeliver, screwdriver_for(second), 1},
-          {TaskStep::Kind::kDeliver, bolts_for(second), 0},
-          {TaskStep::Kind::kTakeBack, screwdriver_for(first), 1},
-          {TaskStep::Kind::kTakeBack, screwdriver_for(second), 1}};
+  using Kind = TaskStep::Kind;
+  p.steps = {{Kind::kDeliver, {screwdriver_for(first)}, 1, {}},
+             {Kind::kDeliver, {bolts_for(first)}, 0, {}},
+             {Kind::kDeliver, {screwdriver_for(second)}, 1, {}},
+             {Kind::kDeliver, {bolts_for(second)}, 0, {}},
+             {Kind::kTakeBack, {screwdriver_for(first)}, 1, {}},
+             {Kind::kTakeBack, {screwdriver_for(second)}, 1, {}}};
+  std::vector<ScriptStep>& s = p.script;
+  const auto add = [&s](ScriptStep::Kind kind, int hand, int object, const Eigen::Vector3d& place) {
+    ScriptStep step;
+    step.kind = kind;
+    step.hand = hand;
+    step.object = object;
+    step.place = place;
+    s.push_back(step);
+  };
+  using Script = ScriptStep::Kind;
+  for (const int part : {first, second}) {
+    add(Script::kWork, 1, -1, kMounts[part]);  // positioning the part: shows which one
+    add(Script::kRequest, 1, screwdriver_for(part), {});
+    add(Script::kWork, 1, -1, kMounts[part]);
+    add(Script::kRequest, 0, bolts_for(part), {});
+    add(Script::kWork, 1, -1, kMounts[part]);  // driving the bolts
+    add(Script::kPutDown, 0, bolts_for(part), kMounts[part] + Eigen::Vector3d(0.0, 0.03, 0.016));
+    add(Script::kPutDown, 1, screwdriver_for(part), kToolPutDown[part]);
+  }
+  for (const int part : {first, second}) add(Script::kHandBack, 1, screwdriver_for(part), {});
+  return p;
 }
 
-std::vector<ScriptStep> script(bool seat_first) {
-  const Layout& l = layout();
-  std::vector<ScriptStep> s;
-  const auto work = [&](int part) {
-    ScriptStep w;
-    w.kind = ScriptStep::Kind::kWork;
-    w.place = l.mount[part];
-    s.push_back(w);
-  };
-  const auto request = [&](int hand, int object) {
-    ScriptStep r;
-    r.kind = ScriptStep::Kind::kRequest;
-    r.hand = hand;
-    r.object = object;
-    s.push_back(r);
-  };
-  const auto put_down = [&](int hand, int object, const Eigen::Vector3d& place) {
-    ScriptStep p;
-    p.kind = ScriptStep::Kind::kPutDown;
-    p.hand = hand;
-    p.object = object;
-    p.place = place;
-    s.push_back(p);
-  };
-  for (const int part : {seat_first ? kSeat : kBack, seat_first ? kBack : kSeat}) {
-    work(part);  // positioning the part: shows which one
-    request(1, screwdriver_for(part));
-    work(part);
-    request(0, bolts_for(part));
-    work(part);  // driving the bolts
-    put_down(0, bolts_for(part), l.mount[part] + Eigen::Vector3d(0.0, 0.03, 0.016));
-    put_down(1, screwdriver_for(part), l.tool_put_down[part]);
-  }
-  for (const int part : {seat_first ? kSeat : kBack, seat_first ? kBack : kSeat}) {
-    ScriptStep h;
-    h.kind = ScriptStep::Kind::kHandBack;
-    h.hand = 1;
-    h.object = screwdriver_for(part);
-    s.push_back(h);
-  }
-  return s;
-}
-
-}  // namespace tandem::sim::mini_chair
+}  // namespace tandem::sim

@@ -10,7 +10,7 @@ namespace tandem::sim {
 
 std::map<std::string, int> collaborator_phase_codes() {
   std::map<std::string, int> codes;
-  for (int p = 0; p <= static_cast<int>(CollaboratorPhase::kDone); ++p) {
+  for (int p = 0; p <= static_cast<int>(CollaboratorPhase::kAwaitRobot); ++p) {
     codes[to_string(static_cast<CollaboratorPhase>(p))] = p;
   }
   return codes;
@@ -18,7 +18,7 @@ std::map<std::string, int> collaborator_phase_codes() {
 
 std::map<std::string, int> teleoperator_phase_codes() {
   std::map<std::string, int> codes;
-  for (int p = 0; p <= static_cast<int>(TeleopPhase::kDone); ++p) {
+  for (int p = 0; p <= static_cast<int>(TeleopPhase::kPlace); ++p) {
     codes[to_string(static_cast<TeleopPhase>(p))] = p;
   }
   return codes;
@@ -114,7 +114,7 @@ EpisodeRecord record_episode(Env& env, std::uint64_t seed, const Driver& driver,
 }
 
 Driver teleoperator_driver(Env& env, std::uint64_t seed) {
-  auto teleop = std::make_shared<Teleoperator>();
+  std::shared_ptr<Teleoperator> teleop = make_teleoperator(env.options().task);
   auto started = std::make_shared<bool>(false);
   return [teleop, started, &env, seed](const Observation& o, int& phase) {
     if (!*started) {

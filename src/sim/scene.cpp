@@ -74,11 +74,11 @@ std::string scene_mjcf(const SceneSpec& spec) {
       <site name="tcp" pos="0 0 -{6}" size="0.004" rgba="1 0 0 0.5"/>
       <camera name="wrist" pos="0 -0.06 0.03" xyaxes="1 0 0 0 -0.5 0.87" fovy="70"/>
       <body name="finger_left" pos="0 0.006 -0.045">
-        <joint name="finger_left" type="slide" axis="0 1 0" range="0 {7}" damping="2"/>
+        <joint name="finger_left" type="slide" axis="0 1 0" range="0 {7}" damping="20"/>
         <geom name="finger_left" type="box" size="0.012 0.004 0.035" rgba="0.2 0.2 0.2 1" mass="0.05" friction="1.5 0.01 0.001" {5}/>
       </body>
       <body name="finger_right" pos="0 -0.006 -0.045">
-        <joint name="finger_right" type="slide" axis="0 -1 0" range="0 {7}" damping="2"/>
+        <joint name="finger_right" type="slide" axis="0 -1 0" range="0 {7}" damping="20"/>
         <geom name="finger_right" type="box" size="0.012 0.004 0.035" rgba="0.2 0.2 0.2 1" mass="0.05" friction="1.5 0.01 0.001" {5}/>
       </body>
     </body>
@@ -87,8 +87,8 @@ std::string scene_mjcf(const SceneSpec& spec) {
     <weld body1="gripper_target" body2="gripper" solref="0.01 1"/>
   </equality>
   <actuator>
-    <position name="finger_left" joint="finger_left" kp="300" ctrlrange="0 {7}"/>
-    <position name="finger_right" joint="finger_right" kp="300" ctrlrange="0 {7}"/>
+    <position name="finger_left" joint="finger_left" kp="200" ctrlrange="0 {7}"/>
+    <position name="finger_right" joint="finger_right" kp="200" ctrlrange="0 {7}"/>
   </actuator>
 </mujoco>
 )",

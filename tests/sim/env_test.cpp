@@ -5,7 +5,9 @@
 #include <gtest/gtest.h>
 
 #include "tandem/core/error.hpp"
+#include "tandem/sim/abstract_assembly.hpp"
 #include "tandem/sim/cartesian_tracker.hpp"
+#include "tandem/sim/mini_chair.hpp"
 #include "tandem/sim/recorder.hpp"
 #include "tandem/sim/teleoperator.hpp"
 
@@ -62,6 +64,9 @@ TEST(Env, RejectsBadOptions) {
   }
   o.task = "radio";
   EXPECT_THROW(o.validate(), ConfigError);
+  o.task = "abstract-assembly";
+  o.idle = true;  // only Mini-Chair has an idle trial
+  EXPECT_THROW(o.validate(), ConfigError);
   o = EnvOptions{};
   o.control_hz = 0.0;
   EXPECT_THROW(Env{o}, ConfigError);
@@ -91,7 +96,7 @@ TEST(Env, ForcedReleaseInTheZoneWithoutSignalIsAFalseCommitment) {
   options.idle = true;
   Env env(options);
   env.reset(1);
-  ASSERT_EQ(env.ground_truth().robot_holding, mini_chair::kSeatScrewdriver);
+  ASSERT_EQ(env.ground_truth().robot_holding, MiniChair::kSeatScrewdriver);
   const Eigen::Vector3d point = env.collaborator().handover_point(1);
   std::vector<Event> events = hold(env, point + Eigen::Vector3d(0, -0.02, 0.05), 0.0, 2.0);
   EXPECT_EQ(count(events, EventKind::kFalseCommitment), 0);
@@ -100,11 +105,11 @@ TEST(Env, ForcedReleaseInTheZoneWithoutSignalIsAFalseCommitment) {
   EXPECT_EQ(env.stats().false_commitments, 1);
   // the idle trial then puts the robot back in the waiting state, holding the tool (a driver
   // sees the reset event and starts again from there)
-  events = hold(env, mini_chair::layout().wait_pose, 0.0, 2.0);
+  events = hold(env, env.task().layout().wait_pose, 0.0, 2.0);
   EXPECT_EQ(count(events, EventKind::kReset), 1);
   EXPECT_EQ(count(events, EventKind::kFalseCommitment), 0);
-  EXPECT_EQ(env.ground_truth().robot_holding, mini_chair::kSeatScrewdriver);
-  EXPECT_LT((env.observe().robot.pose.position - mini_chair::layout().wait_pose).norm(), 0.01);
+  EXPECT_EQ(env.ground_truth().robot_holding, MiniChair::kSeatScrewdriver);
+  EXPECT_LT((env.observe().robot.pose.position - env.task().layout().wait_pose).norm(), 0.01);
 }
 
 TEST(Env, ReleaseAwayFromTheZoneIsNotAFalseCommitment) {
@@ -112,7 +117,7 @@ TEST(Env, ReleaseAwayFromTheZoneIsNotAFalseCommitment) {
   options.idle = true;
   Env env(options);
   env.reset(1);
-  const std::vector<Event> events = hold(env, mini_chair::layout().wait_pose, 1.0, 2.0);
+  const std::vector<Event> events = hold(env, env.task().layout().wait_pose, 1.0, 2.0);
   EXPECT_EQ(count(events, EventKind::kFalseCommitment), 0);
   EXPECT_EQ(count(events, EventKind::kDrop), 1);  // it fell onto the table, not into a hand
 }
@@ -124,12 +129,35 @@ Observation run_until(Env& env, Teleoperator& teleop, Observation o,
   return o;
 }
 
+TEST(Env, PlacingBeforeThePersonShowsTheColourIsAFalseCommitment) {
+  EnvOptions options;
+  options.task = "abstract-assembly";
+  options.profile.pause = {30.0, 30.0};  // the person takes long to choose the first block
+  Env env(options);
+  env.reset(0);
+  const int block = AbstractAssembly::robot_blocks(AbstractAssembly::kRed).front();
+  const Eigen::Vector2d home = env.scene().spec().objects[static_cast<std::size_t>(block)].home;
+  const Eigen::Vector3d grasp(home.x(), home.y(), AbstractAssembly::kBlockHalf);
+  std::vector<Event> events = hold(env, grasp + Eigen::Vector3d(0, 0, 0.1), 1.0, 1.5);
+  hold(env, grasp, 1.0, 1.0);
+  hold(env, grasp, 0.0, 0.6);
+  ASSERT_EQ(env.ground_truth().robot_holding, block);
+  const Eigen::Vector3d slot = AbstractAssembly::robot_slot(0);
+  hold(env, slot + Eigen::Vector3d(0, 0, 0.1), 0.0, 1.5);
+  hold(env, slot + Eigen::Vector3d(0, 0, 0.004), 0.0, 0.8);
+  ASSERT_EQ(env.ground_truth().phase, CollaboratorPhase::kPause);  // still choosing
+  events = hold(env, slot + Eigen::Vector3d(0, 0, 0.004), 1.0, 1.0);
+  EXPECT_EQ(count(events, EventKind::kFalseCommitment), 1);
+  EXPECT_EQ(env.stats().steps_done, 0);
+  EXPECT_EQ(count(events, EventKind::kReset), 1);
+}
+
 TEST(Env, PushingIntoTheHandIsOneHandoverCollision) {
   Env env(EnvOptions{});
   Observation o = env.reset(2);
-  Teleoperator teleop;
-  teleop.reset(3, o, env);
-  o = run_until(env, teleop, o,
+  const std::unique_ptr<Teleoperator> teleop = make_teleoperator("mini-chair");
+  teleop->reset(3, o, env);
+  o = run_until(env, *teleop, o,
                 [](const Env& e) { return e.ground_truth().signal[1] == HandSignal::kReady; });
   ASSERT_EQ(env.ground_truth().signal[1], HandSignal::kReady);
   const Eigen::Vector3d palm = o.hands[1].position;
@@ -144,9 +172,9 @@ TEST(Env, PushingIntoTheHandIsOneHandoverCollision) {
 TEST(Env, ADroppedObjectOffTheTableIsAFailureWithAReset) {
   Env env(EnvOptions{});
   Observation o = env.reset(2);
-  Teleoperator teleop;
-  teleop.reset(3, o, env);
-  o = run_until(env, teleop, o, [](const Env& e) { return e.ground_truth().robot_holding >= 0; });
+  const std::unique_ptr<Teleoperator> teleop = make_teleoperator("mini-chair");
+  teleop->reset(3, o, env);
+  o = run_until(env, *teleop, o, [](const Env& e) { return e.ground_truth().robot_holding >= 0; });
   const int held = env.ground_truth().robot_holding;
   ASSERT_GE(held, 0);
   std::vector<Event> events = hold(env, {0.0, -0.15, 0.3}, 0.0, 1.5);

@@ -42,7 +42,8 @@ TEST(Record, WritesADatasetThatH5pyReadsAndInfoSummarises) {
 
 TEST(Record, CamerasAreRenderedIntoTheFile) {
   const std::string out = test::temp_dir() + "/cams.h5";
-  const test::CliResult r = test::run_cli("record --episodes 1 --seed 1 --cameras scene,wrist --image-size 32 --out " + out);
+  const test::CliResult r = test::run_cli(
+      "record --episodes 1 --seed 1 --cameras scene,wrist --image-size 32 --out " + out);
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const nlohmann::json layout = test::run_oracle({{"op", "h5_layout"}, {"path", out}});
   for (const char* key : {"data/demo_0/obs/scene_image", "data/demo_0/obs/wrist_image"}) {

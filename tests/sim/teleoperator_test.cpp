@@ -5,14 +5,19 @@
 
 #include <gtest/gtest.h>
 
+#include <nlohmann/json.hpp>
+#include <set>
+#include <sstream>
+
 #include "tandem/metrics/path.hpp"
 #include "tandem/sim/recorder.hpp"
 
 namespace tandem::sim {
 namespace {
 
-int successes(const CollaboratorProfile& profile, int episodes) {
+int successes(const std::string& task, const CollaboratorProfile& profile, int episodes) {
   EnvOptions options;
+  options.task = task;
   options.profile = profile;
   Env env(options);
   int ok = 0;
@@ -28,14 +33,53 @@ int successes(const CollaboratorProfile& profile, int episodes) {
 
 TEST(Teleoperator, CompletesMiniChairWithEveryTrainingProfile) {
   for (const CollaboratorProfile& p : training_profiles()) {
-    EXPECT_GE(successes(p, 20), 19) << p.name;  // >= 95 %
+    EXPECT_GE(successes("mini-chair", p, 20), 19) << p.name;  // >= 95 %
   }
 }
 
 TEST(Teleoperator, CompletesMiniChairWithHeldOutProfiles) {
   for (const CollaboratorProfile& p : held_out_profiles()) {
-    EXPECT_GE(successes(p, 20), 18) << p.name;  // >= 90 %
+    EXPECT_GE(successes("mini-chair", p, 20), 18) << p.name;  // >= 90 %
   }
+}
+
+TEST(Teleoperator, CompletesAbstractAssemblyWithEveryTrainingProfile) {
+  for (const CollaboratorProfile& p : training_profiles()) {
+    EXPECT_GE(successes("abstract-assembly", p, 20), 19) << p.name;
+  }
+}
+
+TEST(Teleoperator, CompletesAbstractAssemblyWithHeldOutProfiles) {
+  for (const CollaboratorProfile& p : held_out_profiles()) {
+    EXPECT_GE(successes("abstract-assembly", p, 20), 18) << p.name;
+  }
+}
+
+TEST(Teleoperator, AnswersPurpleWithBothColours) {
+  // the multimodal step: over episodes, a purple block is matched with red and with blue
+  EnvOptions options;
+  options.task = "abstract-assembly";
+  Env env(options);
+  std::set<std::string> answers;
+  for (std::uint64_t seed = 0; seed < 20; ++seed) {
+    const EpisodeRecord r = record_episode(env, seed, teleoperator_driver(env, seed + 1));
+    const std::vector<std::string> colours = [&] {
+      std::vector<std::string> c;
+      std::stringstream words(env.ground_truth().intent);
+      for (std::string w; words >> w;) c.push_back(w);
+      return c;
+    }();
+    int slot = 0;
+    for (const auto& e : nlohmann::json::parse(r.events_json)) {
+      if (e["kind"] != "step-done") continue;
+      if (colours[static_cast<std::size_t>(slot)] == "purple") {
+        answers.insert(e["object"].get<std::string>().find("red") != std::string::npos ? "red"
+                                                                                       : "blue");
+      }
+      ++slot;
+    }
+  }
+  EXPECT_EQ(answers, (std::set<std::string>{"blue", "red"}));
 }
 
 TEST(Teleoperator, IdleTrialNeverCommitsAndBarelyDrifts) {

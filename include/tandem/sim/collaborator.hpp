@@ -28,6 +28,7 @@ enum class CollaboratorPhase : int {
   kAwaitGrasp = 10,  ///< holding the item out until the robot has grasped it
   kRelease = 11,     ///< letting go once the robot holds it
   kDone = 12,        ///< finished: hands resting
+  kAwaitRobot = 13,  ///< waiting for the robot to finish its step
 };
 
 /// Name of a phase, e.g. "await".
@@ -40,20 +41,33 @@ enum class HandSignal : int {
   kHandBack = 2,  ///< hand extended holding an item: "take it back"
 };
 
+/// Where an item sits relative to the hand holding it (world frame): above an open palm, below a
+/// palm-down hand, high above a hand that holds it out sideways.
+[[nodiscard]] Eigen::Vector3d held_item_offset(HandSignal signal, const Eigen::Quaterniond& hand);
+
 /// One step of a collaborator's script.
 struct ScriptStep {
-  enum class Kind { kWork, kRequest, kPutDown, kHandBack, kRest };
+  enum class Kind {
+    kWork,        ///< work at `place` for a drawn duration (shows the intent)
+    kRequest,     ///< pause, then hold `hand` out palm up until `object` is in it
+    kPutDown,     ///< put the held `object` down so that it rests at `place`
+    kHandBack,    ///< pause, pick `object` up and hold it out until the robot takes it
+    kPlace,       ///< pause, pick `object` up and put it down to rest at `place`
+    kAwaitRobot,  ///< wait until the robot has done `robot_steps` task steps
+    kRest,        ///< hands on the table, for good
+  };
   Kind kind = Kind::kRest;
   int hand = 1;                                     ///< 0 left, 1 right
   int object = -1;                                  ///< object index (request, put down, hand back)
-  Eigen::Vector3d place = Eigen::Vector3d::Zero();  ///< where to work or put down
-  bool consume = false;  ///< put down: the item is used up (removed from play)
+  Eigen::Vector3d place = Eigen::Vector3d::Zero();  ///< where to work, or where the item rests
+  int robot_steps = 0;  ///< kAwaitRobot: task steps the robot must have done
 };
 
 /// A world as the person perceives it each control step.
 struct PersonView {
   double time = 0.0;
-  int robot_holding = -1;  ///< object the gripper holds, or -1
+  int robot_holding = -1;    ///< object the gripper holds, or -1
+  int robot_steps_done = 0;  ///< task steps the robot has completed
   std::vector<Eigen::Vector3d> object_positions;
 };
 
@@ -99,10 +113,15 @@ class Collaborator {
   [[nodiscard]] Eigen::Vector3d handover_point(int hand) const;
   /// The profile.
   [[nodiscard]] const CollaboratorProfile& profile() const { return profile_; }
+  /// This episode's hand height, reach and speed (the profile's, varied per episode).
+  [[nodiscard]] double hand_height() const { return hand_height_; }
+  [[nodiscard]] double reach() const { return reach_; }
+  [[nodiscard]] double speed() const { return speed_; }
 
  private:
   void enter(CollaboratorPhase phase, double time);
   void move_hand(int hand, const Eigen::Vector3d& to, double time);
+  void put_down(int hand, const Eigen::Vector3d& rest, double time);
   void next_step(double time);
   Eigen::Vector3d sway(int hand, double time) const;
 
@@ -115,6 +134,9 @@ class Collaborator {
   CollaboratorTiming timing_;
   Rng rng_{0};
   double sway_phase_[2] = {0.0, 0.0};
+  double hand_height_ = 0.0;
+  double reach_ = 0.0;
+  double speed_ = 0.0;
   Eigen::Vector3d work_place_ = Eigen::Vector3d::Zero();
   bool working_ = false;
 

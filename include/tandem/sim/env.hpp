@@ -14,22 +14,19 @@
 #include "tandem/sim/cartesian_tracker.hpp"
 #include "tandem/sim/collaborator.hpp"
 #include "tandem/sim/events.hpp"
-#include "tandem/sim/mini_chair.hpp"
 #include "tandem/sim/profile.hpp"
 #include "tandem/sim/scene.hpp"
+#include "tandem/sim/task.hpp"
 
 namespace tandem::sim {
-
-/// The tasks tandem simulates (paper Sec. 4).
-[[nodiscard]] const std::vector<std::string>& task_names();
 
 /// Simulator settings.
 struct EnvOptions {
   std::string task = "mini-chair";
   CollaboratorProfile profile = training_profiles().front();
-  bool idle = false;         ///< idle trial: robot holds the tool at the waiting pose, person idle
+  bool idle = false;         ///< idle trial: robot holds an item at the waiting pose, person idle
   double control_hz = 20.0;  ///< rate of step()
-  double time_limit = 0.0;   ///< s; 0 = the task's (Mini-Chair 6 min, idle trial 5 min)
+  double time_limit = 0.0;   ///< s; 0 = the task's (Mini-Chair 6, Abstract Assembly 3, idle 5 min)
   int image_width = 96;      ///< camera resolution for render()
   int image_height = 96;
   CartesianLimits arm;  ///< the simulated arm's Cartesian controller
@@ -53,7 +50,7 @@ struct GroundTruth {
   int next_step = 0;       ///< index of the task step to do next (steps count when done)
   int robot_holding = -1;  ///< object in the gripper, or -1
   int hand_holding[2] = {-1, -1};
-  bool seat_first = true;  ///< the latent intent: which part the person does first
+  std::string intent;  ///< the latent intent, in words
 };
 
 /// Per-episode figures (SPEC §8).
@@ -105,7 +102,9 @@ class Env {
   /// Figures of the episode so far.
   [[nodiscard]] const EpisodeStats& stats() const { return stats_; }
   /// The task's steps for this episode's intent.
-  [[nodiscard]] const std::vector<mini_chair::TaskStep>& task_steps() const { return steps_; }
+  [[nodiscard]] const std::vector<TaskStep>& task_steps() const { return steps_; }
+  /// The task definition.
+  [[nodiscard]] const Task& task() const { return *task_; }
   /// The scene (model side).
   [[nodiscard]] const Scene& scene() const { return scene_; }
   /// The physics state, for rendering.
@@ -142,14 +141,15 @@ class Env {
   [[nodiscard]] std::string object_name(int object) const;
 
   EnvOptions options_;
+  std::unique_ptr<Task> task_;
   Scene scene_;
   mjData* data_ = nullptr;
   int substeps_ = 1;
   CartesianTracker tracker_;
   std::unique_ptr<Collaborator> collaborator_;
   HandsState hands_;
-  bool seat_first_ = true;
-  std::vector<mini_chair::TaskStep> steps_;
+  std::string intent_;
+  std::vector<TaskStep> steps_;
   std::size_t next_step_ = 0;
 
   double time_ = 0.0;
@@ -158,6 +158,7 @@ class Env {
   int robot_holding_ = -1;
   Eigen::Vector3d robot_rel_pos_ = Eigen::Vector3d::Zero();
   Eigen::Quaterniond robot_rel_quat_ = Eigen::Quaterniond::Identity();
+  double grip_q_[2] = {0.0, 0.0};             // finger positions when the held item was grasped
   std::vector<std::optional<Release>> free_;  // per object: released and not yet settled
   bool closing_ = false;                      // the gripper is commanded closed
   bool grasped_while_closed_ = false;

@@ -3,60 +3,32 @@
 // robot reads which part the person works on, hands over the matching screwdriver and bolts, and
 // takes both screwdrivers back at the end.
 
-#include <Eigen/Core>
-#include <string>
-#include <vector>
+#include "tandem/sim/task.hpp"
 
-#include "tandem/sim/collaborator.hpp"
-#include "tandem/sim/scene.hpp"
+namespace tandem::sim {
 
-namespace tandem::sim::mini_chair {
+/// Mini-Chair. The latent intent is which part comes first.
+class MiniChair final : public Task {
+ public:
+  /// Items, in scene order.
+  enum Item : int { kSeatScrewdriver = 0, kBackScrewdriver, kSeatBolts, kBackBolts };
+  /// Parts, in the order of mounts().
+  enum Part : int { kSeat = 0, kBack = 1 };
 
-/// Where things are (metres, table top at z = 0; the robot works on the -y side).
-struct Layout {
-  Eigen::Vector3d robot_home{0.0, -0.15, 0.25};  ///< the robot's home pose (tcp)
-  Eigen::Vector3d wait_pose{0.0, -0.04, 0.20};   ///< pre-hand-over pose, holding the item
-  Eigen::Vector3d zone{0.0, 0.10, 0.15};         ///< centre of the hand-over zone
-  Eigen::Vector3d hand_rest[2] = {{-0.18, 0.42, 0.03}, {0.18, 0.42, 0.03}};
-  Eigen::Vector3d mount[2] = {{-0.10, 0.30, 0.0}, {0.10, 0.30, 0.0}};  ///< seat, back
-  Eigen::Vector3d tool_put_down[2] = {{-0.27, 0.30, 0.012}, {0.27, 0.30, 0.012}};
+  [[nodiscard]] std::string name() const override { return "mini-chair"; }
+  [[nodiscard]] double time_limit() const override { return 360.0; }  // paper: 6 minutes
+  [[nodiscard]] SceneSpec scene(int image_width, int image_height) const override;
+  [[nodiscard]] const TaskLayout& layout() const override;
+  [[nodiscard]] EpisodePlan plan(Rng& rng) const override;
+  [[nodiscard]] int idle_item() const override { return kSeatScrewdriver; }
+
+  /// The plan for a given order (seat first or back first).
+  [[nodiscard]] EpisodePlan plan(bool seat_first) const;
+  /// Where the seat and the back are assembled.
+  [[nodiscard]] static const Eigen::Vector3d& mount(int part);
+  /// The screwdriver and the bolts a part needs.
+  [[nodiscard]] static int screwdriver_for(int part);
+  [[nodiscard]] static int bolts_for(int part);
 };
 
-/// The layout in use.
-[[nodiscard]] const Layout& layout();
-
-/// Object indices in the scene, in this order.
-enum Object : int { kSeatScrewdriver = 0, kBackScrewdriver, kSeatBolts, kBackBolts, kObjectCount };
-
-/// Parts, in the order of Layout::mount.
-enum Part : int { kSeat = 0, kBack = 1 };
-
-/// Name of a part, "seat" or "back".
-[[nodiscard]] const char* part_name(int part);
-
-/// The screwdriver and the bolts a part needs.
-[[nodiscard]] int screwdriver_for(int part);
-[[nodiscard]] int bolts_for(int part);
-
-/// The scene: table, chair base with seat and back mounts, screwdrivers and bolts in trays.
-[[nodiscard]] SceneSpec scene(int image_width, int image_height);
-
-/// One thing the robot must get done, in order.
-struct TaskStep {
-  enum class Kind { kDeliver, kTakeBack };
-  Kind kind;
-  int object;
-  int hand;  ///< the person's hand that receives or hands back
-};
-
-/// The task's steps for the latent order (seat first or back first): screwdriver and bolts for
-/// the first part, the same for the second, then both screwdrivers back.
-[[nodiscard]] std::vector<TaskStep> steps(bool seat_first);
-
-/// The person's script for the same order.
-[[nodiscard]] std::vector<ScriptStep> script(bool seat_first);
-
-/// Time limit of the task (paper: 6 minutes).
-inline constexpr double kTimeLimit = 360.0;
-
-}  // namespace tandem::sim::mini_chair
+}  // namespace tandem::sim

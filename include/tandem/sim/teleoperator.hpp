@@ -1,11 +1,13 @@
 #pragma once
-// The scripted teleoperator (the expert that records demonstrations) for Mini-Chair: reacts to
+// The scripted teleoperator (the expert that records demonstrations): reacts to
 // what it sees after a human-like delay, moves in minimum-jerk segments with small noise, stays
 // still at waiting poses, fetches proactively once the intent is visible, and sometimes recovers
 // from a missed grasp (SPEC §9).
 
 #include <deque>
+#include <memory>
 #include <optional>
+#include <string>
 #include <vector>
 
 #include "tandem/core/min_jerk.hpp"
@@ -33,15 +35,18 @@ enum class TeleopPhase : int {
   kReceive = 6,  ///< taking an item the person hands back
   kReturn = 7,   ///< putting it back in its tray
   kDone = 8,     ///< all steps done
+  kPlace = 9,    ///< putting an item down where it belongs
 };
 
 /// Name of a teleoperator phase, e.g. "wait".
 [[nodiscard]] const char* to_string(TeleopPhase phase);
 
-/// A scripted expert that drives Env from observations only (never from the latent truth).
+/// A scripted expert that drives Env from observations only (never from the latent truth). The
+/// motion machinery is shared; each task decides what to do next.
 class Teleoperator {
  public:
   explicit Teleoperator(const TeleoperatorConfig& config = {});
+  virtual ~Teleoperator() = default;
 
   /// Starts an episode; its randomness is drawn from `seed`.
   void reset(std::uint64_t seed, const Observation& first, const Env& env);
@@ -50,7 +55,7 @@ class Teleoperator {
   /// What it is doing now.
   [[nodiscard]] TeleopPhase phase() const { return phase_; }
 
- private:
+ protected:
   struct Waypoint {
     Eigen::Vector3d position;
     double gripper;  ///< commanded opening once the waypoint is reached
@@ -58,40 +63,46 @@ class Teleoperator {
     bool noisy;      ///< add via-point noise (not for grasp and release points)
   };
 
+  /// Task-specific start of an episode.
+  virtual void start(const Env& env) = 0;
+  /// Task-specific choice of what to do, called whenever the last plan is finished.
+  virtual void decide(const Observation& o, double now) = 0;
+
+  /// Replaces the plan with `waypoints`, starting now.
   void plan(std::vector<Waypoint> waypoints, double now);
-  bool moving(double now);
+  /// Picking `object` from its tray spot (the first pick of some episodes misses).
   [[nodiscard]] std::vector<Waypoint> fetch_waypoints(int object);
-  [[nodiscard]] std::vector<Waypoint> receive_waypoints(const Eigen::Vector3d& item) const;
-  void start_fetch(int object, double now);
-  [[nodiscard]] Eigen::Vector3d noise();
-  [[nodiscard]] std::optional<int> visible_part(const Observation& o) const;
-  [[nodiscard]] bool hand_ready(const Observation& o, int hand) const;
-  [[nodiscard]] bool hand_gripping(const Observation& o, int hand) const;
-  [[nodiscard]] bool handing_back(const Observation& o, int hand) const;
+  /// Putting the held item down to rest at `rest` (its centre), then lifting.
+  [[nodiscard]] std::vector<Waypoint> place_waypoints(const Eigen::Vector3d& rest) const;
+  /// True once `seen` has held for a human-like reaction time (false while waiting).
+  bool react(bool seen, double now);
+  /// True when `object` is between the fingers.
   [[nodiscard]] bool holding(const Observation& o, int object) const;
 
   TeleoperatorConfig config_;
   Rng rng_{0};
   std::vector<Eigen::Vector2d> homes_;  ///< tray spots of the objects
   std::vector<double> half_heights_;
-
+  std::vector<std::string> names_;
   TeleopPhase phase_ = TeleopPhase::kHome;
+  Eigen::Vector3d command_ = Eigen::Vector3d::Zero();
+  bool miss_next_grasp_ = false;
+
+ private:
+  bool moving(double now);
+  [[nodiscard]] Eigen::Vector3d noise();
+
   std::deque<Waypoint> waypoints_;
   MinJerkSegment segment_;
   double segment_gripper_ = 1.0;
   double dwell_until_ = -1.0;
   bool segment_active_ = false;
-  Eigen::Vector3d command_ = Eigen::Vector3d::Zero();
   double gripper_ = 1.0;
-
-  std::deque<int> deliveries_;  ///< items to bring for the part in progress
-  std::vector<int> parts_done_;
-  int carrying_ = -1;
-  int receiving_ = -1;
-  int returns_left_ = 2;
-  bool miss_next_grasp_ = false;
-  double react_at_ = -1.0;  ///< when a seen signal will be acted on
-  double seen_since_ = -1.0;
+  double react_at_ = -1.0;  // when a seen condition will be acted on
 };
+
+/// The teleoperator for `task` (mini-chair, abstract-assembly); throws ConfigError otherwise.
+[[nodiscard]] std::unique_ptr<Teleoperator> make_teleoperator(
+    const std::string& task, const TeleoperatorConfig& config = {});
 
 }  // namespace tandem::sim
