@@ -53,12 +53,12 @@ EpisodePlan MiniChair::plan(bool seat_first) const {
   const int first = seat_first ? kSeat : kBack;
   const int second = 1 - first;
   using Kind = TaskStep::Kind;
-  p.steps = {{Kind::kDeliver, {screwdriver_for(first)}, 1, {}},
-             {Kind::kDeliver, {bolts_for(first)}, 0, {}},
-             {Kind::kDeliver, {screwdriver_for(second)}, 1, {}},
-             {Kind::kDeliver, {bolts_for(second)}, 0, {}},
-             {Kind::kTakeBack, {screwdriver_for(first)}, 1, {}},
-             {Kind::kTakeBack, {screwdriver_for(second)}, 1, {}}};
+  p.steps = {{Kind::kDeliver, {screwdriver_for(first)}, 1},
+             {Kind::kDeliver, {bolts_for(first)}, 0},
+             {Kind::kDeliver, {screwdriver_for(second)}, 1},
+             {Kind::kDeliver, {bolts_for(second)}, 0},
+             {Kind::kTakeBack, {screwdriver_for(first)}, 1},
+             {Kind::kTakeBack, {screwdriver_for(second)}, 1}};
   std::vector<ScriptStep>& s = p.script;
   const auto add = [&s](ScriptStep::Kind kind, int hand, int object, const Eigen::Vector3d& place) {
     ScriptStep step;
@@ -71,14 +71,15 @@ EpisodePlan MiniChair::plan(bool seat_first) const {
   using Script = ScriptStep::Kind;
   for (const int part : {first, second}) {
     add(Script::kWork, 1, -1, kMounts[part]);  // positioning the part: shows which one
-    add(Script::kRequest, 1, screwdriver_for(part), {});
+    add(Script::kRequest, 1, screwdriver_for(part), Eigen::Vector3d::Zero());
     add(Script::kWork, 1, -1, kMounts[part]);
-    add(Script::kRequest, 0, bolts_for(part), {});
+    add(Script::kRequest, 0, bolts_for(part), Eigen::Vector3d::Zero());
     add(Script::kWork, 1, -1, kMounts[part]);  // driving the bolts
     add(Script::kPutDown, 0, bolts_for(part), kMounts[part] + Eigen::Vector3d(0.0, 0.03, 0.016));
     add(Script::kPutDown, 1, screwdriver_for(part), kToolPutDown[part]);
   }
-  for (const int part : {first, second}) add(Script::kHandBack, 1, screwdriver_for(part), {});
+  for (const int part : {first, second})
+    add(Script::kHandBack, 1, screwdriver_for(part), Eigen::Vector3d::Zero());
   return p;
 }
 
