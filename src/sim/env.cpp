@@ -502,6 +502,11 @@ StepResult Env::step(const StateVector& action) {
   return result;
 }
 
+Image Env::render(const std::string& camera) {
+  if (!renderer_) renderer_ = std::make_unique<Renderer>(scene_);
+  return renderer_->render(*this, camera);
+}
+
 Observation Env::observe() const {
   Observation o;
   o.time = time_;

@@ -72,7 +72,7 @@ std::string scene_mjcf(const SceneSpec& spec) {
       <geom name="gripper_palm" type="box" size="0.05 0.02 0.012" rgba="0.25 0.25 0.28 1" mass="0.6" {5}/>
       <geom name="gripper_wrist" type="cylinder" fromto="0 0 0.012 0 0 0.06" size="0.025" rgba="0.3 0.3 0.33 1" mass="0.3" {5}/>
       <site name="tcp" pos="0 0 -{6}" size="0.004" rgba="1 0 0 0.5"/>
-      <camera name="wrist" pos="0 -0.06 0.03" xyaxes="1 0 0 0 -0.5 0.87" fovy="70"/>
+      <camera name="wrist" pos="0 -0.06 0.03" xyaxes="1 0 0 0 0.87 0.5" fovy="70"/>
       <body name="finger_left" pos="0 0.006 -0.045">
         <joint name="finger_left" type="slide" axis="0 1 0" range="0 {7}" damping="20"/>
         <geom name="finger_left" type="box" size="0.012 0.004 0.035" rgba="0.2 0.2 0.2 1" mass="0.05" friction="1.5 0.01 0.001" {5}/>

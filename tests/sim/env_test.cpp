@@ -52,6 +52,23 @@ TEST(CartesianTracker, RespectsSpeedAndAccelerationAndStopsOnTarget) {
   EXPECT_LT(t.velocity().norm(), 0.02);
 }
 
+TEST(Env, RendersBothCameras) {
+  EnvOptions options;
+  options.image_width = 48;
+  options.image_height = 32;
+  Env env(options);
+  env.reset(0);
+  for (const char* camera : {"scene", "wrist"}) {
+    const Image image = env.render(camera);
+    ASSERT_EQ(image.width, 48);
+    ASSERT_EQ(image.height, 32);
+    ASSERT_EQ(image.pixels.size(), 48u * 32u * 3u);
+    const auto [lo, hi] = std::minmax_element(image.pixels.begin(), image.pixels.end());
+    EXPECT_GT(*hi - *lo, 50) << camera;  // a picture, not a blank buffer
+  }
+  EXPECT_THROW((void)env.render("ceiling"), ConfigError);
+}
+
 TEST(Env, RejectsBadOptions) {
   EnvOptions o;
   o.task = "chess";

@@ -15,6 +15,7 @@
 #include "tandem/sim/collaborator.hpp"
 #include "tandem/sim/events.hpp"
 #include "tandem/sim/profile.hpp"
+#include "tandem/sim/renderer.hpp"
 #include "tandem/sim/scene.hpp"
 #include "tandem/sim/task.hpp"
 
@@ -97,6 +98,9 @@ class Env {
 
   /// The current observation.
   [[nodiscard]] Observation observe() const;
+  /// The named camera's view ("scene" or "wrist") at the configured image size; the offscreen
+  /// context is created on first use. Throws ConfigError for an unknown camera.
+  [[nodiscard]] Image render(const std::string& camera);
   /// The latent truth now.
   [[nodiscard]] GroundTruth ground_truth() const;
   /// Figures of the episode so far.
@@ -147,6 +151,7 @@ class Env {
   int substeps_ = 1;
   CartesianTracker tracker_;
   std::unique_ptr<Collaborator> collaborator_;
+  std::unique_ptr<Renderer> renderer_;
   HandsState hands_;
   std::string intent_;
   std::vector<TaskStep> steps_;
