@@ -159,6 +159,22 @@ std::vector<hsize_t> dims_of(hid_t d) {
   return dims;
 }
 
+// names of the links in a group, in name order
+std::vector<std::string> link_names(hid_t group) {
+  H5G_info_t info;
+  H5Gget_info(group, &info);
+  std::vector<std::string> names;
+  for (hsize_t i = 0; i < info.nlinks; ++i) {
+    const ssize_t size =
+        H5Lget_name_by_idx(group, ".", H5_INDEX_NAME, H5_ITER_INC, i, nullptr, 0, H5P_DEFAULT);
+    std::string name(static_cast<std::size_t>(size), '\0');
+    H5Lget_name_by_idx(group, ".", H5_INDEX_NAME, H5_ITER_INC, i, name.data(), name.size() + 1,
+                       H5P_DEFAULT);
+    names.push_back(std::move(name));
+  }
+  return names;
+}
+
 Handle open_dataset(hid_t loc, const std::string& name, const std::string& where) {
   if (H5Lexists(loc, name.c_str(), H5P_DEFAULT) <= 0) {
     throw DataError(fmt::format("{}: missing dataset '{}'", where, name));
@@ -350,15 +366,8 @@ Dataset::Dataset(const std::filesystem::path& path) : path_(path) {
       info_.robot_phase_codes =
           codes_from(read_attr_string(data, "robot_phase_names", where), where);
     }
-    H5G_info_t group_info;
-    H5Gget_info(data, &group_info);
     std::vector<std::pair<int, std::string>> numbered;
-    for (hsize_t i = 0; i < group_info.nlinks; ++i) {
-      const ssize_t size =
-          H5Lget_name_by_idx(data, ".", H5_INDEX_NAME, H5_ITER_INC, i, nullptr, 0, H5P_DEFAULT);
-      std::string name(static_cast<std::size_t>(size), '\0');
-      H5Lget_name_by_idx(data, ".", H5_INDEX_NAME, H5_ITER_INC, i, name.data(), name.size() + 1,
-                         H5P_DEFAULT);
+    for (const std::string& name : link_names(data)) {
       if (name.rfind("demo_", 0) == 0) {
         int index = -1;
         if (std::sscanf(name.c_str() + 5, "%d", &index) == 1) numbered.emplace_back(index, name);
@@ -407,14 +416,7 @@ EpisodeRecord Dataset::read(const std::string& demo, bool with_images) const {
     e.events_json = read_strings(g, "events", where).front();
   Handle obs(H5Gopen2(g, "obs", H5P_DEFAULT), H5Gclose);
   if (!obs.valid()) throw DataError(where + ": missing group 'obs'");
-  H5G_info_t info;
-  H5Gget_info(obs, &info);
-  for (hsize_t i = 0; i < info.nlinks; ++i) {
-    const ssize_t size =
-        H5Lget_name_by_idx(obs, ".", H5_INDEX_NAME, H5_ITER_INC, i, nullptr, 0, H5P_DEFAULT);
-    std::string key(static_cast<std::size_t>(size), '\0');
-    H5Lget_name_by_idx(obs, ".", H5_INDEX_NAME, H5_ITER_INC, i, key.data(), key.size() + 1,
-                       H5P_DEFAULT);
+  for (const std::string& key : link_names(obs)) {
     Handle d = open_dataset(obs, key, where + "/obs");
     const std::vector<hsize_t> kd = dims_of(d);
     if (kd.size() == 4) {

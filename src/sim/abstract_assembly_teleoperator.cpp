@@ -69,9 +69,7 @@ void AbstractAssemblyTeleoperator::decide(const Observation& o, double now) {
         plan(std::move(place), now);
         phase_ = TeleopPhase::kPlace;
       } else {
-        std::vector<Waypoint> retry = {{command_, 1.0, 0.3, false}};
-        for (const Waypoint& w : fetch_waypoints(carrying_)) retry.push_back(w);
-        plan(std::move(retry), now);
+        plan(regrasp_waypoints(carrying_), now);
       }
       break;
     case TeleopPhase::kPlace:

@@ -330,10 +330,7 @@ void Env::settle_free_objects(std::vector<Event>& events) {
         reset_object(object);
         add(events, EventKind::kReset, Severity::kInfo, object, "experimenter put it back");
       } else if (next->accepts(object)) {
-        ++next_step_;
-        ++stats_.steps_done;
-        last_progress_time_ = time_;
-        add(events, EventKind::kStepDone, Severity::kInfo, object, "placed");
+        complete_step(events, object, "placed");
       } else if (r.by_robot) {
         add(events, EventKind::kWrongCommitment, Severity::kFailure, object,
             fmt::format("placed {} where {} belongs", object_name(object),
@@ -345,10 +342,7 @@ void Env::settle_free_objects(std::vector<Event>& events) {
     }
     if (home) {
       if (next && next->accepts(object) && next->kind == TaskStep::Kind::kTakeBack) {
-        ++next_step_;
-        ++stats_.steps_done;
-        last_progress_time_ = time_;
-        add(events, EventKind::kStepDone, Severity::kInfo, object, "put back in its tray");
+        complete_step(events, object, "put back in its tray");
       }
     } else if (r.by_robot) {
       add(events, EventKind::kDrop, Severity::kFailure, object,
@@ -361,15 +355,19 @@ void Env::settle_free_objects(std::vector<Event>& events) {
   }
 }
 
+void Env::complete_step(std::vector<Event>& events, int object, const char* how) {
+  ++next_step_;
+  ++stats_.steps_done;
+  last_progress_time_ = time_;
+  add(events, EventKind::kStepDone, Severity::kInfo, object, how);
+}
+
 void Env::update_steps(std::vector<Event>& events) {
   if (next_step_ >= steps_.size()) return;
   const TaskStep& s = steps_[next_step_];
   const int held = hands_.holding[s.hand];
   if (s.kind == TaskStep::Kind::kDeliver && s.accepts(held) && robot_holding_ != held) {
-    ++next_step_;
-    ++stats_.steps_done;
-    last_progress_time_ = time_;
-    add(events, EventKind::kStepDone, Severity::kInfo, held, "delivered");
+    complete_step(events, held, "delivered");
     false_start_armed_ = true;
   }
 }

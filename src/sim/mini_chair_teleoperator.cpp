@@ -114,9 +114,7 @@ void MiniChairTeleoperator::decide(const Observation& o, double now) {
         phase_ = TeleopPhase::kCarry;
       } else {
         // missed: open, and grasp again
-        std::vector<Waypoint> retry = {{command_, 1.0, 0.3, false}};
-        for (const Waypoint& w : fetch_waypoints(carrying_)) retry.push_back(w);
-        plan(std::move(retry), now);
+        plan(regrasp_waypoints(carrying_), now);
       }
       break;
     case TeleopPhase::kCarry:

@@ -117,6 +117,12 @@ std::vector<Teleoperator::Waypoint> Teleoperator::fetch_waypoints(int object) {
           {Eigen::Vector3d(grasp.x(), grasp.y(), kLift), 0.0, 0.1, true}};
 }
 
+std::vector<Teleoperator::Waypoint> Teleoperator::regrasp_waypoints(int object) {
+  std::vector<Waypoint> retry = {{command_, 1.0, 0.3, false}};
+  for (const Waypoint& w : fetch_waypoints(object)) retry.push_back(w);
+  return retry;
+}
+
 std::vector<Teleoperator::Waypoint> Teleoperator::place_waypoints(
     const Eigen::Vector3d& rest) const {
   const Eigen::Vector3d above(rest.x(), rest.y(), 0.12);

@@ -138,6 +138,7 @@ class Env {
   void reset_object(int object);
   void reset_to_waiting();
   void update_steps(std::vector<Event>& events);
+  void complete_step(std::vector<Event>& events, int object, const char* how);
   void label_false_start(std::vector<Event>& events);
   void add(std::vector<Event>& events, EventKind kind, Severity severity, int object,
            std::string detail);

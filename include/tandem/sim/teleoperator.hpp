@@ -72,6 +72,8 @@ class Teleoperator {
   void plan(std::vector<Waypoint> waypoints, double now);
   /// Picking `object` from its tray spot (the first pick of some episodes misses).
   [[nodiscard]] std::vector<Waypoint> fetch_waypoints(int object);
+  /// After a missed grasp: open, then fetch_waypoints(object) again.
+  [[nodiscard]] std::vector<Waypoint> regrasp_waypoints(int object);
   /// Putting the held item down to rest at `rest` (its centre), then lifting.
   [[nodiscard]] std::vector<Waypoint> place_waypoints(const Eigen::Vector3d& rest) const;
   /// True once `seen` has held for a human-like reaction time (false while waiting).
