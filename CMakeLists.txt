@@ -79,8 +79,9 @@ if(TANDEM_WITH_SIM)
     src/sim/env.cpp
     src/sim/events.cpp
     src/sim/mini_chair.cpp
-    src/sim/mini_chair_teleoperator.cpp
+    src/sim/handover_teleoperator.cpp
     src/sim/profile.cpp
+    src/sim/radio.cpp
     src/sim/recorder.cpp
     src/sim/renderer.cpp
     src/sim/scene.cpp

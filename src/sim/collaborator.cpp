@@ -156,6 +156,9 @@ void Collaborator::next_step(double time) {
       put_down(s.hand, s.place, time);
       break;
     case ScriptStep::Kind::kAwaitRobot:
+      // hands back on the table: visibly waiting for the robot
+      working_ = false;
+      for (int h = 0; h < 2; ++h) move_hand(h, rest_[h], time);
       enter(CollaboratorPhase::kAwaitRobot, time);
       break;
     case ScriptStep::Kind::kRest:
@@ -194,6 +197,11 @@ const HandsState& Collaborator::update(const PersonView& view) {
           move_hand(s->hand, handover_point(s->hand), t);
           hands_.orientation[s->hand] = kPalmUp;
           enter(CollaboratorPhase::kReach, t);
+        } else if (hands_.holding[s->hand] == s->object) {
+          // already in hand: hold it out straight away
+          hands_.orientation[s->hand] = kSideways;
+          move_hand(s->hand, handover_point(s->hand), t);
+          enter(CollaboratorPhase::kOffer, t);
         } else {
           // reach for the item from above, palm down
           const int object = s->object;

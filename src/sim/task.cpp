@@ -8,6 +8,7 @@
 #include "tandem/core/error.hpp"
 #include "tandem/sim/abstract_assembly.hpp"
 #include "tandem/sim/mini_chair.hpp"
+#include "tandem/sim/radio.hpp"
 
 namespace tandem::sim {
 
@@ -23,9 +24,7 @@ const std::vector<std::string>& task_names() {
 std::unique_ptr<Task> make_task(const std::string& name) {
   if (name == "mini-chair") return std::make_unique<MiniChair>();
   if (name == "abstract-assembly") return std::make_unique<AbstractAssembly>();
-  if (name == "radio") {
-    throw ConfigError("task 'radio' is not simulated yet (mini-chair and abstract-assembly are)");
-  }
+  if (name == "radio") return std::make_unique<Radio>();
   throw ConfigError(
       fmt::format("unknown task '{}'; known tasks: {}", name, fmt::join(task_names(), ", ")));
 }

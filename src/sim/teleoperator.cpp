@@ -37,6 +37,7 @@ std::unique_ptr<Teleoperator> make_teleoperator(const std::string& task,
                                                 const TeleoperatorConfig& config) {
   if (task == "mini-chair") return std::make_unique<MiniChairTeleoperator>(config);
   if (task == "abstract-assembly") return std::make_unique<AbstractAssemblyTeleoperator>(config);
+  if (task == "radio") return std::make_unique<RadioTeleoperator>(config);
   throw ConfigError(fmt::format("no teleoperator for task '{}'", task));
 }
 
@@ -46,10 +47,12 @@ void Teleoperator::reset(std::uint64_t seed, const Observation& first, const Env
   rng_ = Rng(seed);
   homes_.clear();
   half_heights_.clear();
+  half_lengths_.clear();
   names_.clear();
   for (const ObjectSpec& o : env.scene().spec().objects) {
     homes_.push_back(o.home);
     half_heights_.push_back(o.half_size.z());
+    half_lengths_.push_back(o.half_size.x());
     names_.push_back(o.name);
   }
   waypoints_.clear();
@@ -107,8 +110,7 @@ std::vector<Teleoperator::Waypoint> Teleoperator::fetch_waypoints(int object) {
   Eigen::Vector3d grasp(home.x(), home.y(), z);
   if (miss_next_grasp_) {
     // a grasp aimed beside the item: the fingers close on nothing and it tries again
-    const double half_length = z > 0.012 ? 0.018 : 0.055;  // blocks and bolts vs screwdrivers
-    grasp.x() += half_length + 0.02;
+    grasp.x() += half_lengths_[static_cast<std::size_t>(object)] + 0.02;
     miss_next_grasp_ = false;
   }
   return {{Eigen::Vector3d(grasp.x(), grasp.y(), kAbove), 1.0, 0.0, true},

@@ -80,7 +80,7 @@ TEST(Env, RejectsBadOptions) {
               "unknown task 'chess'; known tasks: mini-chair, abstract-assembly, radio");
   }
   o.task = "radio";
-  EXPECT_THROW(o.validate(), ConfigError);
+  EXPECT_NO_THROW(o.validate());
   o.task = "abstract-assembly";
   o.idle = true;  // only Mini-Chair has an idle trial
   EXPECT_THROW(o.validate(), ConfigError);

@@ -55,6 +55,42 @@ TEST(Teleoperator, CompletesAbstractAssemblyWithHeldOutProfiles) {
   }
 }
 
+TEST(Teleoperator, CompletesRadioWithEveryTrainingProfile) {
+  for (const CollaboratorProfile& p : training_profiles()) {
+    EXPECT_GE(successes("radio", p, 20), 19) << p.name;
+  }
+}
+
+TEST(Teleoperator, CompletesRadioWithHeldOutProfiles) {
+  for (const CollaboratorProfile& p : held_out_profiles()) {
+    EXPECT_GE(successes("radio", p, 20), 18) << p.name;
+  }
+}
+
+TEST(Teleoperator, RadioHasTheHandOversAndStepsOfThePaper) {
+  // 2 tool hand-overs (R2H and H2R), 8 object hand-overs, 2 sequential robot steps
+  EnvOptions options;
+  options.task = "radio";
+  Env env(options);
+  const EpisodeRecord r = record_episode(env, 1, teleoperator_driver(env, 2));
+  ASSERT_TRUE(r.success);
+  int deliveries = 0;
+  int placements = 0;
+  int take_backs = 0;
+  for (const TaskStep& s : env.task_steps()) {
+    deliveries += s.kind == TaskStep::Kind::kDeliver ? 1 : 0;
+    placements += s.kind == TaskStep::Kind::kPlace ? 1 : 0;
+    take_backs += s.kind == TaskStep::Kind::kTakeBack ? 1 : 0;
+  }
+  EXPECT_EQ(deliveries, 9);  // the screwdriver and 8 parts
+  EXPECT_EQ(placements, 2);
+  EXPECT_EQ(take_backs, 1);
+  int handovers = 0;
+  for (const auto& e : nlohmann::json::parse(r.events_json))
+    handovers += e["kind"] == "handover" ? 1 : 0;
+  EXPECT_EQ(handovers, 9);  // robot-to-person; the person-to-robot one ends in the tray
+}
+
 TEST(Teleoperator, AnswersPurpleWithBothColours) {
   // the multimodal step: over episodes, a purple block is matched with red and with blue
   EnvOptions options;
