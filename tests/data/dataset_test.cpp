@@ -135,13 +135,18 @@ TEST(Leakage, HandWorkedWindows) {
   // cover i, i+2, i+4: the windows at 0, 2, 4 stay waiting, those at 6 and 8 reach frame 10+
   std::vector<std::int32_t> phase(10, 3);
   phase.insert(phase.end(), 6, 4);
-  const LeakageCount c = action_leakage(phase, 3, 2, 3);
+  const LeakageCount c = action_leakage(phase, {3}, 2, 3);
   EXPECT_EQ(c.waiting_windows, 5);
   EXPECT_EQ(c.leaking_windows, 2);
   EXPECT_DOUBLE_EQ(c.fraction(), 0.4);
   // past the end the last frame repeats: a recording that ends waiting never leaks
-  EXPECT_EQ(action_leakage(std::vector<std::int32_t>(7, 3), 3, 2, 16).leaking_windows, 0);
-  EXPECT_THROW((void)action_leakage(phase, 3, 0, 3), ConfigError);
+  EXPECT_EQ(action_leakage(std::vector<std::int32_t>(7, 3), {3}, 2, 16).leaking_windows, 0);
+  EXPECT_THROW((void)action_leakage(phase, {3}, 0, 3), ConfigError);
+  // several waiting phases: moving from one to the other is still waiting
+  std::vector<std::int32_t> two = {0, 0, 0, 0, 3, 3, 3, 3, 4, 4};
+  const LeakageCount both = action_leakage(two, {0, 3}, 2, 2);
+  EXPECT_EQ(both.waiting_windows, 4);  // frames 0, 2, 4, 6
+  EXPECT_EQ(both.leaking_windows, 1);  // only the window at 6 reaches frame 8
 }
 
 }  // namespace

@@ -46,7 +46,12 @@ void run_info(const InfoOptions& o) {
   std::map<int, int> robot_frames;
   std::map<std::string, int> events;
   LeakageCount leakage;
-  const auto wait = info.robot_phase_codes.find("wait");
+  // the robot waits at home (for intent, or the person's step) and at the pre-hand-over pose
+  std::vector<std::int32_t> waiting;
+  for (const char* name : {"home", "wait"}) {
+    const auto it = info.robot_phase_codes.find(name);
+    if (it != info.robot_phase_codes.end()) waiting.push_back(it->second);
+  }
   std::size_t frames = 0;
   for (const std::string& demo : dataset.demos()) {
     const EpisodeRecord e = dataset.read(demo);
@@ -60,8 +65,7 @@ void run_info(const InfoOptions& o) {
     frames += e.size();
     for (const auto& ev : nlohmann::json::parse(e.events_json))
       ++events[ev["kind"].get<std::string>()];
-    if (wait != info.robot_phase_codes.end())
-      leakage += action_leakage(e.robot_phase, wait->second, stride, o.t_pred);
+    if (!waiting.empty()) leakage += action_leakage(e.robot_phase, waiting, stride, o.t_pred);
   }
   const std::size_t n = dataset.demos().size();
   if (n == 0) return;
@@ -79,12 +83,12 @@ void run_info(const InfoOptions& o) {
   fmt::print("\n  events:");
   for (const auto& [kind, count] : events) fmt::print(" {} {}", kind, count);
   fmt::print("\n");
-  if (wait == info.robot_phase_codes.end()) {
-    fmt::print("  action leakage: the file names no 'wait' robot phase\n");
+  if (waiting.empty()) {
+    fmt::print("  action leakage: the file names no 'home' or 'wait' robot phase\n");
   } else {
     fmt::print(
-        "  action leakage (T_p = {} at {} Hz): {} of {} waiting windows ({:.1f} %) contain motion "
-        "that followed the signal\n",
+        "  action leakage (T_p = {} at {} Hz): {} of {} waiting windows (robot at home or at the "
+        "pre-hand-over pose) ({:.1f} %) contain motion that followed the signal\n",
         o.t_pred, o.policy_hz, leakage.leaking_windows, leakage.waiting_windows,
         100.0 * leakage.fraction());
   }

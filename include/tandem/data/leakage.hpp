@@ -20,8 +20,10 @@ struct LeakageCount {
 
 /// Windows start every `stride` frames (2: 20 Hz recordings at 10 Hz) and their chunk covers
 /// frames i, i + stride, ..., i + (t_pred - 1) stride, past the end repeating the last frame (as
-/// the training windows do). A window waits when robot_phase[i] == waiting_code.
+/// the training windows do). A window waits when robot_phase[i] is one of `waiting_codes`, and
+/// leaks when its chunk reaches a frame whose phase is not.
 [[nodiscard]] LeakageCount action_leakage(const std::vector<std::int32_t>& robot_phase,
-                                          std::int32_t waiting_code, int stride, int t_pred);
+                                          const std::vector<std::int32_t>& waiting_codes,
+                                          int stride, int t_pred);
 
 }  // namespace tandem
