@@ -13,11 +13,6 @@ int MiniChair::screwdriver_for(int part) {
 }
 int MiniChair::bolts_for(int part) { return part == kSeat ? kSeatBolts : kBackBolts; }
 
-const TaskLayout& MiniChair::layout() const {
-  static const TaskLayout l;
-  return l;
-}
-
 SceneSpec MiniChair::scene(int image_width, int image_height) const {
   SceneSpec spec;
   spec.image_width = image_width;

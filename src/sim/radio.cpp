@@ -17,11 +17,6 @@ const Eigen::Vector2d kRingPlace(-0.05, 0.20);
 const Eigen::Vector2d kCoverPlace(0.05, 0.20);
 }  // namespace
 
-const TaskLayout& Radio::layout() const {
-  static const TaskLayout l;
-  return l;
-}
-
 SceneSpec Radio::scene(int image_width, int image_height) const {
   SceneSpec spec;
   spec.image_width = image_width;

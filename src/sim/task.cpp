@@ -16,6 +16,11 @@ bool TaskStep::accepts(int object) const {
   return std::find(objects.begin(), objects.end(), object) != objects.end();
 }
 
+const TaskLayout& Task::layout() const {
+  static const TaskLayout defaults;
+  return defaults;
+}
+
 const std::vector<std::string>& task_names() {
   static const std::vector<std::string> names = {"mini-chair", "abstract-assembly", "radio"};
   return names;

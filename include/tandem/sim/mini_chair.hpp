@@ -18,7 +18,6 @@ class MiniChair final : public Task {
   [[nodiscard]] std::string name() const override { return "mini-chair"; }
   [[nodiscard]] double time_limit() const override { return 360.0; }  // paper: 6 minutes
   [[nodiscard]] SceneSpec scene(int image_width, int image_height) const override;
-  [[nodiscard]] const TaskLayout& layout() const override;
   [[nodiscard]] EpisodePlan plan(Rng& rng) const override;
   [[nodiscard]] int idle_item() const override { return kSeatScrewdriver; }
 

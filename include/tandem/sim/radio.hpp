@@ -19,7 +19,6 @@ class Radio final : public Task {
   [[nodiscard]] std::string name() const override { return "radio"; }
   [[nodiscard]] double time_limit() const override { return 600.0; }  // paper: 10 minutes
   [[nodiscard]] SceneSpec scene(int image_width, int image_height) const override;
-  [[nodiscard]] const TaskLayout& layout() const override;
   [[nodiscard]] EpisodePlan plan(Rng& rng) const override;
 };
 

@@ -54,8 +54,8 @@ class Task {
   [[nodiscard]] virtual double time_limit() const = 0;
   /// The scene.
   [[nodiscard]] virtual SceneSpec scene(int image_width, int image_height) const = 0;
-  /// Poses of the robot and the person.
-  [[nodiscard]] virtual const TaskLayout& layout() const = 0;
+  /// Poses of the robot and the person (the TaskLayout defaults unless a task moves them).
+  [[nodiscard]] virtual const TaskLayout& layout() const;
   /// Draws an episode's latent intent and returns its steps and script.
   [[nodiscard]] virtual EpisodePlan plan(Rng& rng) const = 0;
   /// The item the robot holds at the waiting pose in an idle trial, or -1 when the task has none.
