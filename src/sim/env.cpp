@@ -454,7 +454,8 @@ StepResult Env::step(const StateVector& action) {
     scan_contacts(events);
   }
   follow_attachments();
-  mj_forward(m, data_);
+  // positions only: the observation and the renderer need poses, the next mj_step recomputes the rest
+  mj_kinematics(m, data_);
 
   for (int h = 0; h < 2; ++h) {
     if (hands_.signal[h] != HandSignal::kNone && last_signal_[h] == HandSignal::kNone) {
