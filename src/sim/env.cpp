@@ -110,7 +110,12 @@ void Env::reset_object(int object) {
   free_[static_cast<std::size_t>(object)].reset();
 }
 
-Observation Env::reset(std::uint64_t seed) {
+Observation Env::reset(std::uint64_t seed, const ResetOptions& overrides) {
+  if (overrides.idle.value_or(options_.idle) && task_->idle_item() < 0) {
+    throw ConfigError(fmt::format("task '{}' has no idle trial (mini-chair has)", task_->name()));
+  }
+  if (overrides.profile) options_.profile = *overrides.profile;
+  if (overrides.idle) options_.idle = *overrides.idle;
   mj_resetData(scene_.model(), data_);
   Rng rng(seed);
   EpisodePlan plan = task_->plan(rng);
@@ -454,7 +459,8 @@ StepResult Env::step(const StateVector& action) {
     scan_contacts(events);
   }
   follow_attachments();
-  // positions only: the observation and the renderer need poses, the next mj_step recomputes the rest
+  // positions only: the observation and the renderer need poses, the next mj_step recomputes the
+  // rest
   mj_kinematics(m, data_);
 
   for (int h = 0; h < 2; ++h) {

@@ -108,6 +108,21 @@ TEST(Env, SameSeedSameEpisodeOtherSeedOtherTiming) {
   EXPECT_NE(a.size(), c.size());
 }
 
+TEST(Env, ResetOptionsChangeThePersonAndTheKindOfEpisode) {
+  Env env(EnvOptions{});
+  env.reset(3, {held_out_profiles()[1], true});
+  EXPECT_EQ(env.collaborator().profile().name, "held-out-2");
+  EXPECT_EQ(env.ground_truth().intent, "idle");
+  EXPECT_EQ(env.ground_truth().robot_holding, MiniChair::kSeatScrewdriver);
+  env.reset(3, {std::nullopt, false});
+  EXPECT_EQ(env.collaborator().profile().name, "held-out-2");  // kept
+  EXPECT_NE(env.ground_truth().intent, "idle");
+  EnvOptions aa;
+  aa.task = "abstract-assembly";
+  Env other(aa);
+  EXPECT_THROW(other.reset(0, {std::nullopt, true}), ConfigError);
+}
+
 TEST(Env, ForcedReleaseInTheZoneWithoutSignalIsAFalseCommitment) {
   EnvOptions options;
   options.idle = true;

@@ -36,6 +36,12 @@ struct EnvOptions {
   void validate() const;
 };
 
+/// Per-episode overrides for Env::reset (gym's `options`); unset fields keep the Env's.
+struct ResetOptions {
+  std::optional<CollaboratorProfile> profile;  ///< the person for this and later episodes
+  std::optional<bool> idle;                    ///< idle trial or task episode
+};
+
 /// What the robot can observe.
 struct Observation {
   double time = 0.0;
@@ -89,8 +95,10 @@ class Env {
   Env(const Env&) = delete;
   Env& operator=(const Env&) = delete;
 
-  /// Starts an episode: latent intent and the person's timing are drawn from `seed`.
-  Observation reset(std::uint64_t seed);
+  /// Starts an episode: latent intent and the person's timing are drawn from `seed`; `options`
+  /// may change the person or the kind of episode (throws ConfigError for an idle trial of a task
+  /// that has none).
+  Observation reset(std::uint64_t seed, const ResetOptions& options = {});
   /// Applies one absolute target [x y z qx qy qz qw g] for 1 / control_hz seconds. The gripper
   /// keeps pointing down (the orientation entries are recorded, not applied); a non-finite target
   /// holds the previous one.
