@@ -76,6 +76,26 @@ TEST_F(Cli, DriftPrintsPathLength) {
   EXPECT_NEAR(std::stod(r.output), 0.06, 1e-9);
 }
 
+TEST_F(Cli, DemoWritesTheReportWithItsPlot) {
+  const test::CliResult r = test::run_cli("demo --calls 60 --episodes 6 --out " + dir_ + "/demo");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  std::ifstream report(dir_ + "/demo/report.md");
+  const std::string text((std::istreambuf_iterator<char>(report)), {});
+  EXPECT_NE(text.find("| steer + pull, in basin | 60 |"), std::string::npos) << text;
+  EXPECT_NE(text.find("(end_distance.svg)"), std::string::npos);
+  std::ifstream svg(dir_ + "/demo/end_distance.svg");
+  const std::string plot((std::istreambuf_iterator<char>(svg)), {});
+  EXPECT_EQ(plot.rfind("<svg", 0), 0u);
+  EXPECT_NE(plot.find("</svg>"), std::string::npos);
+  // two conditions x 20 bins, plus the background and two legend swatches
+  std::size_t rects = 0;
+  for (std::size_t at = plot.find("<rect"); at != std::string::npos;
+       at = plot.find("<rect", at + 1))
+    ++rects;
+  EXPECT_EQ(rects, 43u);
+  EXPECT_NO_THROW((void)Basins::load(dir_ + "/demo/basins.json"));
+}
+
 TEST_F(Cli, BadInputNamesFileLineAndExpectation) {
   struct Case {
     std::string args;

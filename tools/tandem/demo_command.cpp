@@ -71,6 +71,55 @@ WaitingData generate_waiting_data(int episodes, Rng& rng) {
   return data;
 }
 
+// A histogram of the chosen chunks' end distances, one bar colour per condition, as SVG.
+std::string end_distance_svg(const std::vector<std::string>& names,
+                             const std::vector<std::vector<double>>& distances) {
+  constexpr int kBins = 20;
+  constexpr double kMax = 0.20;  // m
+  constexpr int kWidth = 640;
+  constexpr int kHeight = 300;
+  constexpr int kLeft = 50;
+  constexpr int kBottom = 40;
+  const char* colours[] = {"#d9534f", "#337ab7", "#5cb85c", "#f0ad4e"};
+  std::vector<std::vector<int>> counts(distances.size(), std::vector<int>(kBins, 0));
+  int top = 1;
+  for (std::size_t c = 0; c < distances.size(); ++c) {
+    for (double d : distances[c]) {
+      const int bin = std::min(kBins - 1, static_cast<int>(d / kMax * kBins));
+      top = std::max(top, ++counts[c][static_cast<std::size_t>(bin)]);
+    }
+  }
+  const double plot_w = kWidth - kLeft - 10;
+  const double plot_h = kHeight - kBottom - 30;
+  const double bar_w = plot_w / kBins / static_cast<double>(distances.size());
+  std::string svg = fmt::format(
+      R"svg(<svg xmlns="http://www.w3.org/2000/svg" width="{0}" height="{1}" font-family="sans-serif" font-size="11">
+<rect width="{0}" height="{1}" fill="white"/>
+<line x1="{2}" y1="{3}" x2="{4}" y2="{3}" stroke="black"/>
+<line x1="{2}" y1="30" x2="{2}" y2="{3}" stroke="black"/>
+<text x="{5}" y="{6}" text-anchor="middle">end of the chosen chunk: distance to the basin centre (m)</text>
+<text x="12" y="{7}" transform="rotate(-90 12 {7})" text-anchor="middle">chunks</text>
+<text x="{2}" y="{8}" text-anchor="middle">0</text><text x="{4}" y="{8}" text-anchor="middle">{9:.2f}</text>
+<text x="{10}" y="34" text-anchor="end">{11}</text>
+)svg",
+      kWidth, kHeight, kLeft, kHeight - kBottom, kLeft + plot_w, kLeft + plot_w / 2, kHeight - 8,
+      30 + plot_h / 2, kHeight - kBottom + 14, kMax, kLeft - 4, top);
+  for (std::size_t c = 0; c < distances.size(); ++c) {
+    for (int b = 0; b < kBins; ++b) {
+      const double h = plot_h * counts[c][static_cast<std::size_t>(b)] / top;
+      const double x = kLeft + (b + static_cast<double>(c) / distances.size()) * plot_w / kBins;
+      svg += fmt::format(R"(<rect x="{:.1f}" y="{:.1f}" width="{:.1f}" height="{:.1f}" fill="{}"/>)"
+                         "\n",
+                         x, kHeight - kBottom - h, bar_w, h, colours[c % 4]);
+    }
+    svg += fmt::format(
+        R"(<rect x="{}" y="{}" width="10" height="10" fill="{}"/><text x="{}" y="{}">{}</text>)"
+        "\n",
+        kWidth - 230, 12 + 14 * c, colours[c % 4], kWidth - 215, 21 + 14 * c, names[c]);
+  }
+  return svg + "</svg>\n";
+}
+
 struct ConditionSummary {
   std::string name;
   int moves = 0;
@@ -116,6 +165,7 @@ void run_demo(const DemoOptions& o) {
                                              {"steer + pull, outside basin", &steered, &outside}};
   std::string choices = "condition,call,component,end_distance_m,reward,pull_weight\n";
   std::vector<ConditionSummary> summaries;
+  std::vector<std::vector<double>> distances(conditions.size());
   for (std::size_t c = 0; c < conditions.size(); ++c) {
     ConditionSummary summary{conditions[c].name};
     for (int call = 0; call < o.calls; ++call) {
@@ -129,6 +179,7 @@ void run_demo(const DemoOptions& o) {
       const double distance = (end - handover.center).norm();
       summary.moves += component == 1 ? 1 : 0;
       summary.end_distance += distance / o.calls;
+      if (conditions[c].state == &inside) distances[c].push_back(distance);
       summary.pull_weight += r.pull_weight / o.calls;
       choices +=
           fmt::format("{},{},{},{:.6f},{:.6f},{:.6f}\n", c, call, component == 1 ? "move" : "stay",
@@ -137,6 +188,9 @@ void run_demo(const DemoOptions& o) {
     summaries.push_back(summary);
   }
   write_file_atomic(out / "choices.csv", choices);
+  write_file_atomic(
+      out / "end_distance.svg",
+      end_distance_svg({conditions[0].name, conditions[1].name}, {distances[0], distances[1]}));
 
   std::string table =
       "| condition | calls | move chunks chosen | share | mean end distance to B_j (m) | mean "
@@ -153,7 +207,8 @@ void run_demo(const DemoOptions& o) {
       "condition draws {} chunks (seeded); steering uses the paper's defaults (M = 16, lambda = 2, "
       "k = 100, p = 0.05, s = 2). Outside the basin steering must change nothing.\n\n"
       "Basin of the hand-over pose: centre [{:.4f}, {:.4f}, {:.4f}], radius {:.4f} m, support {}."
-      "\n\n{}\nPer-call choices: `choices.csv`.\n",
+      "\n\n{}\n![End distance of the chosen chunks, robot in the basin](end_distance.svg)\n\n"
+      "Per-call choices: `choices.csv`.\n",
       o.episodes, o.calls, handover.center.x(), handover.center.y(), handover.center.z(),
       handover.radius, handover.support, table);
   write_file_atomic(out / "report.md", report);
