@@ -299,6 +299,7 @@ void DatasetWriter::append(const EpisodeRecord& e) {
   attr_bool(demo, "success", e.success);
   attr_number(demo, "progress", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, e.progress);
   names_.push_back(name);
+  frames_ += static_cast<std::int64_t>(n);
   ++count_;
   H5Fflush(file_, H5F_SCOPE_GLOBAL);
 }
@@ -320,15 +321,7 @@ void DatasetWriter::close(int valid_every) {
     strings(mask, "valid", valid);
     Handle data(H5Gopen2(file_, "data", H5P_DEFAULT), H5Gclose);
     Handle total(H5Aopen(data, "total", H5P_DEFAULT), H5Aclose);
-    std::int64_t frames = 0;
-    for (const std::string& n : names_) {
-      Handle demo(H5Gopen2(data, n.c_str(), H5P_DEFAULT), H5Gclose);
-      Handle a(H5Aopen(demo, "num_samples", H5P_DEFAULT), H5Aclose);
-      std::int64_t v = 0;
-      H5Aread(a, H5T_NATIVE_INT64, &v);
-      frames += v;
-    }
-    check(H5Awrite(total, H5T_NATIVE_INT64, &frames), "writing attribute total");
+    check(H5Awrite(total, H5T_NATIVE_INT64, &frames_), "writing attribute total");
   }
   const herr_t closed = H5Fclose(file_);
   file_ = -1;

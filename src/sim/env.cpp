@@ -411,10 +411,11 @@ StepResult Env::step(const StateVector& action) {
     closing_ = true;
     grasped_while_closed_ = robot_holding_ >= 0;
     object_near_at_close_ = false;
+    const Eigen::Vector3d centre = tcp();
     for (std::size_t o = 0; o < free_.size(); ++o) {
       const Eigen::Vector3d p =
           Eigen::Map<const Eigen::Vector3d>(data_->xpos + 3 * scene_.object_body[o]);
-      if ((p - tcp()).norm() < 0.08) object_near_at_close_ = true;
+      if ((p - centre).norm() < 0.08) object_near_at_close_ = true;
     }
   }
   if (!close_now && closing_) {

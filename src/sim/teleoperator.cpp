@@ -48,12 +48,10 @@ void Teleoperator::reset(std::uint64_t seed, const Observation& first, const Env
   homes_.clear();
   half_heights_.clear();
   half_lengths_.clear();
-  names_.clear();
   for (const ObjectSpec& o : env.scene().spec().objects) {
     homes_.push_back(o.home);
     half_heights_.push_back(o.half_size.z());
     half_lengths_.push_back(o.half_size.x());
-    names_.push_back(o.name);
   }
   waypoints_.clear();
   segment_active_ = false;

@@ -3,6 +3,7 @@
 // h5py: /data (attributes task, fps, tandem_version, env_config), /data/demo_<i>/{obs/<key>,
 // actions, timestamps, phase, robot_phase, events}, /mask/{train, valid}.
 
+#include <cstdint>
 #include <filesystem>
 #include <map>
 #include <string>
@@ -46,6 +47,7 @@ class DatasetWriter {
   long long file_ = -1;  // hid_t
   int count_ = 0;
   std::vector<std::string> names_;
+  std::int64_t frames_ = 0;  // frames in all appended episodes, for /data's `total`
 };
 
 /// A dataset file opened for reading.

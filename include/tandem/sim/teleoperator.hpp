@@ -86,7 +86,6 @@ class Teleoperator {
   std::vector<Eigen::Vector2d> homes_;  ///< tray spots of the objects
   std::vector<double> half_heights_;
   std::vector<double> half_lengths_;  ///< along x, the way a missed grasp slips
-  std::vector<std::string> names_;
   TeleopPhase phase_ = TeleopPhase::kHome;
   Eigen::Vector3d command_ = Eigen::Vector3d::Zero();
   bool miss_next_grasp_ = false;
