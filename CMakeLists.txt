@@ -10,6 +10,7 @@ option(TANDEM_BUILD_BENCH "Build the Google Benchmark programs" ON)
 option(TANDEM_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(TANDEM_WITH_SIM "Build the MuJoCo simulator (libmujoco-dev, libosmesa6-dev, libpng-dev)" ON)
 option(TANDEM_WITH_HDF5 "Build HDF5 dataset reading and writing (libhdf5-dev)" ON)
+option(TANDEM_WITH_TORCH "Build the LibTorch policies (libtorch-dev; CPU or CUDA builds)" ON)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -34,6 +35,7 @@ add_library(tandem_core
   src/core/atomic_file.cpp
   src/data/episode.cpp
   src/data/leakage.cpp
+  src/data/normalizer.cpp
   src/core/csv.cpp
   src/core/min_jerk.cpp
   src/core/random.cpp
@@ -45,6 +47,10 @@ add_library(tandem_core
   src/metrics/jerk.cpp
   src/metrics/kde.cpp
   src/metrics/path.cpp
+  src/policy/chunk_codec.cpp
+  src/policy/ddim_sampler.cpp
+  src/policy/flow_sampler.cpp
+  src/policy/noise_schedule.cpp
   src/steering/basin_pull.cpp
   src/steering/basins.cpp
   src/steering/fk_steering.cpp
@@ -62,7 +68,7 @@ target_compile_definitions(tandem_core PUBLIC TANDEM_VERSION="${PROJECT_VERSION}
 
 if(TANDEM_WITH_HDF5)
   find_package(HDF5 REQUIRED COMPONENTS C)
-  add_library(tandem_data src/data/dataset.cpp)
+  add_library(tandem_data src/data/dataset.cpp src/data/windows.cpp)
   add_library(tandem::data ALIAS tandem_data)
   target_link_libraries(tandem_data PUBLIC tandem::core PRIVATE hdf5::hdf5)
 endif()
@@ -91,6 +97,26 @@ if(TANDEM_WITH_SIM)
   add_library(tandem::sim ALIAS tandem_sim)
   target_link_libraries(tandem_sim PUBLIC tandem::core mujoco::mujoco PRIVATE PNG::PNG ${OSMESA_LIBRARY})
   target_include_directories(tandem_sim PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+endif()
+
+if(TANDEM_WITH_TORCH AND TANDEM_WITH_HDF5)
+  find_package(Torch REQUIRED)
+  find_package(yaml-cpp REQUIRED)
+  add_library(tandem_policy
+    src/policy/checkpoint.cpp
+    src/policy/networks.cpp
+    src/policy/policy.cpp
+    src/policy/policy_config.cpp
+    src/policy/trainer.cpp
+  )
+  add_library(tandem::policy ALIAS tandem_policy)
+  target_link_libraries(tandem_policy PUBLIC tandem::data ${TORCH_LIBRARIES} PRIVATE yaml-cpp)
+endif()
+
+if(TARGET tandem::policy AND TARGET tandem::sim)
+  add_library(tandem_study src/study/local_policy.cpp src/study/rollout.cpp)
+  add_library(tandem::study ALIAS tandem_study)
+  target_link_libraries(tandem_study PUBLIC tandem::policy tandem::sim)
 endif()
 
 if(TANDEM_BUILD_TOOLS)

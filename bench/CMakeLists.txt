@@ -2,3 +2,9 @@ find_package(benchmark REQUIRED)
 
 add_executable(tandem_bench core_bench.cpp)
 target_link_libraries(tandem_bench PRIVATE tandem::core benchmark::benchmark)
+
+if(TARGET tandem::policy)
+  add_executable(tandem_policy_bench policy_bench.cpp)
+  target_link_libraries(tandem_policy_bench PRIVATE tandem::policy benchmark::benchmark)
+  target_compile_definitions(tandem_policy_bench PRIVATE TANDEM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+endif()

@@ -27,6 +27,7 @@ tandem_test(tandem_tests LIBRARIES tandem::core SOURCES
   metrics/jerk_test.cpp
   metrics/kde_test.cpp
   metrics/path_test.cpp
+  policy/samplers_test.cpp
   steering/basins_test.cpp
   steering/fk_steering_test.cpp
   steering/meanshift_test.cpp
@@ -45,4 +46,13 @@ if(TANDEM_WITH_SIM AND TANDEM_WITH_HDF5)
     sim/record_test.cpp
     sim/teleoperator_test.cpp
   )
+endif()
+
+if(TARGET tandem::policy)
+  tandem_test(tandem_policy_tests LIBRARIES tandem::policy SOURCES policy/policy_test.cpp)
+  target_compile_definitions(tandem_policy_tests PRIVATE TANDEM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+endif()
+
+if(TARGET tandem::study)
+  tandem_test(tandem_study_tests LIBRARIES tandem::study SOURCES study/rollout_test.cpp)
 endif()

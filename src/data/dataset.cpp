@@ -292,6 +292,13 @@ void DatasetWriter::append(const EpisodeRecord& e) {
             {n, static_cast<hsize_t>(images.height), static_cast<hsize_t>(images.width), 3},
             images.pixels.data(), true);
   }
+  if (!e.info.empty()) {
+    Handle info = group(demo, "info");
+    for (const auto& [key, m] : e.info) {
+      dataset(info, key, H5T_IEEE_F32LE, H5T_NATIVE_FLOAT, {n, static_cast<hsize_t>(m.cols())},
+              m.data());
+    }
+  }
   attr_number(demo, "num_samples", H5T_STD_I64LE, H5T_NATIVE_INT64, static_cast<std::int64_t>(n));
   attr_string(demo, "task", e.task);
   attr_string(demo, "profile", e.profile);
@@ -424,6 +431,15 @@ EpisodeRecord Dataset::read(const std::string& demo, bool with_images) const {
           read_all<float>(obs, key, H5T_NATIVE_FLOAT, 2, where + "/obs", &dims);
       e.obs[key] = Eigen::Map<const FrameMatrix>(v.data(), static_cast<Eigen::Index>(dims[0]),
                                                  static_cast<Eigen::Index>(dims[1]));
+    }
+  }
+  if (H5Lexists(g, "info", H5P_DEFAULT) > 0) {
+    Handle info(H5Gopen2(g, "info", H5P_DEFAULT), H5Gclose);
+    for (const std::string& key : link_names(info)) {
+      const std::vector<float> v =
+          read_all<float>(info, key, H5T_NATIVE_FLOAT, 2, where + "/info", &dims);
+      e.info[key] = Eigen::Map<const FrameMatrix>(v.data(), static_cast<Eigen::Index>(dims[0]),
+                                                  static_cast<Eigen::Index>(dims[1]));
     }
   }
   e.task = read_attr_string(g, "task", where);

@@ -15,6 +15,7 @@ void EpisodeRecord::validate() const {
   };
   for (const auto& [key, m] : obs) check(static_cast<std::size_t>(m.rows()), "obs/" + key);
   for (const auto& [key, series] : images) check(series.frames(), "obs/" + key);
+  for (const auto& [key, m] : info) check(static_cast<std::size_t>(m.rows()), "info/" + key);
   check(static_cast<std::size_t>(actions.rows()), "actions");
   check(phase.size(), "phase");
   check(robot_phase.size(), "robot_phase");

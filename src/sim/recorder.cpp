@@ -47,70 +47,100 @@ Eigen::VectorXf pose_quaternion(const EePose& p) {
 
 }  // namespace
 
+std::map<std::string, Eigen::VectorXf> observation_features(const Env& env, const Observation& o) {
+  std::map<std::string, Eigen::VectorXf> f;
+  f["eef_pos"] = o.robot.pose.position.cast<float>();
+  f["eef_quat"] = pose_quaternion(o.robot.pose);
+  f["gripper"] = Eigen::VectorXf::Constant(1, static_cast<float>(o.robot.gripper));
+  f["hand_left_pos"] = pose_position(o.hands[0]);
+  f["hand_left_quat"] = pose_quaternion(o.hands[0]);
+  f["hand_right_pos"] = pose_position(o.hands[1]);
+  f["hand_right_quat"] = pose_quaternion(o.hands[1]);
+  const auto& objects = env.scene().spec().objects;
+  for (std::size_t i = 0; i < objects.size(); ++i) {
+    f[objects[i].name + "_pos"] = pose_position(o.objects[i]);
+    f[objects[i].name + "_quat"] = pose_quaternion(o.objects[i]);
+  }
+  return f;
+}
+
+EpisodeBuilder::EpisodeBuilder(const Env& env, std::uint64_t seed) : env_(env) {
+  record_.task = env.options().task;
+  record_.profile = env.options().profile.name;
+  record_.seed = seed;
+}
+
+void EpisodeBuilder::add_frame(const Observation& o, const StateVector& action, int robot_phase,
+                               const std::map<std::string, Image>& images) {
+  record_.timestamps.push_back(o.time);
+  for (auto& [key, value] : observation_features(env_, o)) rows_[key].push_back(std::move(value));
+  for (const auto& [camera, image] : images) {
+    ImageSeries& series = record_.images[camera + "_image"];
+    series.height = image.height;
+    series.width = image.width;
+    series.pixels.insert(series.pixels.end(), image.pixels.begin(), image.pixels.end());
+  }
+  actions_.push_back(action.cast<float>());
+  record_.phase.push_back(static_cast<std::int32_t>(env_.ground_truth().phase));
+  record_.robot_phase.push_back(robot_phase);
+}
+
+void EpisodeBuilder::add_info(const std::string& key, const Eigen::VectorXf& value) {
+  info_[key].push_back(value);
+}
+
+void EpisodeBuilder::add_events(const std::vector<Event>& events) {
+  for (const Event& ev : events) {
+    events_.push_back({{"t", ev.time},
+                       {"kind", to_string(ev.kind)},
+                       {"severity", to_string(ev.severity)},
+                       {"object", ev.object},
+                       {"detail", ev.detail}});
+  }
+}
+
+namespace {
+
+// rows are collected in vectors and packed once: conservativeResize per frame would be O(N^2)
+FrameMatrix pack(const std::vector<Eigen::VectorXf>& list) {
+  FrameMatrix m(static_cast<Eigen::Index>(list.size()), list.empty() ? 0 : list.front().size());
+  for (std::size_t i = 0; i < list.size(); ++i)
+    m.row(static_cast<Eigen::Index>(i)) = list[i].transpose();
+  return m;
+}
+
+}  // namespace
+
+EpisodeRecord EpisodeBuilder::finish() {
+  for (const auto& [key, list] : rows_) record_.obs[key] = pack(list);
+  for (const auto& [key, list] : info_) record_.info[key] = pack(list);
+  record_.actions = pack(actions_);
+  if (record_.actions.rows() == 0) record_.actions.resize(0, kStateDim);
+  record_.events_json = events_.dump();
+  record_.success = env_.stats().success;
+  record_.progress = env_.stats().progress;
+  return std::move(record_);
+}
+
 EpisodeRecord record_episode(Env& env, std::uint64_t seed, const Driver& driver, Renderer* renderer,
                              const std::vector<std::string>& cameras) {
-  EpisodeRecord e;
-  e.task = env.options().task;
-  e.profile = env.options().profile.name;
-  e.seed = seed;
+  EpisodeBuilder builder(env, seed);
   Observation o = env.reset(seed);
-  nlohmann::json events = nlohmann::json::array();
-  const auto& objects = env.scene().spec().objects;
-  // rows are collected in vectors and packed once: conservativeResize per frame would be O(N^2)
-  std::map<std::string, std::vector<Eigen::VectorXf>> rows;
-  std::vector<Eigen::VectorXf> actions;
   bool done = false;
   while (!done) {
     int phase = -1;
     const StateVector action = driver(o, phase);
-    e.timestamps.push_back(o.time);
-    rows["eef_pos"].push_back(o.robot.pose.position.cast<float>());
-    rows["eef_quat"].push_back(pose_quaternion(o.robot.pose));
-    rows["gripper"].push_back(Eigen::VectorXf::Constant(1, static_cast<float>(o.robot.gripper)));
-    rows["hand_left_pos"].push_back(pose_position(o.hands[0]));
-    rows["hand_left_quat"].push_back(pose_quaternion(o.hands[0]));
-    rows["hand_right_pos"].push_back(pose_position(o.hands[1]));
-    rows["hand_right_quat"].push_back(pose_quaternion(o.hands[1]));
-    for (std::size_t i = 0; i < objects.size(); ++i) {
-      rows[objects[i].name + "_pos"].push_back(pose_position(o.objects[i]));
-      rows[objects[i].name + "_quat"].push_back(pose_quaternion(o.objects[i]));
-    }
+    std::map<std::string, Image> images;
     if (renderer) {
-      for (const std::string& camera : cameras) {
-        ImageSeries& series = e.images[camera + "_image"];
-        const Image image = renderer->render(env, camera);
-        series.height = image.height;
-        series.width = image.width;
-        series.pixels.insert(series.pixels.end(), image.pixels.begin(), image.pixels.end());
-      }
+      for (const std::string& camera : cameras) images[camera] = renderer->render(env, camera);
     }
-    actions.push_back(action.cast<float>());
-    e.phase.push_back(static_cast<std::int32_t>(env.ground_truth().phase));
-    e.robot_phase.push_back(phase);
+    builder.add_frame(o, action, phase, images);
     const StepResult r = env.step(action);
-    for (const Event& ev : r.events) {
-      events.push_back({{"t", ev.time},
-                        {"kind", to_string(ev.kind)},
-                        {"severity", to_string(ev.severity)},
-                        {"object", ev.object},
-                        {"detail", ev.detail}});
-    }
+    builder.add_events(r.events);
     o = r.observation;
     done = r.done;
   }
-  for (auto& [key, list] : rows) {
-    FrameMatrix& m = e.obs[key];
-    m.resize(static_cast<Eigen::Index>(list.size()), list.front().size());
-    for (std::size_t i = 0; i < list.size(); ++i)
-      m.row(static_cast<Eigen::Index>(i)) = list[i].transpose();
-  }
-  e.actions.resize(static_cast<Eigen::Index>(actions.size()), kStateDim);
-  for (std::size_t i = 0; i < actions.size(); ++i)
-    e.actions.row(static_cast<Eigen::Index>(i)) = actions[i].transpose();
-  e.events_json = events.dump();
-  e.success = env.stats().success;
-  e.progress = env.stats().progress;
-  return e;
+  return builder.finish();
 }
 
 Driver teleoperator_driver(Env& env, std::uint64_t seed) {

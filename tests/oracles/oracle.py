@@ -88,7 +88,29 @@ def h5_layout(req):
     return out
 
 
-OPS = {"h5_layout": h5_layout, "meanshift": meanshift, "bin_seeds": bin_seeds, "jerk": jerk, "kde": kde,
+def diffusion_schedule(req):
+    """diffusers' betas_for_alpha_bar (squaredcos_cap_v2) and DDIMScheduler.set_timesteps
+    ("leading" spacing, steps_offset 0), written out with numpy."""
+    import math
+    t = req["train_steps"]
+
+    def alpha_bar(s):
+        return math.cos((s + 0.008) / 1.008 * math.pi / 2) ** 2
+
+    betas = np.array([min(1 - alpha_bar((i + 1) / t) / alpha_bar(i / t), 0.999) for i in range(t)])
+    ratio = t // req["inference_steps"]
+    timesteps = (np.arange(0, req["inference_steps"]) * ratio).round()[::-1].astype(np.int64)
+    return {"betas": betas.tolist(), "alphas_cumprod": np.cumprod(1.0 - betas).tolist(),
+            "timesteps": timesteps.tolist()}
+
+
+def normalizer(req):
+    x = np.asarray(req["samples"], dtype=np.float64)
+    return {"mean": x.mean(0).tolist(), "std": x.std(0).tolist(),
+            "q01": np.percentile(x, 1, axis=0).tolist(), "q99": np.percentile(x, 99, axis=0).tolist()}
+
+
+OPS = {"diffusion_schedule": diffusion_schedule, "normalizer": normalizer, "h5_layout": h5_layout, "meanshift": meanshift, "bin_seeds": bin_seeds, "jerk": jerk, "kde": kde,
        "statistics": statistics}
 
 if __name__ == "__main__":

@@ -20,4 +20,13 @@ void add_dataset_command(CLI::App& app);
 /// `tandem render`: a recorded episode as PNG frames and a contact sheet.
 void add_render_command(CLI::App& app);
 
+/// `tandem train`: a DiT or flow policy from a dataset.
+void add_train_command(CLI::App& app);
+/// `tandem sample`: one action chunk for a dataset window, as CSV.
+void add_sample_command(CLI::App& app);
+/// `tandem evaluate`: open-loop action error on validation demos vs the mean action.
+void add_evaluate_command(CLI::App& app);
+/// `tandem rollout`: closed-loop episodes of a policy in the simulator.
+void add_rollout_command(CLI::App& app);
+
 }  // namespace tandem::cli

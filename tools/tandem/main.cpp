@@ -20,6 +20,14 @@ int main(int argc, char** argv) {
   tandem::cli::add_record_command(app);
   tandem::cli::add_render_command(app);
 #endif
+#ifdef TANDEM_WITH_TORCH
+  tandem::cli::add_train_command(app);
+  tandem::cli::add_sample_command(app);
+  tandem::cli::add_evaluate_command(app);
+#endif
+#if defined(TANDEM_WITH_TORCH) && defined(TANDEM_WITH_SIM)
+  tandem::cli::add_rollout_command(app);
+#endif
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -29,6 +29,7 @@ struct EpisodeRecord {
   std::map<std::string, FrameMatrix> obs;     ///< low-dimensional keys, N x dim
   std::map<std::string, ImageSeries> images;  ///< camera name -> frames
   FrameMatrix actions;                        ///< N x 8 absolute targets
+  std::map<std::string, FrameMatrix> info;    ///< per-frame extras (rollouts: chunk, reward, ...)
   std::vector<std::int32_t> phase;            ///< latent collaborator phase per frame
   std::vector<std::int32_t> robot_phase;      ///< what the robot was doing per frame
   std::string events_json = "[]";             ///< labelled events, a JSON list

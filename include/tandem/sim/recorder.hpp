@@ -3,6 +3,8 @@
 
 #include <cstdint>
 #include <functional>
+#include <map>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
@@ -19,6 +21,36 @@ class Renderer;
 
 /// The simulator settings as JSON (the dataset's env config).
 [[nodiscard]] std::string env_config_json(const EnvOptions& options);
+
+/// The low-dimensional observation keys of the dataset layout for one observation: eef_pos,
+/// eef_quat, gripper, hand_{left,right}_{pos,quat} and <object>_{pos,quat}.
+[[nodiscard]] std::map<std::string, Eigen::VectorXf> observation_features(const Env& env,
+                                                                          const Observation& o);
+
+/// Collects an episode frame by frame into the dataset layout (teleoperated or policy rollouts).
+class EpisodeBuilder {
+ public:
+  /// Starts an episode of `env` with `seed`; the env must be reset by the caller.
+  EpisodeBuilder(const Env& env, std::uint64_t seed);
+  /// One frame: the observation, the action commanded from it, the robot phase code and the
+  /// camera images (camera name -> image, stored as <camera>_image).
+  void add_frame(const Observation& o, const StateVector& action, int robot_phase,
+                 const std::map<std::string, Image>& images = {});
+  /// A per-frame extra under /info/<key>; call once per frame for each key used.
+  void add_info(const std::string& key, const Eigen::VectorXf& value);
+  /// Labelled events of the last step.
+  void add_events(const std::vector<Event>& events);
+  /// The record, with success and progress from the env's stats.
+  [[nodiscard]] EpisodeRecord finish();
+
+ private:
+  const Env& env_;
+  EpisodeRecord record_;
+  std::map<std::string, std::vector<Eigen::VectorXf>> rows_;
+  std::map<std::string, std::vector<Eigen::VectorXf>> info_;
+  std::vector<Eigen::VectorXf> actions_;
+  nlohmann::json events_ = nlohmann::json::array();
+};
 
 /// Supplies the action for an observation; `phase` receives what the robot is doing (a
 /// teleoperator phase code).

@@ -1,0 +1,93 @@
+// dit-small / flow-small latency and training speed on synthetic windows (same sizes as the
+// Mini-Chair policies: 22 state values per frame). Compare with bench/dit_reference.py, which
+// runs the same DiT in python3-torch eager mode; bench/policy_speed.sh runs both side by side.
+
+#include <benchmark/benchmark.h>
+
+#include <filesystem>
+
+#include "tandem/policy/trainer.hpp"
+#include "tandem/steering/fk_steering.hpp"
+
+namespace tandem {
+namespace {
+
+constexpr int kStateDimBench = 22;
+
+WindowSet synthetic_windows(int count) {
+  WindowSet w;
+  w.state_dim = kStateDimBench;
+  Rng rng(1);
+  w.states.resize(count, 2 * kStateDimBench);
+  w.actions.resize(count, 16 * kStateDim);
+  w.reference.resize(count, kStateDim);
+  for (Eigen::Index i = 0; i < w.states.size(); ++i)
+    w.states.data()[i] = static_cast<float>(rng.normal());
+  for (Eigen::Index i = 0; i < w.actions.size(); ++i)
+    w.actions.data()[i] = static_cast<float>(0.05 * rng.normal());
+  w.reference.setZero();
+  w.reference.col(kQw).setOnes();
+  w.demo.assign(static_cast<std::size_t>(count), 0);
+  return w;
+}
+
+RunConfig preset(const char* name, int steps) {
+  RunConfig c = run_config_from_json(
+      read_config_file(std::filesystem::path(TANDEM_SOURCE_DIR) / "configs" / name));
+  c.policy.window.state_keys = {"synthetic"};
+  c.train.steps = steps;
+  c.train.log_every = steps;
+  c.train.valid_every = steps;
+  c.train.checkpoint_every = 1 << 30;
+  return c;
+}
+
+void chunk_latency(benchmark::State& state, const char* config, bool steer) {
+  Trainer trainer(preset(config, 1), synthetic_windows(256), {}, {});
+  const Policy policy = trainer.policy();
+  const WindowSet windows = synthetic_windows(8);
+  const PolicyObservation obs = window_observation(windows, 3, {});
+  SteeringConfig sc;
+  sc.particles = static_cast<int>(state.range(0));
+  sc.base_outside_basin = false;
+  const FkSteering steering(Basins(0.05, {Basin{Eigen::Vector3d::Zero(), 0.1, 10}}), sc);
+  Rng rng(2);
+  for (auto _ : state) {
+    auto sampler = policy.bind(obs);
+    if (steer) {
+      benchmark::DoNotOptimize(steering.sample(*sampler, obs.reference, rng));
+    } else {
+      benchmark::DoNotOptimize(sample_base(*sampler, rng));
+    }
+  }
+}
+
+void BM_DitChunk(benchmark::State& state) {
+  chunk_latency(state, "dit-small.yaml", state.range(0) > 1);
+}
+void BM_FlowChunk(benchmark::State& state) {
+  chunk_latency(state, "flow-small.yaml", state.range(0) > 1);
+}
+BENCHMARK(BM_DitChunk)->Arg(1)->Arg(16)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_FlowChunk)->Arg(1)->Arg(16)->Unit(benchmark::kMillisecond);
+
+void BM_DitTrainStep(benchmark::State& state) {
+  constexpr int kSteps = 50;
+  for (auto _ : state) {
+    state.PauseTiming();
+    Trainer trainer(preset("dit-small.yaml", kSteps), synthetic_windows(4096), {}, {});
+    const std::filesystem::path dir = std::filesystem::temp_directory_path() / "tandem-bench-run";
+    state.ResumeTiming();
+    (void)trainer.run(dir);
+    state.PauseTiming();
+    std::filesystem::remove_all(dir);
+    state.ResumeTiming();
+  }
+  state.counters["ms_per_step"] = benchmark::Counter(
+      kSteps, benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
+}
+BENCHMARK(BM_DitTrainStep)->Unit(benchmark::kMillisecond)->Iterations(3);
+
+}  // namespace
+}  // namespace tandem
+BENCHMARK_MAIN();

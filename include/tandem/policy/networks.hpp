@@ -1,0 +1,85 @@
+#pragma once
+// The policy networks (SPEC §7): an observation encoder shared by both families, a DiT decoder of
+// adaLN-zero blocks (noise prediction) and a pi0-style flow decoder (velocity prediction).
+
+#include <torch/torch.h>
+
+#include <vector>
+
+#include "tandem/policy/policy_config.hpp"
+
+namespace tandem {
+
+/// A batch of normalised observations.
+struct ObservationTensors {
+  torch::Tensor states;               ///< [B, H, state_dim] float
+  std::vector<torch::Tensor> images;  ///< per camera: [B, H, 3, h, w] float in [0, 1]
+};
+
+/// Multi-head attention of queries x over keys/values `memory`, batch first.
+class AttentionImpl : public torch::nn::Module {
+ public:
+  AttentionImpl(int hidden, int heads);
+  torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& memory);
+
+ private:
+  int heads_;
+  torch::nn::Linear q_{nullptr}, k_{nullptr}, v_{nullptr}, out_{nullptr};
+};
+TORCH_MODULE(Attention);
+
+/// Observation tokens (one state token and one token per camera for each of the H frames)
+/// through a pre-LN transformer encoder.
+class ObservationEncoderImpl : public torch::nn::Module {
+ public:
+  ObservationEncoderImpl(const PolicyConfig& config, int state_dim);
+  /// [B, tokens, hidden].
+  torch::Tensor forward(const ObservationTensors& obs);
+
+ private:
+  struct Layer {
+    torch::nn::LayerNorm norm1{nullptr}, norm2{nullptr};
+    Attention attention{nullptr};
+    torch::nn::Sequential mlp{nullptr};
+  };
+  torch::nn::Sequential state_mlp_{nullptr};
+  std::vector<torch::nn::Sequential> cameras_;
+  torch::Tensor position_;
+  std::vector<Layer> layers_;
+  torch::nn::LayerNorm final_norm_{nullptr};
+};
+TORCH_MODULE(ObservationEncoder);
+
+/// Encoder plus the family's decoder: forward(x_t, time, memory) is epsilon (DiT, time = training
+/// timestep) or velocity (flow, time in [0, 1]) for x_t of shape [B, T_p, action_dim].
+class PolicyNetworkImpl : public torch::nn::Module {
+ public:
+  PolicyNetworkImpl(const PolicyConfig& config, int state_dim);
+  /// The observation memory, [B, tokens, hidden].
+  torch::Tensor encode(const ObservationTensors& obs);
+  /// Model output [B, T_p, action_dim]; `memory` may have batch 1 (broadcast to B).
+  torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& time,
+                        const torch::Tensor& memory);
+
+ private:
+  struct Block {
+    torch::nn::LayerNorm norm1{nullptr}, norm2{nullptr}, norm3{nullptr};
+    Attention self_attention{nullptr}, cross_attention{nullptr};
+    torch::nn::Sequential mlp{nullptr};
+    torch::nn::Linear modulation{nullptr};  // DiT: adaLN-zero shift/scale/gate x 2
+  };
+  torch::Tensor time_embedding(const torch::Tensor& time) const;
+
+  PolicyConfig config_;
+  ObservationEncoder encoder_{nullptr};
+  torch::nn::Linear action_in_{nullptr};
+  torch::nn::Sequential time_mlp_{nullptr};
+  torch::Tensor action_position_;
+  std::vector<Block> blocks_;
+  torch::nn::LayerNorm final_norm_{nullptr};
+  torch::nn::Linear final_modulation_{nullptr};
+  torch::nn::Linear action_out_{nullptr};
+};
+TORCH_MODULE(PolicyNetwork);
+
+}  // namespace tandem

@@ -1,0 +1,63 @@
+#pragma once
+// A trained policy loaded from a checkpoint, bound to one observation at a time as a Sampler.
+
+#include <filesystem>
+#include <memory>
+#include <vector>
+
+#include "tandem/data/windows.hpp"
+#include "tandem/policy/checkpoint.hpp"
+#include "tandem/policy/networks.hpp"
+#include "tandem/steering/sampler.hpp"
+
+namespace tandem {
+
+/// One observation as the policy reads it.
+struct PolicyObservation {
+  FrameMatrix states;               ///< 1 x (H * state_dim) raw values, oldest frame first
+  std::vector<ImageSeries> images;  ///< per image key of the config: H frames, oldest first
+  RobotState reference;             ///< robot state of the newest frame (the deltas' origin)
+};
+
+/// Normalised observation tensors for B observations: `states` is B x (H * state_dim) raw values,
+/// each image series holds B * H frames (observation-major). Throws DataError on a shape mismatch
+/// or non-finite state.
+[[nodiscard]] ObservationTensors observation_tensors(const Normalizer& normalizer, int obs_horizon,
+                                                     const FrameMatrix& states,
+                                                     const std::vector<ImageSeries>& images);
+
+/// The observation of window `index` of `windows`.
+[[nodiscard]] PolicyObservation window_observation(const WindowSet& windows, int index,
+                                                   const std::vector<std::string>& image_keys);
+
+/// A trained DiT or flow policy (EMA weights) with its normalisation statistics:
+///
+///   Policy policy = Policy::load("runs/dit");
+///   auto sampler = policy.bind(observation);   // encodes the observation once
+///   ActionChunk chunk = sample_base(*sampler, rng);
+class Policy {
+ public:
+  /// Loads runs/NAME (its latest checkpoint) or a step directory; throws DataError naming the
+  /// file when the checkpoint is incomplete, truncated or from another architecture.
+  static Policy load(const std::filesystem::path& path);
+  /// A policy from in-memory parts (the trainer's EMA network).
+  Policy(CheckpointMeta meta, PolicyNetwork network);
+
+  /// A sampler (DDIM or flow Euler) for `observation`; M particles go through the network as one
+  /// batch. Throws DataError when the observation's shape does not match the config.
+  [[nodiscard]] std::unique_ptr<Sampler> bind(const PolicyObservation& observation) const;
+  /// The settings the policy was trained with.
+  [[nodiscard]] const PolicyConfig& config() const { return meta_->config.policy; }
+  /// Checkpoint metadata (normalisation, dataset fingerprint, training curve).
+  [[nodiscard]] const CheckpointMeta& meta() const { return *meta_; }
+  /// The action mask of the chunks.
+  [[nodiscard]] ActionMask mask() const { return config().window.mask; }
+  /// The codec between normalised particles and chunks.
+  [[nodiscard]] ChunkCodec codec() const;
+
+ private:
+  std::shared_ptr<const CheckpointMeta> meta_;
+  PolicyNetwork network_;
+};
+
+}  // namespace tandem

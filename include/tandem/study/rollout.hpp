@@ -1,0 +1,91 @@
+#pragma once
+// Closed-loop rollouts: simulator -> policy (sampler, steering, pull) -> executor (alignment, T_a,
+// speed, latency, safety filter) -> simulator, logged in the dataset layout (SPEC §1, §3).
+
+#include <cstdint>
+#include <deque>
+#include <functional>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "tandem/control/executor.hpp"
+#include "tandem/data/episode.hpp"
+#include "tandem/sim/env.hpp"
+
+namespace tandem {
+
+/// One observation as a policy sees it: the dataset's low-dimensional keys and camera images.
+struct ObservationFrame {
+  double time = 0.0;
+  RobotState robot;
+  std::map<std::string, Eigen::VectorXf> features;  ///< eef_pos, hand_left_pos, <object>_pos, ...
+  std::map<std::string, sim::Image> images;         ///< <camera>_image
+};
+
+/// What a policy returned for one request, and why.
+struct ChunkDecision {
+  ActionChunk chunk;     ///< T_p x 8 in the policy's action space
+  double reward = -1.0;  ///< steering reward of the chosen particle (-1: not steered)
+  int active_basin = -1;
+  double pull_weight = 0.0;
+};
+
+/// Anything that maps an observation history to an action chunk: a trained policy with optional
+/// steering, a remote openpi server, or a scripted stand-in in tests.
+class ChunkPolicy {
+ public:
+  virtual ~ChunkPolicy() = default;
+  /// The delta/absolute mask of the returned chunks.
+  [[nodiscard]] virtual ActionMask mask() const = 0;
+  /// T_p.
+  [[nodiscard]] virtual int horizon() const = 0;
+  /// Cameras (e.g. "scene") whose images the policy needs in every frame.
+  [[nodiscard]] virtual std::vector<std::string> cameras() const { return {}; }
+  /// A chunk for `history` (oldest first, newest = the current observation).
+  [[nodiscard]] virtual ChunkDecision decide(const std::deque<ObservationFrame>& history,
+                                             Rng& rng) = 0;
+};
+
+/// Rollout settings.
+struct RolloutConfig {
+  sim::EnvOptions env;      ///< task, collaborator profile, idle trial, time limit
+  ExecutorConfig executor;  ///< T_p, T_a, speed, alignment, latency and inference mode
+  SafetyLimits limits{Eigen::Vector3d(-1.0, -1.0, 0.0), Eigen::Vector3d(1.0, 1.0, 1.5), 0.08, 0.5};
+  int ticks_per_action = 2;  ///< simulator steps per executed action (20 Hz at speed 1)
+  double history_s = 1.0;    ///< how much observation history to keep for the policy
+  /// Throws ConfigError naming the field when a value is out of range.
+  void validate() const;
+};
+
+/// One closed-loop episode.
+struct RolloutEpisode {
+  EpisodeRecord record;  ///< observations, commanded actions, phases, events, /info per frame
+  sim::EpisodeStats stats;
+  int chunks = 0;                     ///< policy calls
+  int resets = 0;                     ///< experimenter resets (the executor restarts after each)
+  std::vector<StateVector> executed;  ///< every command that left the executor, in order
+};
+
+/// Runs episodes of a ChunkPolicy in the simulator. The simulator steps at ticks_per_action x
+/// speed x policy rate; the executor runs one action every ticks_per_action steps and the target is
+/// held in between. A request at time t uses the observation at t and its chunk becomes usable
+/// at t + latency; the robot keeps executing (async) or holds (blocking) meanwhile. When the
+/// simulator reports an experimenter reset, the executor restarts from the restored state.
+class Rollout {
+ public:
+  /// Throws ConfigError for invalid settings.
+  Rollout(const RolloutConfig& config, ChunkPolicy& policy);
+  /// One episode with the simulator seeded by `seed` and the policy's sampling by `rng`.
+  /// `on_step` (optional) sees the simulated time after each step.
+  RolloutEpisode run(std::uint64_t seed, Rng& rng, const std::function<void(double)>& on_step = {});
+  /// The simulator.
+  [[nodiscard]] sim::Env& env() { return env_; }
+
+ private:
+  RolloutConfig config_;
+  ChunkPolicy& policy_;
+  sim::Env env_;
+};
+
+}  // namespace tandem

@@ -1,0 +1,191 @@
+#include "tandem/policy/networks.hpp"
+
+#include <cmath>
+#include <numbers>
+#include <string>
+
+namespace tandem {
+
+namespace {
+
+namespace nn = torch::nn;
+
+nn::LayerNorm layer_norm(int hidden, bool affine) {
+  return nn::LayerNorm(nn::LayerNormOptions({hidden}).elementwise_affine(affine).eps(1e-6));
+}
+
+nn::Sequential feed_forward(int hidden, int ratio) {
+  return nn::Sequential(nn::Linear(hidden, hidden * ratio), nn::GELU(),
+                        nn::Linear(hidden * ratio, hidden));
+}
+
+nn::Linear zero_linear(int in, int out) {
+  nn::Linear l(in, out);
+  torch::NoGradGuard guard;
+  l->weight.zero_();
+  l->bias.zero_();
+  return l;
+}
+
+// x * (1 + scale) + shift with [B, E] modulation broadcast over tokens
+torch::Tensor modulate(const torch::Tensor& x, const torch::Tensor& shift,
+                       const torch::Tensor& scale) {
+  return x * (1 + scale.unsqueeze(1)) + shift.unsqueeze(1);
+}
+
+// sin/cos features of `time` [B] over periods from min_period to max_period (openpi's
+// posemb_sincos); DiT uses the same with periods 2 pi .. 2 pi 10^4.
+torch::Tensor sincos(const torch::Tensor& time, int width, double min_period, double max_period) {
+  const auto options = torch::TensorOptions().dtype(torch::kFloat32);
+  const torch::Tensor fraction = torch::linspace(0.0, 1.0, width / 2, options);
+  const torch::Tensor period = min_period * torch::pow(max_period / min_period, fraction);
+  const torch::Tensor angle =
+      time.to(torch::kFloat32).unsqueeze(1) / period.unsqueeze(0) * (2.0 * std::numbers::pi);
+  return torch::cat({torch::sin(angle), torch::cos(angle)}, 1);
+}
+
+}  // namespace
+
+AttentionImpl::AttentionImpl(int hidden, int heads) : heads_(heads) {
+  q_ = register_module("q", nn::Linear(hidden, hidden));
+  k_ = register_module("k", nn::Linear(hidden, hidden));
+  v_ = register_module("v", nn::Linear(hidden, hidden));
+  out_ = register_module("out", nn::Linear(hidden, hidden));
+}
+
+torch::Tensor AttentionImpl::forward(const torch::Tensor& x, const torch::Tensor& memory) {
+  const auto b = x.size(0);
+  const auto l = x.size(1);
+  const auto s = memory.size(1);
+  const auto e = x.size(2);
+  const auto d = e / heads_;
+  const auto split = [&](const torch::Tensor& t, int64_t len) {
+    return t.view({t.size(0), len, heads_, d}).transpose(1, 2);
+  };
+  const torch::Tensor q = split(q_(x), l);
+  const torch::Tensor k = split(k_(memory), s);
+  const torch::Tensor v = split(v_(memory), s);
+  const torch::Tensor weights =
+      torch::softmax(torch::matmul(q, k.transpose(-2, -1)) / std::sqrt(static_cast<double>(d)), -1);
+  const torch::Tensor y = torch::matmul(weights, v).transpose(1, 2).reshape({b, l, e});
+  return out_(y);
+}
+
+ObservationEncoderImpl::ObservationEncoderImpl(const PolicyConfig& config, int state_dim) {
+  const int e = config.model.hidden;
+  state_mlp_ = register_module(
+      "state_mlp", nn::Sequential(nn::Linear(state_dim, e), nn::SiLU(), nn::Linear(e, e)));
+  const int c = config.model.image_channels;
+  for (std::size_t i = 0; i < config.window.image_keys.size(); ++i) {
+    cameras_.push_back(register_module(
+        "camera" + std::to_string(i),
+        nn::Sequential(nn::Conv2d(nn::Conv2dOptions(3, 16, 5).stride(2).padding(2)), nn::ReLU(),
+                       nn::Conv2d(nn::Conv2dOptions(16, c, 3).stride(2).padding(1)), nn::ReLU(),
+                       nn::Conv2d(nn::Conv2dOptions(c, c, 3).stride(2).padding(1)), nn::ReLU(),
+                       nn::AdaptiveAvgPool2d(1), nn::Flatten(), nn::Linear(c, e))));
+  }
+  const int tokens = config.window.obs_horizon * (1 + static_cast<int>(cameras_.size()));
+  position_ = register_parameter("position", torch::randn({1, tokens, e}) * 0.02);
+  for (int i = 0; i < config.model.encoder_layers; ++i) {
+    const std::string n = "layer" + std::to_string(i);
+    Layer layer;
+    layer.norm1 = register_module(n + "_norm1", layer_norm(e, true));
+    layer.attention = register_module(n + "_attention", Attention(e, config.model.heads));
+    layer.norm2 = register_module(n + "_norm2", layer_norm(e, true));
+    layer.mlp = register_module(n + "_mlp", feed_forward(e, config.model.mlp_ratio));
+    layers_.push_back(layer);
+  }
+  final_norm_ = register_module("final_norm", layer_norm(e, true));
+}
+
+torch::Tensor ObservationEncoderImpl::forward(const ObservationTensors& obs) {
+  const auto b = obs.states.size(0);
+  const auto h = obs.states.size(1);
+  std::vector<torch::Tensor> tokens{state_mlp_->forward(obs.states)};  // [B, H, E]
+  for (std::size_t i = 0; i < cameras_.size(); ++i) {
+    const torch::Tensor& img = obs.images.at(i);
+    const torch::Tensor flat = img.reshape({b * h, img.size(2), img.size(3), img.size(4)});
+    tokens.push_back(cameras_[i]->forward(flat).view({b, h, -1}));
+  }
+  torch::Tensor x = torch::cat(tokens, 1) + position_;
+  for (Layer& layer : layers_) {
+    const torch::Tensor n = layer.norm1(x);
+    x = x + layer.attention(n, n);
+    x = x + layer.mlp->forward(layer.norm2(x));
+  }
+  return final_norm_(x);
+}
+
+PolicyNetworkImpl::PolicyNetworkImpl(const PolicyConfig& config, int state_dim) : config_(config) {
+  const int e = config.model.hidden;
+  const bool dit = config.model.type == PolicyType::kDit;
+  encoder_ = register_module("encoder", ObservationEncoder(config, state_dim));
+  action_in_ = register_module("action_in", nn::Linear(kStateDim, e));
+  // DiT: timestep MLP; flow: pi0's action-time MLP over [action token, time embedding]
+  time_mlp_ = register_module(
+      "time_mlp", nn::Sequential(nn::Linear(dit ? e : 2 * e, e), nn::SiLU(), nn::Linear(e, e)));
+  action_position_ =
+      register_parameter("action_position", torch::randn({1, config.window.t_pred, e}) * 0.02);
+  for (int i = 0; i < config.model.decoder_layers; ++i) {
+    const std::string n = "block" + std::to_string(i);
+    Block block;
+    block.norm1 = register_module(n + "_norm1", layer_norm(e, !dit));
+    block.self_attention = register_module(n + "_self_attention", Attention(e, config.model.heads));
+    block.norm2 = register_module(n + "_norm2", layer_norm(e, !dit));
+    block.mlp = register_module(n + "_mlp", feed_forward(e, config.model.mlp_ratio));
+    if (dit) {
+      block.modulation = register_module(n + "_modulation", zero_linear(e, 6 * e));
+    } else {
+      block.norm3 = register_module(n + "_norm3", layer_norm(e, true));
+      block.cross_attention =
+          register_module(n + "_cross_attention", Attention(e, config.model.heads));
+    }
+    blocks_.push_back(block);
+  }
+  final_norm_ = register_module("final_norm", layer_norm(e, !dit));
+  if (dit) final_modulation_ = register_module("final_modulation", zero_linear(e, 2 * e));
+  action_out_ =
+      register_module("action_out", dit ? zero_linear(e, kStateDim) : nn::Linear(e, kStateDim));
+}
+
+torch::Tensor PolicyNetworkImpl::encode(const ObservationTensors& obs) { return encoder_(obs); }
+
+torch::Tensor PolicyNetworkImpl::time_embedding(const torch::Tensor& time) const {
+  const int e = config_.model.hidden;
+  if (config_.model.type == PolicyType::kDit) {
+    return sincos(time, e, 2.0 * std::numbers::pi, 2.0 * std::numbers::pi * 1e4);
+  }
+  return sincos(time, e, 4e-3, 4.0);
+}
+
+torch::Tensor PolicyNetworkImpl::forward(const torch::Tensor& x, const torch::Tensor& time,
+                                         const torch::Tensor& memory) {
+  const auto b = x.size(0);
+  const torch::Tensor mem = memory.size(0) == b ? memory : memory.expand({b, -1, -1});
+  torch::Tensor tokens = action_in_(x);
+  const torch::Tensor t_emb = time_embedding(time);
+  if (config_.model.type == PolicyType::kFlow) {
+    const torch::Tensor t_tokens = t_emb.unsqueeze(1).expand({b, tokens.size(1), -1});
+    tokens = time_mlp_->forward(torch::cat({tokens, t_tokens}, 2)) + action_position_;
+    for (Block& block : blocks_) {
+      const torch::Tensor n = block.norm1(tokens);
+      tokens = tokens + block.self_attention(n, n);
+      tokens = tokens + block.cross_attention(block.norm3(tokens), mem);
+      tokens = tokens + block.mlp->forward(block.norm2(tokens));
+    }
+    return action_out_(final_norm_(tokens));
+  }
+  const torch::Tensor c = torch::silu(mem.mean(1) + time_mlp_->forward(t_emb));
+  tokens = tokens + action_position_;
+  for (Block& block : blocks_) {
+    const std::vector<torch::Tensor> m = block.modulation(c).chunk(6, 1);
+    const torch::Tensor n = modulate(block.norm1(tokens), m[0], m[1]);
+    tokens = tokens + m[2].unsqueeze(1) * block.self_attention(n, n);
+    tokens =
+        tokens + m[5].unsqueeze(1) * block.mlp->forward(modulate(block.norm2(tokens), m[3], m[4]));
+  }
+  const std::vector<torch::Tensor> f = final_modulation_(c).chunk(2, 1);
+  return action_out_(modulate(final_norm_(tokens), f[0], f[1]));
+}
+
+}  // namespace tandem

@@ -1,0 +1,125 @@
+#include "tandem/policy/policy.hpp"
+
+#include <fmt/format.h>
+
+#include <cstring>
+
+#include "tandem/core/error.hpp"
+#include "tandem/policy/ddim_sampler.hpp"
+#include "tandem/policy/flow_sampler.hpp"
+
+namespace tandem {
+
+ObservationTensors observation_tensors(const Normalizer& normalizer, int obs_horizon,
+                                       const FrameMatrix& states,
+                                       const std::vector<ImageSeries>& images) {
+  const int state_dim = normalizer.dims();
+  if (states.cols() != obs_horizon * state_dim) {
+    throw DataError(
+        fmt::format("policy: expected {} x {} = {} state values per observation, got {}",
+                    obs_horizon, state_dim, obs_horizon * state_dim, states.cols()));
+  }
+  if (!states.allFinite()) throw DataError("policy: the observation state holds NaN or Inf values");
+  const auto b = states.rows();
+  const Eigen::MatrixXd raw =
+      Eigen::Map<const FrameMatrix>(states.data(), b * obs_horizon, state_dim).cast<double>();
+  const Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> normalized =
+      normalizer.normalize(raw).cast<float>();
+  ObservationTensors out;
+  out.states = torch::from_blob(const_cast<float*>(normalized.data()), {b, obs_horizon, state_dim},
+                                torch::kFloat32)
+                   .clone();
+  for (const ImageSeries& series : images) {
+    if (static_cast<Eigen::Index>(series.frames()) != b * obs_horizon) {
+      throw DataError(fmt::format("policy: expected {} image frames per camera, got {}",
+                                  b * obs_horizon, series.frames()));
+    }
+    const torch::Tensor bytes =
+        torch::from_blob(const_cast<std::uint8_t*>(series.pixels.data()),
+                         {b, obs_horizon, series.height, series.width, 3}, torch::kUInt8);
+    out.images.push_back(
+        bytes.permute({0, 1, 4, 2, 3}).to(torch::kFloat32).div(255.0).contiguous());
+  }
+  return out;
+}
+
+PolicyObservation window_observation(const WindowSet& windows, int index,
+                                     const std::vector<std::string>& image_keys) {
+  if (index < 0 || index >= windows.size()) {
+    throw DataError(
+        fmt::format("window index {} is out of range 0..{}", index, windows.size() - 1));
+  }
+  PolicyObservation o;
+  o.states = windows.states.row(index);
+  o.reference = RobotState::from_vector(windows.reference.row(index).transpose().cast<double>());
+  const int h = static_cast<int>(windows.states.cols()) / windows.state_dim;
+  for (const std::string& key : image_keys) {
+    const ImageSeries& all = windows.images.at(key);
+    ImageSeries s{all.height, all.width, {}};
+    const std::size_t bytes = static_cast<std::size_t>(all.height) * all.width * 3;
+    for (int f = 0; f < h; ++f) {
+      const auto frame =
+          static_cast<std::size_t>(windows.image_frames[static_cast<std::size_t>(index * h + f)]);
+      s.pixels.insert(s.pixels.end(),
+                      all.pixels.begin() + static_cast<std::ptrdiff_t>(frame * bytes),
+                      all.pixels.begin() + static_cast<std::ptrdiff_t>((frame + 1) * bytes));
+    }
+    o.images.push_back(std::move(s));
+  }
+  return o;
+}
+
+Policy Policy::load(const std::filesystem::path& path) {
+  const std::filesystem::path dir = resolve_checkpoint(path);
+  CheckpointMeta meta = read_checkpoint_meta(dir);
+  PolicyNetwork network(meta.config.policy, meta.state_dim);
+  load_weights(*network, dir / "ema.pt");
+  return Policy(std::move(meta), network);
+}
+
+Policy::Policy(CheckpointMeta meta, PolicyNetwork network)
+    : meta_(std::make_shared<const CheckpointMeta>(std::move(meta))), network_(std::move(network)) {
+  network_->eval();
+}
+
+ChunkCodec Policy::codec() const {
+  ChunkCodec c;
+  c.actions = meta_->actions;
+  c.horizon = config().window.t_pred;
+  c.mask = mask();
+  c.clip = config().model.type == PolicyType::kDit && config().clip_sample;
+  return c;
+}
+
+std::unique_ptr<Sampler> Policy::bind(const PolicyObservation& observation) const {
+  const PolicyConfig& c = config();
+  if (observation.images.size() != c.window.image_keys.size()) {
+    throw DataError(fmt::format("policy: expected {} camera images per observation, got {}",
+                                c.window.image_keys.size(), observation.images.size()));
+  }
+  torch::InferenceMode guard;
+  const ObservationTensors obs = observation_tensors(meta_->states, c.window.obs_horizon,
+                                                     observation.states, observation.images);
+  PolicyNetwork network = network_;  // shares the weights; ModuleHolder's -> is non-const
+  const torch::Tensor memory = network->encode(obs);
+  const int horizon = c.window.t_pred;
+  Denoiser denoiser = [network, memory, horizon](const ParticleBatch& x, double time) mutable {
+    torch::InferenceMode inference;
+    const auto m = x.rows();
+    const torch::Tensor input =
+        torch::from_blob(const_cast<double*>(x.data()), {m, horizon, kStateDim}, torch::kFloat64)
+            .to(torch::kFloat32);
+    const torch::Tensor t = torch::full({m}, time, torch::kFloat32);
+    const torch::Tensor out = network->forward(input, t, memory).to(torch::kFloat64).contiguous();
+    ParticleBatch result(m, horizon * kStateDim);
+    std::memcpy(result.data(), out.data_ptr<double>(),
+                sizeof(double) * static_cast<std::size_t>(result.size()));
+    return result;
+  };
+  if (c.model.type == PolicyType::kDit) {
+    return std::make_unique<DdimSampler>(c.diffusion, std::move(denoiser), codec());
+  }
+  return std::make_unique<FlowSampler>(c.flow_steps, std::move(denoiser), codec());
+}
+
+}  // namespace tandem

@@ -1,0 +1,315 @@
+#include "tandem/policy/trainer.hpp"
+
+#include <fmt/format.h>
+
+#include <chrono>
+#include <cmath>
+#include <numbers>
+
+#include "tandem/core/error.hpp"
+#include "tandem/policy/noise_schedule.hpp"
+
+namespace tandem {
+
+namespace {
+
+std::uint64_t mix_seed(std::uint64_t seed, std::uint64_t step) {
+  std::uint64_t z = seed * 0x9E3779B97F4A7C15ULL + step + 1;
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
+  return (z ^ (z >> 31)) & 0x7FFFFFFFFFFFULL;
+}
+
+Eigen::MatrixXd to_double(const FrameMatrix& m) { return m.cast<double>(); }
+
+// Raw states and per-camera image frames of the windows `indices`, in batch order.
+FrameMatrix gather_states(const WindowSet& set, const std::vector<std::int64_t>& indices) {
+  FrameMatrix out(static_cast<Eigen::Index>(indices.size()), set.states.cols());
+  for (std::size_t i = 0; i < indices.size(); ++i)
+    out.row(static_cast<Eigen::Index>(i)) = set.states.row(indices[i]);
+  return out;
+}
+
+std::vector<ImageSeries> gather_images(const WindowSet& set, const std::vector<std::string>& keys,
+                                       const std::vector<std::int64_t>& indices, int horizon) {
+  std::vector<ImageSeries> out;
+  for (const std::string& key : keys) {
+    const ImageSeries& all = set.images.at(key);
+    ImageSeries s{all.height, all.width, {}};
+    const std::size_t bytes = static_cast<std::size_t>(all.height) * all.width * 3;
+    s.pixels.reserve(indices.size() * static_cast<std::size_t>(horizon) * bytes);
+    for (const std::int64_t index : indices) {
+      for (int f = 0; f < horizon; ++f) {
+        const auto frame = static_cast<std::size_t>(
+            set.image_frames[static_cast<std::size_t>(index * horizon + f)]);
+        const auto first = all.pixels.begin() + static_cast<std::ptrdiff_t>(frame * bytes);
+        s.pixels.insert(s.pixels.end(), first, first + static_cast<std::ptrdiff_t>(bytes));
+      }
+    }
+    out.push_back(std::move(s));
+  }
+  return out;
+}
+
+void check_windows(const WindowSet& set, const PolicyConfig& config, const char* which) {
+  if (set.size() == 0) return;
+  if (set.states.cols() % config.window.obs_horizon != 0 || set.state_dim == 0) {
+    throw DataError(fmt::format("{} windows do not hold {} observation frames", which,
+                                config.window.obs_horizon));
+  }
+  if (set.actions.cols() != config.window.t_pred * kStateDim) {
+    throw DataError(fmt::format("{} windows hold {} action values, the config needs T_p x 8 = {}",
+                                which, set.actions.cols(), config.window.t_pred * kStateDim));
+  }
+  for (const std::string& key : config.window.image_keys) {
+    if (!set.images.contains(key))
+      throw DataError(fmt::format("{} windows have no image key \"{}\"", which, key));
+  }
+}
+
+}  // namespace
+
+TrainingData load_training_data(const std::filesystem::path& file, PolicyConfig& config) {
+  const Dataset dataset(file);
+  if (dataset.demos().empty())
+    throw DataError(fmt::format("{}: the dataset holds no demos", file.string()));
+  const EpisodeRecord first = dataset.read(dataset.demos().front());
+  std::vector<std::string> available;
+  for (const auto& [key, _] : first.obs) available.push_back(key);
+  config.window.state_keys =
+      resolve_keys(config.window.state_keys, available, file.string() + " (policy.state_keys)");
+  TrainingData data;
+  const std::vector<std::string> train = dataset.mask("train");
+  const std::vector<std::string> valid = dataset.mask("valid");
+  data.train = make_windows(dataset, train, config.window, file.string());
+  if (!valid.empty()) data.valid = make_windows(dataset, valid, config.window, file.string());
+  data.dataset = {{"file", std::filesystem::absolute(file).string()},
+                  {"task", dataset.info().task},
+                  {"train_demos", train.size()},
+                  {"valid_demos", valid.size()},
+                  {"train_windows", data.train.size()},
+                  {"valid_windows", data.valid.size()},
+                  {"fingerprint", fmt::format("{:016x}", data.train.fingerprint)}};
+  return data;
+}
+
+Trainer::Trainer(RunConfig config, WindowSet train, WindowSet valid, nlohmann::json dataset)
+    : train_(std::move(train)), valid_(std::move(valid)) {
+  config.policy.validate();
+  config.train.validate();
+  check_windows(train_, config.policy, "training");
+  check_windows(valid_, config.policy, "validation");
+  if (train_.size() == 0) throw DataError("trainer: no training windows");
+  meta_.config = std::move(config);
+  meta_.state_dim = train_.state_dim;
+  meta_.dataset = std::move(dataset);
+  const PolicyConfig& p = meta_.config.policy;
+  const Eigen::MatrixXd raw_states =
+      Eigen::Map<const FrameMatrix>(train_.states.data(),
+                                    train_.states.rows() * p.window.obs_horizon, train_.state_dim)
+          .cast<double>();
+  meta_.states = Normalizer::fit(raw_states, p.state_normalization, "training states");
+  const Eigen::MatrixXd raw_actions =
+      Eigen::Map<const FrameMatrix>(train_.actions.data(), train_.actions.rows() * p.window.t_pred,
+                                    kStateDim)
+          .cast<double>();
+  meta_.actions = Normalizer::fit(raw_actions, p.action_normalization, "training actions");
+  torch::set_num_threads(meta_.config.train.threads);
+  torch::manual_seed(meta_.config.train.seed);
+  model_ = PolicyNetwork(p, meta_.state_dim);
+  ema_ = PolicyNetwork(p, meta_.state_dim);
+  {
+    torch::NoGradGuard guard;
+    auto from = model_->parameters();
+    auto to = ema_->parameters();
+    for (std::size_t i = 0; i < from.size(); ++i) to[i].copy_(from[i]);
+  }
+  ema_->eval();
+  const TrainConfig& t = meta_.config.train;
+  optimizer_ = std::make_unique<torch::optim::AdamW>(model_->parameters(),
+                                                     torch::optim::AdamWOptions(t.lr)
+                                                         .betas({t.beta1, t.beta2})
+                                                         .eps(t.adam_eps)
+                                                         .weight_decay(t.weight_decay));
+  alphas_cumprod_ = NoiseSchedule::squared_cosine(p.diffusion.train_steps).alphas_cumprod();
+}
+
+void Trainer::resume(const std::filesystem::path& checkpoint) {
+  const std::filesystem::path dir = resolve_checkpoint(checkpoint);
+  CheckpointMeta stored = read_checkpoint_meta(dir);
+  if (to_json(stored.config)["policy"] != to_json(meta_.config)["policy"]) {
+    throw DataError(
+        fmt::format("resume: {} was trained with a different policy config; resume "
+                    "needs the same architecture, keys and normalisation",
+                    dir.string()));
+  }
+  if (stored.dataset.value("fingerprint", std::string{}) !=
+      meta_.dataset.value("fingerprint", std::string{})) {
+    throw DataError(
+        fmt::format("resume: {} was trained on other data (dataset fingerprint {} vs {})",
+                    dir.string(), stored.dataset.value("fingerprint", std::string{"?"}),
+                    meta_.dataset.value("fingerprint", std::string{"?"})));
+  }
+  load_weights(*model_, dir / "model.pt");
+  load_weights(*ema_, dir / "ema.pt");
+  const auto optimizer_file = dir / "optimizer.pt";
+  try {
+    torch::serialize::InputArchive archive;
+    archive.load_from(optimizer_file.string());
+    optimizer_->load(archive);
+  } catch (const c10::Error& e) {
+    throw DataError(fmt::format("resume: cannot read optimiser state {}: {}",
+                                optimizer_file.string(), e.what_without_backtrace()));
+  }
+  meta_.states = stored.states;
+  meta_.actions = stored.actions;
+  meta_.step = stored.step;
+  meta_.history = stored.history;
+}
+
+double Trainer::learning_rate(int step) const {
+  const TrainConfig& t = meta_.config.train;
+  if (t.lr_schedule == "constant") {
+    return t.warmup_steps > 0 && step < t.warmup_steps ? t.lr * (step + 1) / t.warmup_steps : t.lr;
+  }
+  if (step < t.warmup_steps) return t.lr * (step + 1) / (t.warmup_steps + 1);
+  const int decay = t.decay_steps > 0 ? t.decay_steps : std::max(1, t.steps - t.warmup_steps);
+  const double progress = std::min(1.0, static_cast<double>(step - t.warmup_steps) / decay);
+  return t.final_lr + (t.lr - t.final_lr) * 0.5 * (1.0 + std::cos(std::numbers::pi * progress));
+}
+
+torch::Tensor Trainer::batch_loss(PolicyNetwork& network, const WindowSet& set,
+                                  const torch::Tensor& indices) {
+  const PolicyConfig& p = meta_.config.policy;
+  const auto* first = indices.data_ptr<std::int64_t>();
+  const std::vector<std::int64_t> idx(first, first + indices.numel());
+  const auto b = static_cast<std::int64_t>(idx.size());
+  const ObservationTensors obs =
+      observation_tensors(meta_.states, p.window.obs_horizon, gather_states(set, idx),
+                          gather_images(set, p.window.image_keys, idx, p.window.obs_horizon));
+  FrameMatrix raw_actions(b * p.window.t_pred, kStateDim);
+  for (std::int64_t i = 0; i < b; ++i) {
+    raw_actions.middleRows(i * p.window.t_pred, p.window.t_pred) = Eigen::Map<const FrameMatrix>(
+        set.actions.row(idx[static_cast<std::size_t>(i)]).data(), p.window.t_pred, kStateDim);
+  }
+  const Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> normalized =
+      meta_.actions.normalize(to_double(raw_actions)).cast<float>();
+  torch::Tensor x0 = torch::from_blob(const_cast<float*>(normalized.data()),
+                                      {b, p.window.t_pred, kStateDim}, torch::kFloat32)
+                         .clone();
+  const torch::Tensor memory = network->encode(obs);
+  const torch::Tensor noise = torch::randn_like(x0);
+  if (p.model.type == PolicyType::kDit) {
+    if (p.clip_sample) x0 = x0.clamp(-1.0, 1.0);
+    const torch::Tensor t = torch::randint(p.diffusion.train_steps, {b}, torch::kInt64);
+    const torch::Tensor abar = torch::tensor(alphas_cumprod_, torch::kFloat64)
+                                   .index_select(0, t)
+                                   .to(torch::kFloat32)
+                                   .view({b, 1, 1});
+    const torch::Tensor xt = abar.sqrt() * x0 + (1 - abar).sqrt() * noise;
+    return torch::mse_loss(network->forward(xt, t.to(torch::kFloat32), memory), noise);
+  }
+  const torch::Tensor ga = torch::_standard_gamma(torch::full({b}, p.flow_beta_a, torch::kFloat32));
+  const torch::Tensor gb = torch::_standard_gamma(torch::full({b}, p.flow_beta_b, torch::kFloat32));
+  const torch::Tensor t = ga / (ga + gb) * 0.999 + 0.001;
+  const torch::Tensor tv = t.view({b, 1, 1});
+  const torch::Tensor xt = tv * noise + (1 - tv) * x0;
+  return torch::mse_loss(network->forward(xt, t, memory), noise - x0);
+}
+
+void Trainer::update_ema() {
+  const TrainConfig& t = meta_.config.train;
+  double decay = t.ema_decay;
+  if (t.ema == "power") {
+    const int s = meta_.step - 1;  // diffusers' EMAModel: no averaging on the first update
+    decay = s <= 0 ? 0.0 : std::min(t.ema_decay, 1.0 - std::pow(1.0 + s, -t.ema_power));
+  }
+  torch::NoGradGuard guard;
+  auto from = model_->parameters();
+  auto to = ema_->parameters();
+  for (std::size_t i = 0; i < from.size(); ++i) to[i].mul_(decay).add_(from[i], 1.0 - decay);
+}
+
+double Trainer::validation_loss() {
+  if (valid_.size() == 0) return -1.0;
+  torch::NoGradGuard guard;
+  const int count = std::min(valid_.size(), 512);
+  torch::manual_seed(mix_seed(meta_.config.train.seed, 0xFFFFFFFFULL));
+  double total = 0.0;
+  int batches = 0;
+  for (int start = 0; start < count; start += meta_.config.train.batch_size) {
+    const int end = std::min(count, start + meta_.config.train.batch_size);
+    const torch::Tensor indices = torch::arange(start, end, torch::kInt64);
+    total += batch_loss(ema_, valid_, indices).item<double>() * (end - start);
+    batches += end - start;
+  }
+  return total / batches;
+}
+
+std::vector<LossRecord> Trainer::run(const std::filesystem::path& run_dir,
+                                     const std::function<void(const TrainProgress&)>& progress) {
+  const TrainConfig& t = meta_.config.train;
+  torch::set_num_threads(t.threads);
+  model_->train();
+  double loss_sum = 0.0;
+  int loss_count = 0;
+  auto last_report = std::chrono::steady_clock::now();
+  int samples_since = 0;
+  while (meta_.step < t.steps) {
+    torch::manual_seed(mix_seed(t.seed, static_cast<std::uint64_t>(meta_.step)));
+    for (auto& group : optimizer_->param_groups())
+      static_cast<torch::optim::AdamWOptions&>(group.options()).lr(learning_rate(meta_.step));
+    optimizer_->zero_grad();
+    double step_loss = 0.0;
+    for (int micro = 0; micro < t.grad_accumulation; ++micro) {
+      const torch::Tensor indices = torch::randint(train_.size(), {t.batch_size}, torch::kInt64);
+      torch::Tensor loss = batch_loss(model_, train_, indices) / t.grad_accumulation;
+      loss.backward();
+      step_loss += loss.item<double>();
+    }
+    if (!std::isfinite(step_loss)) {
+      throw Error(fmt::format("training diverged at step {} (loss {}); lower train.lr", meta_.step,
+                              step_loss));
+    }
+    if (t.grad_clip > 0) torch::nn::utils::clip_grad_norm_(model_->parameters(), t.grad_clip);
+    optimizer_->step();
+    ++meta_.step;
+    update_ema();
+    loss_sum += step_loss;
+    ++loss_count;
+    samples_since += t.batch_size * t.grad_accumulation;
+    const bool last = meta_.step == t.steps;
+    const bool validate = meta_.step % t.valid_every == 0 || last;
+    if (meta_.step % t.log_every == 0 || validate) {
+      LossRecord record{meta_.step, loss_sum / loss_count, validate ? validation_loss() : -1.0};
+      meta_.history.push_back(record);
+      const auto now = std::chrono::steady_clock::now();
+      const double elapsed = std::chrono::duration<double>(now - last_report).count();
+      const double rate = elapsed > 0 ? samples_since / elapsed : 0.0;
+      if (progress) {
+        progress(
+            {meta_.step, t.steps, record.loss, record.valid_loss, rate,
+             rate > 0 ? (t.steps - meta_.step) * t.batch_size * t.grad_accumulation / rate : 0.0});
+      }
+      last_report = now;
+      samples_since = 0;
+      loss_sum = 0.0;
+      loss_count = 0;
+    }
+    if (meta_.step % t.checkpoint_every == 0 || last) {
+      write_checkpoint(run_dir, meta_, *model_, *ema_, optimizer_.get());
+    }
+  }
+  return meta_.history;
+}
+
+Policy Trainer::policy() const {
+  PolicyNetwork copy(meta_.config.policy, meta_.state_dim);
+  torch::NoGradGuard guard;
+  auto from = ema_->parameters();
+  auto to = copy->parameters();
+  for (std::size_t i = 0; i < from.size(); ++i) to[i].copy_(from[i]);
+  return Policy(meta_, copy);
+}
+
+}  // namespace tandem

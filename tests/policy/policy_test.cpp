@@ -1,0 +1,339 @@
+// LibTorch policies: windows, training, checkpoints and the errors a user can hit.
+
+#include "tandem/policy/policy.hpp"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include "oracle.hpp"
+#include "tandem/core/error.hpp"
+#include "tandem/policy/trainer.hpp"
+
+namespace tandem {
+namespace {
+
+namespace fs = std::filesystem;
+
+// A synthetic 20 Hz dataset: the robot moves along x at a demo-specific speed after a start
+// delay; a "hand" key tells where it goes. Actions are the next frame's position (absolute).
+fs::path write_dataset(const fs::path& dir, int demos, int frames, int action_dims = kStateDim,
+                       int image_size = 0) {
+  const fs::path file = dir / "demos.h5";
+  DatasetInfo info;
+  info.task = "synthetic";
+  info.fps = 20.0;
+  DatasetWriter writer(file, info);
+  for (int d = 0; d < demos; ++d) {
+    EpisodeRecord e;
+    e.task = "synthetic";
+    FrameMatrix pos(frames, 3), quat(frames, 4), grip(frames, 1), hand(frames, 3);
+    e.actions.resize(frames, action_dims);
+    const double speed = 0.05 + 0.02 * d;
+    for (int i = 0; i < frames; ++i) {
+      const double t = i / 20.0;
+      const auto x = [&](double time) {
+        return static_cast<float>(std::max(0.0, time - 0.5) * speed);
+      };
+      e.timestamps.push_back(t);
+      pos.row(i) << x(t), 0.1f, 0.2f;
+      quat.row(i) << 0, 0, 0, 1;
+      grip(i, 0) = t < 1.0 ? 1.0f : 0.0f;
+      hand.row(i) << static_cast<float>(speed), 0.3f, 0.1f;
+      Eigen::RowVectorXf a = Eigen::RowVectorXf::Zero(action_dims);
+      a.head(std::min(action_dims, kStateDim)) << x(t + 0.05), 0.1f, 0.2f, 0, 0, 0, 1, grip(i, 0);
+      e.actions.row(i) = a;
+      e.phase.push_back(0);
+      e.robot_phase.push_back(0);
+    }
+    e.obs["eef_pos"] = pos;
+    e.obs["eef_quat"] = quat;
+    e.obs["gripper"] = grip;
+    e.obs["hand_pos"] = hand;
+    if (image_size > 0) {
+      ImageSeries s{image_size, image_size, {}};
+      for (int i = 0; i < frames; ++i)
+        for (int p = 0; p < image_size * image_size * 3; ++p)
+          s.pixels.push_back(static_cast<std::uint8_t>((p * 7 + i * 3 + d * 50) % 256));
+      e.images["scene_image"] = std::move(s);
+    }
+    writer.append(e);
+  }
+  writer.close(3);
+  return file;
+}
+
+RunConfig tiny_config(PolicyType type) {
+  RunConfig c;
+  c.name = "tiny";
+  c.policy.model.type = type;
+  c.policy.model.hidden = 32;
+  c.policy.model.heads = 2;
+  c.policy.model.encoder_layers = 1;
+  c.policy.model.decoder_layers = 2;
+  c.policy.model.mlp_ratio = 2;
+  c.policy.model.image_channels = 8;
+  c.policy.window.t_pred = 8;
+  c.policy.window.state_keys = {"eef_pos", "gripper", "*_pos"};
+  c.train.steps = 300;
+  c.train.batch_size = 32;
+  c.train.lr = 2e-3;
+  c.train.lr_schedule = "constant";
+  c.train.log_every = 10;
+  c.train.valid_every = 100;
+  c.train.checkpoint_every = 1000;
+  c.train.seed = 7;
+  return c;
+}
+
+TEST(Windows, CutAtThePolicyRateWithDeltasAndTheLastActionRepeated) {
+  const fs::path dir = test::temp_dir();
+  const fs::path file = write_dataset(dir, 1, 41);
+  const Dataset dataset(file);
+  WindowSpec spec;
+  spec.t_pred = 4;
+  spec.state_keys = {"eef_pos", "hand_pos"};
+  const WindowSet w = make_windows(dataset, dataset.demos(), spec, file.string());
+  const EpisodeRecord e = dataset.read("demo_0");
+  ASSERT_EQ(w.size(), 21);  // ceil(41 / 2)
+  EXPECT_EQ(w.state_dim, 6);
+  // window 5 observes recorded frames 8 and 10; its reference is frame 10
+  EXPECT_FLOAT_EQ(w.states(5, 0), e.obs.at("eef_pos")(8, 0));
+  EXPECT_FLOAT_EQ(w.states(5, 6), e.obs.at("eef_pos")(10, 0));
+  EXPECT_FLOAT_EQ(w.states(5, 9), e.obs.at("hand_pos")(10, 0));
+  EXPECT_FLOAT_EQ(w.reference(5, 0), e.obs.at("eef_pos")(10, 0));
+  // window 0 repeats frame 0 as the older observation
+  EXPECT_FLOAT_EQ(w.states(0, 0), w.states(0, 6));
+  // action j of window k is the command of frame (k + j) * 2 + 1, x made relative
+  for (int j = 0; j < 4; ++j) {
+    EXPECT_NEAR(w.actions(5, j * 8 + 0), e.actions((5 + j) * 2 + 1, 0) - e.obs.at("eef_pos")(10, 0),
+                1e-7);
+    EXPECT_FLOAT_EQ(w.actions(5, j * 8 + 7), e.actions((5 + j) * 2 + 1, 7));  // absolute gripper
+  }
+  // past the end the last command repeats: window 19 needs frames 39, 41 -> 40, 40, 40
+  EXPECT_NEAR(w.actions(19, 3 * 8), e.actions(40, 0) - e.obs.at("eef_pos")(38, 0), 1e-7);
+  EXPECT_NEAR(w.actions(19, 2 * 8), w.actions(19, 3 * 8), 1e-7);
+  EXPECT_EQ(resolve_keys({"eef_pos", "*_pos"}, {"a_quat", "eef_pos", "hand_pos"}, "x"),
+            (std::vector<std::string>{"eef_pos", "hand_pos"}));
+}
+
+TEST(Trainer, TinyDitOverfitsSavesLoadsBitIdenticallyAndRejectsBadCheckpoints) {
+  const fs::path dir = test::temp_dir();
+  const fs::path file = write_dataset(dir, 4, 60);
+  RunConfig config = tiny_config(PolicyType::kDit);
+  TrainingData data = load_training_data(file, config.policy);
+  EXPECT_EQ(config.policy.window.state_keys,
+            (std::vector<std::string>{"eef_pos", "gripper", "hand_pos"}));
+  EXPECT_EQ(data.dataset["valid_demos"].get<int>(), 1);
+  Trainer trainer(config, data.train, data.valid, data.dataset);
+  const auto history = trainer.run(dir / "run");
+  ASSERT_EQ(history.size(), 30U);
+  EXPECT_LT(history.back().loss * 10.0, history.front().loss)
+      << history.front().loss << " -> " << history.back().loss;
+  EXPECT_GT(history.back().valid_loss, 0.0);
+
+  // the EMA policy in memory and the one loaded from disk sample bit-identical chunks
+  const Policy in_memory = trainer.policy();
+  const Policy loaded = Policy::load(dir / "run");
+  const PolicyObservation obs = window_observation(data.valid, 7, {});
+  Rng a(3), b(3);
+  const ActionChunk ca = sample_base(*in_memory.bind(obs), a);
+  const ActionChunk cb = sample_base(*loaded.bind(obs), b);
+  EXPECT_EQ(ca, cb);
+  EXPECT_TRUE(ca.allFinite());
+
+  const fs::path step = resolve_checkpoint(dir / "run");
+  // a checkpoint whose config describes another network
+  fs::copy(step, dir / "other", fs::copy_options::recursive);
+  nlohmann::json other = read_config_file(dir / "other" / "config.json");
+  other["policy"]["model"]["hidden"] = 48;
+  std::ofstream(dir / "other" / "config.json") << other.dump();
+  try {
+    (void)Policy::load(dir / "other");
+    FAIL() << "loaded weights into another architecture";
+  } catch (const DataError& e) {
+    EXPECT_NE(std::string(e.what()).find("shape"), std::string::npos) << e.what();
+  }
+  // a truncated weights file
+  fs::copy(step, dir / "truncated", fs::copy_options::recursive);
+  fs::resize_file(dir / "truncated" / "ema.pt", fs::file_size(step / "ema.pt") / 2);
+  try {
+    (void)Policy::load(dir / "truncated");
+    FAIL() << "loaded a truncated checkpoint";
+  } catch (const DataError& e) {
+    EXPECT_NE(std::string(e.what()).find("ema.pt"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW((void)Policy::load(dir / "nothing-here"), DataError);
+  // an observation of the wrong width
+  PolicyObservation bad = obs;
+  bad.states.conservativeResize(1, bad.states.cols() - 1);
+  EXPECT_THROW((void)loaded.bind(bad), DataError);
+  bad = obs;
+  bad.states(0, 0) = std::nanf("");
+  EXPECT_THROW((void)loaded.bind(bad), DataError);
+}
+
+TEST(Trainer, ResumeContinuesTheSameLossCurve) {
+  const fs::path dir = test::temp_dir();
+  const fs::path file = write_dataset(dir, 3, 40);
+  RunConfig config = tiny_config(PolicyType::kFlow);
+  config.train.steps = 20;
+  config.train.log_every = 1;
+  config.train.valid_every = 10;
+  TrainingData data = load_training_data(file, config.policy);
+  Trainer straight(config, data.train, data.valid, data.dataset);
+  const auto full = straight.run(dir / "straight");
+
+  RunConfig half = config;
+  half.train.steps = 10;
+  Trainer first(half, data.train, data.valid, data.dataset);
+  (void)first.run(dir / "resumed");
+  Trainer second(config, data.train, data.valid, data.dataset);
+  second.resume(dir / "resumed");
+  EXPECT_EQ(second.step(), 10);
+  const auto resumed = second.run(dir / "resumed");
+  ASSERT_EQ(resumed.size(), full.size());
+  for (std::size_t i = 0; i < full.size(); ++i) {
+    EXPECT_EQ(resumed[i].step, full[i].step);
+    EXPECT_EQ(resumed[i].loss, full[i].loss) << "step " << full[i].step;
+    EXPECT_EQ(resumed[i].valid_loss, full[i].valid_loss) << "step " << full[i].step;
+  }
+  // resuming with another architecture is refused
+  RunConfig wider = config;
+  wider.policy.model.hidden = 64;
+  Trainer mismatch(wider, data.train, data.valid, data.dataset);
+  EXPECT_THROW(mismatch.resume(dir / "resumed"), DataError);
+}
+
+TEST(Trainer, FlowAndImagePoliciesTrainAndSample) {
+  const fs::path dir = test::temp_dir();
+  const fs::path file = write_dataset(dir, 3, 30, kStateDim, 12);
+  RunConfig config = tiny_config(PolicyType::kFlow);
+  config.policy.window.image_keys = {"scene_image"};
+  config.train.steps = 150;
+  TrainingData data = load_training_data(file, config.policy);
+  Trainer trainer(config, data.train, data.valid, data.dataset);
+  const auto history = trainer.run(dir / "run");
+  EXPECT_LT(history.back().loss * 3.0, history.front().loss);
+  const Policy policy = Policy::load(dir / "run");
+  const PolicyObservation obs = window_observation(data.train, 3, {"scene_image"});
+  ASSERT_EQ(obs.images.size(), 1U);
+  EXPECT_EQ(obs.images[0].frames(), 2U);
+  Rng rng(1);
+  const ActionChunk chunk = sample_base(*policy.bind(obs), rng);
+  EXPECT_EQ(chunk.rows(), 8);
+  EXPECT_TRUE(chunk.allFinite());
+  PolicyObservation no_image = obs;
+  no_image.images.clear();
+  EXPECT_THROW((void)policy.bind(no_image), DataError);
+}
+
+TEST(Trainer, DatasetsThatDoNotFitTheConfigAreRejectedWithTheKey) {
+  const fs::path dir = test::temp_dir();
+  RunConfig config = tiny_config(PolicyType::kDit);
+  config.policy.window.state_keys = {"eef_pos", "door_pos"};
+  const fs::path file = write_dataset(dir, 2, 20);
+  try {
+    (void)load_training_data(file, config.policy);
+    FAIL();
+  } catch (const DataError& e) {
+    EXPECT_NE(std::string(e.what()).find("door_pos"), std::string::npos) << e.what();
+  }
+  RunConfig images = tiny_config(PolicyType::kDit);
+  images.policy.window.image_keys = {"wrist_image"};
+  EXPECT_THROW((void)load_training_data(file, images.policy), DataError);
+  const fs::path seven = test::temp_dir();
+  const fs::path bad = write_dataset(seven, 2, 20, 7);
+  RunConfig ok = tiny_config(PolicyType::kDit);
+  try {
+    (void)load_training_data(bad, ok.policy);
+    FAIL();
+  } catch (const DataError& e) {
+    EXPECT_NE(std::string(e.what()).find("7 columns"), std::string::npos) << e.what();
+  }
+}
+
+TEST(PolicyConfig, YamlPresetsOverridesAndUnknownFields) {
+  for (const char* name : {"dit-small", "flow-small", "dit-paper"}) {
+    const RunConfig c = run_config_from_json(
+        read_config_file(fs::path(TANDEM_SOURCE_DIR) / "configs" / (std::string(name) + ".yaml")));
+    EXPECT_EQ(c.name, name);
+    EXPECT_EQ(c.policy.window.t_pred, 16);
+    EXPECT_EQ(c.policy.window.obs_horizon, 2);
+    EXPECT_EQ(c.policy.diffusion.train_steps, 100);
+  }
+  nlohmann::json j = read_config_file(fs::path(TANDEM_SOURCE_DIR) / "configs" / "dit-paper.yaml");
+  const RunConfig paper = run_config_from_json(j);
+  EXPECT_EQ(paper.policy.model.hidden, 768);
+  EXPECT_EQ(paper.policy.model.decoder_layers, 8);
+  EXPECT_DOUBLE_EQ(paper.train.lr, 2e-5);
+  EXPECT_EQ(paper.train.batch_size * paper.train.grad_accumulation, 320);
+  apply_override(j, "train.steps=12");
+  apply_override(j, "policy.model.type=flow");
+  const RunConfig c = run_config_from_json(j);
+  EXPECT_EQ(c.train.steps, 12);
+  EXPECT_EQ(c.policy.model.type, PolicyType::kFlow);
+  EXPECT_EQ(run_config_from_json(to_json(c)).train.steps, 12);
+  nlohmann::json typo = j;
+  apply_override(typo, "train.stpes=3");
+  try {
+    (void)run_config_from_json(typo);
+    FAIL();
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("train.stpes"), std::string::npos) << e.what();
+  }
+  nlohmann::json heads = j;
+  apply_override(heads, "policy.model.heads=7");
+  EXPECT_THROW((void)run_config_from_json(heads), ConfigError);
+  EXPECT_THROW(apply_override(heads, "no-equals-sign"), ConfigError);
+}
+
+TEST(Cli, TrainSampleAndBadInputs) {
+  const fs::path dir = test::temp_dir();
+  const fs::path file = write_dataset(dir, 3, 40);
+  const std::string config = (fs::path(TANDEM_SOURCE_DIR) / "configs" / "dit-small.yaml").string();
+  const std::string run = (dir / "run").string();
+  const auto train =
+      test::run_cli("train --config " + config + " --dataset " + file.string() + " --out " + run +
+                    " --steps 20 --set policy.state_keys=[eef_pos,hand_pos]"
+                    " --set train.log_every=10");
+  ASSERT_EQ(train.exit_code, 0) << train.output;
+  EXPECT_NE(train.output.find("step 20"), std::string::npos) << train.output;
+  const auto again =
+      test::run_cli("train --config " + config + " --dataset " + file.string() + " --out " + run +
+                    " --steps 20 --set policy.state_keys=[eef_pos]");
+  EXPECT_EQ(again.exit_code, 1);
+  EXPECT_NE(again.output.find("--resume"), std::string::npos) << again.output;
+  const auto a = test::run_cli("sample --policy " + run + " --dataset " + file.string() +
+                               " --index 5 --seed 4");
+  const auto b = test::run_cli("sample --policy " + run + " --dataset " + file.string() +
+                               " --index 5 --seed 4");
+  ASSERT_EQ(a.exit_code, 0) << a.output;
+  EXPECT_EQ(a.output, b.output);
+  EXPECT_EQ(a.output.substr(0, a.output.find('\n')), "dx,dy,dz,qx,qy,qz,qw,g,x,y,z");
+  EXPECT_EQ(std::count(a.output.begin(), a.output.end(), '\n'), 17);
+  // basins from the demos' waiting stretches (the first 0.5 s at x = 0), then a steered sample
+  const std::string basins = (dir / "basins.json").string();
+  const auto fitted = test::run_cli("basins --dataset " + file.string() + " --out " + basins +
+                                    " --wait-duration 0.4 --min-support 5 --bandwidth 0.02");
+  ASSERT_EQ(fitted.exit_code, 0) << fitted.output;
+  EXPECT_NE(fitted.output.find("1 basins"), std::string::npos) << fitted.output;
+  EXPECT_NE(fitted.output.find("centre [0.0000, 0.1000, 0.2000]"), std::string::npos)
+      << fitted.output;
+  const auto steered = test::run_cli("sample --policy " + run + " --dataset " + file.string() +
+                                     " --index 2 --steer " + basins + " --particles 8 --pull");
+  ASSERT_EQ(steered.exit_code, 0) << steered.output;
+  EXPECT_EQ(std::count(steered.output.begin(), steered.output.end(), '\n'), 17);
+  const auto missing = test::run_cli("sample --policy " + (dir / "none").string() + " --dataset " +
+                                     file.string() + " --index 0");
+  EXPECT_EQ(missing.exit_code, 1);
+  EXPECT_NE(missing.output.find("neither a run directory"), std::string::npos) << missing.output;
+  const auto range =
+      test::run_cli("sample --policy " + run + " --dataset " + file.string() + " --index 100000");
+  EXPECT_EQ(range.exit_code, 1);
+  EXPECT_NE(range.output.find("out of range"), std::string::npos) << range.output;
+}
+
+}  // namespace
+}  // namespace tandem

@@ -1,0 +1,152 @@
+#include <fmt/format.h>
+
+#include <numeric>
+
+#include "commands.hpp"
+#include "progress.hpp"
+#include "tandem/core/error.hpp"
+#include "tandem/data/dataset.hpp"
+#include "tandem/sim/recorder.hpp"
+#include "tandem/study/local_policy.hpp"
+
+namespace tandem::cli {
+
+namespace {
+
+struct RolloutOptions {
+  std::string policy;
+  std::string task = "mini-chair";
+  std::string profile = "held-out-1";
+  int episodes = 10;
+  int t_exec = 8;
+  double speed = 1.0;
+  bool steer = false;
+  bool pull = false;
+  std::string basins;
+  int particles = 16;
+  double latency_ms = 0.0;
+  bool blocking = false;
+  bool idle = false;
+  double time_limit = 0.0;
+  std::uint64_t seed = 1000;
+  std::string out;
+};
+
+void print_stats_row(const std::string& label, const sim::EpisodeStats& s, int chunks) {
+  fmt::print("{:>8} {:>8.2f} {:>7.1f} {:>7.1f} {:>7.1f} {:>5} {:>5} {:>5} {:>5} {:>5} {:>6} {}\n",
+             label, s.progress, s.duration, s.robot_active, s.human_wait, s.mistakes, s.failures,
+             s.false_starts, s.false_commitments, s.handover_collisions, chunks,
+             s.success ? "yes" : "no");
+}
+
+void run_rollouts(const RolloutOptions& o) {
+  if ((o.steer || o.pull) && o.basins.empty()) {
+    throw ConfigError(
+        "--steer and --pull need --basins basins.json (from `tandem basins --dataset`)");
+  }
+  Policy policy = Policy::load(o.policy);
+  std::optional<FkSteering> steering;
+  if (o.steer || o.pull) {
+    SteeringConfig sc;
+    sc.steer = o.steer;
+    sc.pull = o.pull;
+    sc.particles = o.particles;
+    steering.emplace(Basins::load(o.basins), sc);
+  }
+  RolloutConfig config;
+  config.env.task = o.task;
+  config.env.profile = sim::profile_by_name(o.profile);
+  config.env.idle = o.idle;
+  config.env.time_limit = o.time_limit;
+  config.executor.t_pred = policy.config().window.t_pred;
+  config.executor.t_exec = o.t_exec;
+  config.executor.speed = o.speed;
+  config.executor.policy_rate_hz = policy.config().window.policy_rate_hz;
+  config.executor.latency_s = o.latency_ms / 1000.0;
+  config.executor.mode =
+      o.blocking || o.latency_ms == 0.0 ? InferenceMode::kBlocking : InferenceMode::kAsync;
+  LocalPolicy local(std::move(policy), std::move(steering));
+  Rollout rollout(config, local);
+  std::optional<DatasetWriter> writer;
+  if (!o.out.empty()) {
+    DatasetInfo info;
+    info.task = o.task;
+    info.fps = rollout.env().options().control_hz;
+    info.env_config_json = sim::env_config_json(rollout.env().options());
+    info.phase_codes = sim::collaborator_phase_codes();
+    writer.emplace(o.out, info);
+  }
+  fmt::print("{} on {} with {}: T_a {}, speed {}, {}{}latency {} ms\n", o.policy, o.task, o.profile,
+             o.t_exec, o.speed, o.steer ? "steer " : "", o.pull ? "pull " : "", o.latency_ms);
+  std::vector<sim::EpisodeStats> all;
+  std::vector<int> chunks;
+  Progress progress("rollout", o.episodes);
+  std::vector<std::string> lines;
+  for (int i = 0; i < o.episodes; ++i) {
+    Rng rng(o.seed + static_cast<std::uint64_t>(i));
+    const double limit = rollout.env().time_limit();
+    RolloutEpisode ep = rollout.run(o.seed + static_cast<std::uint64_t>(i), rng, [&](double t) {
+      progress.update(i, fmt::format("episode {} at {:.0f}/{:.0f} s", i + 1, t, limit));
+    });
+    if (writer) writer->append(ep.record);
+    all.push_back(ep.stats);
+    chunks.push_back(ep.chunks);
+  }
+  progress.update(o.episodes);
+  progress.finish();
+  if (writer) writer->close(0);
+  fmt::print("{:>8} {:>8} {:>7} {:>7} {:>7} {:>5} {:>5} {:>5} {:>5} {:>5} {:>6} {}\n", "episode",
+             "progress", "time_s", "robot_s", "wait_s", "mist", "fail", "fs", "fc", "coll",
+             "chunks", "success");
+  sim::EpisodeStats total;
+  int successes = 0;
+  for (std::size_t i = 0; i < all.size(); ++i) {
+    print_stats_row(std::to_string(i), all[i], chunks[i]);
+    total.progress += all[i].progress / all.size();
+    total.duration += all[i].duration / all.size();
+    total.robot_active += all[i].robot_active / all.size();
+    total.human_wait += all[i].human_wait / all.size();
+    total.mistakes += all[i].mistakes;
+    total.failures += all[i].failures;
+    total.false_starts += all[i].false_starts;
+    total.false_commitments += all[i].false_commitments;
+    total.handover_collisions += all[i].handover_collisions;
+    successes += all[i].success ? 1 : 0;
+  }
+  total.success = successes == static_cast<int>(all.size());
+  print_stats_row("all", total, std::accumulate(chunks.begin(), chunks.end(), 0));
+  fmt::print("{} of {} episodes completed{}\n", successes, all.size(),
+             o.out.empty() ? "" : " -> " + o.out);
+}
+
+}  // namespace
+
+void add_rollout_command(CLI::App& app) {
+  auto o = std::make_shared<RolloutOptions>();
+  CLI::App* cmd =
+      app.add_subcommand("rollout", "Closed-loop episodes of a policy in the simulator");
+  cmd->add_option("--policy", o->policy, "run directory or checkpoint")->required();
+  cmd->add_option("--task", o->task, "mini-chair, abstract-assembly or radio")
+      ->capture_default_str();
+  cmd->add_option("--profile", o->profile, "collaborator profile")->capture_default_str();
+  cmd->add_option("--episodes", o->episodes, "episodes")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--t-exec", o->t_exec, "T_a: actions executed per chunk")->capture_default_str();
+  cmd->add_option("--speed", o->speed, "execution rate / training rate")->capture_default_str();
+  cmd->add_flag("--steer", o->steer, "FK steering toward the basins");
+  cmd->add_flag("--pull", o->pull, "basin pull");
+  cmd->add_option("--basins", o->basins, "basins JSON (with --steer / --pull)");
+  cmd->add_option("--particles", o->particles, "M for steering")->capture_default_str();
+  cmd->add_option("--latency-ms", o->latency_ms, "simulated inference latency")
+      ->capture_default_str();
+  cmd->add_flag("--blocking", o->blocking,
+                "the robot waits for each chunk (default with latency: async)");
+  cmd->add_flag("--idle", o->idle, "idle trials (robot holding the tool, person idle)");
+  cmd->add_option("--time-limit", o->time_limit, "seconds per episode (0: the task's)");
+  cmd->add_option("--seed", o->seed, "first episode seed")->capture_default_str();
+  cmd->add_option("--out", o->out, "rollout log (.h5)");
+  cmd->callback([o] { run_rollouts(*o); });
+}
+
+}  // namespace tandem::cli

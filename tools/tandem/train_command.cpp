@@ -1,0 +1,70 @@
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+
+#include <filesystem>
+
+#include "commands.hpp"
+#include "progress.hpp"
+#include "tandem/core/error.hpp"
+#include "tandem/policy/trainer.hpp"
+
+namespace tandem::cli {
+
+void add_train_command(CLI::App& app) {
+  struct Options {
+    std::string config;
+    std::string dataset;
+    std::string out;
+    bool resume = false;
+    std::vector<std::string> overrides;
+    std::optional<int> steps, batch_size, threads;
+    std::optional<std::uint64_t> seed;
+  };
+  auto o = std::make_shared<Options>();
+  CLI::App* cmd = app.add_subcommand("train", "Train a DiT or flow policy on a dataset");
+  cmd->add_option("--config", o->config, "policy config (configs/dit-small.yaml, ...)")->required();
+  cmd->add_option("--dataset", o->dataset, "demonstrations (.h5)")->required();
+  cmd->add_option("--out", o->out, "run directory (checkpoints)")->required();
+  cmd->add_flag("--resume", o->resume, "continue from the run directory's latest checkpoint");
+  cmd->add_option("--steps", o->steps, "train.steps");
+  cmd->add_option("--batch-size", o->batch_size, "train.batch_size");
+  cmd->add_option("--seed", o->seed, "train.seed");
+  cmd->add_option("--threads", o->threads, "train.threads (torch intra-op threads)");
+  cmd->add_option("--set", o->overrides, "override any config field: --set policy.model.hidden=96");
+  cmd->callback([o] {
+    nlohmann::json j = read_config_file(o->config);
+    for (const std::string& assignment : o->overrides) apply_override(j, assignment);
+    if (o->steps) j["train"]["steps"] = *o->steps;
+    if (o->batch_size) j["train"]["batch_size"] = *o->batch_size;
+    if (o->seed) j["train"]["seed"] = *o->seed;
+    if (o->threads) j["train"]["threads"] = *o->threads;
+    RunConfig config = run_config_from_json(j);
+    TrainingData data = load_training_data(o->dataset, config.policy);
+    fmt::print("{}: {} training windows from {} demos, {} validation windows; state keys {}\n",
+               config.name, data.train.size(), data.dataset["train_demos"].get<int>(),
+               data.valid.size(), fmt::join(config.policy.window.state_keys, ","));
+    Trainer trainer(config, std::move(data.train), std::move(data.valid), data.dataset);
+    if (o->resume) {
+      trainer.resume(o->out);
+      fmt::print("resuming at step {}\n", trainer.step());
+    } else if (std::filesystem::exists(std::filesystem::path(o->out) / "latest")) {
+      throw ConfigError(
+          fmt::format("{} already holds a run; pass --resume to continue it or "
+                      "choose another --out",
+                      o->out));
+    }
+    Progress progress("train", config.train.steps);
+    const auto history = trainer.run(o->out, [&](const TrainProgress& p) {
+      progress.update(p.step,
+                      p.valid_loss >= 0
+                          ? fmt::format("loss {:.4f} valid {:.4f}", p.loss, p.valid_loss)
+                          : fmt::format("loss {:.4f} {:.0f} samples/s", p.loss, p.samples_per_s));
+    });
+    progress.finish();
+    const LossRecord& last = history.back();
+    fmt::print("step {}: loss {:.5f}, validation loss {:.5f} -> {}\n", last.step, last.loss,
+               last.valid_loss, o->out);
+  });
+}
+
+}  // namespace tandem::cli
