@@ -151,11 +151,12 @@ CheckpointMeta read_checkpoint_meta(const fs::path& step_dir) {
         fmt::format("checkpoint: {} needs state_dim, states and actions", norm_file.string()));
   }
   meta.state_dim = norm["state_dim"].get<int>();
-  const int h = meta.config.policy.window.obs_horizon;
   meta.states =
       Normalizer::from_json(norm["states"], meta.state_dim, norm_file.string() + " states");
-  meta.actions = Normalizer::from_json(norm["actions"], kStateDim, norm_file.string() + " actions");
-  (void)h;
+  const PolicyConfig& policy = meta.config.policy;
+  meta.actions = Normalizer::from_json(
+      norm["actions"], policy.per_step_action_stats ? policy.window.t_pred * kStateDim : kStateDim,
+      norm_file.string() + " actions");
   meta.dataset = read_json(step_dir / "dataset.json");
   const fs::path state_file = step_dir / "state.json";
   const nlohmann::json state = read_json(state_file);

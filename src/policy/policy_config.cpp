@@ -237,6 +237,7 @@ RunConfig run_config_from_json(const nlohmann::json& j) {
     if (const auto* mask = f.child("action_mask")) pc.window.mask = parse_mask(*mask);
     std::string state_norm = to_string(pc.state_normalization);
     std::string action_norm = to_string(pc.action_normalization);
+    f.get("per_step_action_stats", pc.per_step_action_stats);
     f.get("state_normalization", state_norm);
     f.get("action_normalization", action_norm);
     pc.state_normalization = parse_normalization(state_norm, "policy.state_normalization");
@@ -308,6 +309,7 @@ nlohmann::json to_json(const RunConfig& c) {
         {"action_mask", mask_to_json(p.window.mask)},
         {"state_normalization", to_string(p.state_normalization)},
         {"action_normalization", to_string(p.action_normalization)},
+        {"per_step_action_stats", p.per_step_action_stats},
         {"diffusion",
          {{"train_steps", p.diffusion.train_steps},
           {"inference_steps", p.diffusion.inference_steps},

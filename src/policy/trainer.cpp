@@ -20,8 +20,6 @@ std::uint64_t mix_seed(std::uint64_t seed, std::uint64_t step) {
   return (z ^ (z >> 31)) & 0x7FFFFFFFFFFFULL;
 }
 
-Eigen::MatrixXd to_double(const FrameMatrix& m) { return m.cast<double>(); }
-
 // Raw states and per-camera image frames of the windows `indices`, in batch order.
 FrameMatrix gather_states(const WindowSet& set, const std::vector<std::int64_t>& indices) {
   FrameMatrix out(static_cast<Eigen::Index>(indices.size()), set.states.cols());
@@ -110,9 +108,12 @@ Trainer::Trainer(RunConfig config, WindowSet train, WindowSet valid, nlohmann::j
           .cast<double>();
   meta_.states = Normalizer::fit(raw_states, p.state_normalization, "training states");
   const Eigen::MatrixXd raw_actions =
-      Eigen::Map<const FrameMatrix>(train_.actions.data(), train_.actions.rows() * p.window.t_pred,
-                                    kStateDim)
-          .cast<double>();
+      p.per_step_action_stats
+          ? Eigen::MatrixXd(train_.actions.cast<double>())
+          : Eigen::MatrixXd(Eigen::Map<const FrameMatrix>(train_.actions.data(),
+                                                          train_.actions.rows() * p.window.t_pred,
+                                                          kStateDim)
+                                .cast<double>());
   meta_.actions = Normalizer::fit(raw_actions, p.action_normalization, "training actions");
   torch::set_num_threads(meta_.config.train.threads);
   torch::manual_seed(meta_.config.train.seed);
@@ -187,13 +188,12 @@ torch::Tensor Trainer::batch_loss(PolicyNetwork& network, const WindowSet& set,
   const ObservationTensors obs =
       observation_tensors(meta_.states, p.window.obs_horizon, gather_states(set, idx),
                           gather_images(set, p.window.image_keys, idx, p.window.obs_horizon));
-  FrameMatrix raw_actions(b * p.window.t_pred, kStateDim);
-  for (std::int64_t i = 0; i < b; ++i) {
-    raw_actions.middleRows(i * p.window.t_pred, p.window.t_pred) = Eigen::Map<const FrameMatrix>(
-        set.actions.row(idx[static_cast<std::size_t>(i)]).data(), p.window.t_pred, kStateDim);
-  }
+  Eigen::MatrixXd raw_actions(b, p.window.t_pred * kStateDim);
+  for (std::int64_t i = 0; i < b; ++i)
+    raw_actions.row(i) = set.actions.row(idx[static_cast<std::size_t>(i)]).cast<double>();
+  ChunkCodec codec{meta_.actions, p.window.t_pred, p.window.mask, false, 1.0};
   const Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> normalized =
-      meta_.actions.normalize(to_double(raw_actions)).cast<float>();
+      codec.normalize_rows(raw_actions).cast<float>();
   torch::Tensor x0 = torch::from_blob(const_cast<float*>(normalized.data()),
                                       {b, p.window.t_pred, kStateDim}, torch::kFloat32)
                          .clone();

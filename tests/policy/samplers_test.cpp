@@ -152,6 +152,35 @@ TEST(FlowSampler, WorksUnderFkSteering) {
   EXPECT_NEAR(r.chosen.total(), phi * phi, 1e-12);
 }
 
+TEST(ChunkCodec, PerStepAndSharedStatisticsRoundTrip) {
+  Rng rng(8);
+  Eigen::MatrixXd chunks(40, 3 * kStateDim);
+  for (Eigen::Index i = 0; i < chunks.size(); ++i) chunks.data()[i] = rng.normal() * (1 + i % 3);
+  for (const bool per_step : {true, false}) {
+    ChunkCodec codec;
+    codec.horizon = 3;
+    const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> flat = chunks;
+    codec.actions = per_step ? Normalizer::fit(chunks, NormalizationMode::kQuantile, "t")
+                             : Normalizer::fit(Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(flat.data(), 120, kStateDim),
+                                               NormalizationMode::kQuantile, "t");
+    EXPECT_EQ(codec.per_step(), per_step);
+    const Eigen::MatrixXd z = codec.normalize_rows(chunks);
+    // step 2, dimension 5 of chunk 7: per-step statistics use that column only
+    const int column = 2 * kStateDim + 5;
+    const Normalizer& n = codec.actions;
+    const int d = per_step ? column : 5;
+    EXPECT_NEAR(z(7, column), (chunks(7, column) - n.q01()[d]) / (n.q99()[d] - n.q01()[d] + 1e-6) * 2 - 1, 1e-12);
+    const ActionChunk back = codec.decode(z.row(7));
+    EXPECT_NEAR(back(2, 5), chunks(7, column), 1e-12);
+    EXPECT_LT((codec.encode(back) - z.row(7)).cwiseAbs().maxCoeff(), 1e-12);
+    EXPECT_EQ(codec.mean_chunk().rows(), 3);
+  }
+  ChunkCodec wrong;
+  wrong.horizon = 3;
+  wrong.actions = Normalizer::fit(Eigen::MatrixXd::Ones(2, 5), NormalizationMode::kZScore, "t");
+  EXPECT_THROW((void)wrong.per_step(), DataError);
+}
+
 TEST(Normalizer, MatchesNumpyAndRoundTrips) {
   Rng rng(4);
   Eigen::MatrixXd x(57, 3);

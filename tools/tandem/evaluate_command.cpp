@@ -31,9 +31,9 @@ void add_evaluate_command(CLI::App& app) {
     if (valid.empty()) throw DataError(fmt::format("{}: /mask/valid lists no demos", o->dataset));
     const WindowSet windows = make_windows(dataset, valid, policy.config().window, o->dataset);
     const int t_pred = policy.config().window.t_pred;
-    // the mean-action baseline: the training mean of every action dimension at every step
-    ActionChunk mean_chunk(t_pred, kStateDim);
-    for (int h = 0; h < t_pred; ++h) mean_chunk.row(h) = policy.meta().actions.mean().transpose();
+    // the mean-action baseline: the training mean of each action (per chunk step when the
+    // statistics are per step)
+    const ActionChunk mean_chunk = policy.codec().mean_chunk();
     const int count = std::min(windows.size(), o->max_windows);
     Rng rng(o->seed);
     double policy_error = 0.0;

@@ -35,6 +35,8 @@ struct PolicyConfig {
   WindowSpec window;  ///< observation horizon, T_p, state and image keys, action mask
   NormalizationMode state_normalization = NormalizationMode::kZScore;
   NormalizationMode action_normalization = NormalizationMode::kQuantile;
+  /// Action statistics per step of the chunk (T_p x 8) rather than shared by all steps (8).
+  bool per_step_action_stats = true;
   DdimConfig diffusion;      ///< DiT: schedule and DDIM steps
   bool clip_sample = true;   ///< DiT: clip x^ to [-1, 1] in normalised space
   int flow_steps = 10;       ///< flow: Euler steps
