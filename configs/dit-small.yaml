@@ -12,7 +12,8 @@ policy:
   action_mask: delta_position
   state_normalization: zscore
   action_normalization: quantile
-  diffusion: {train_steps: 100, inference_steps: 10, eta: 0.0, clip_sample: true}
+  # eta 1: stochastic DDIM; measured 8 of 10 Mini-Chair episodes vs 4 of 10 with eta 0 (docs/results.md)
+  diffusion: {train_steps: 100, inference_steps: 10, eta: 1.0, clip_sample: true}
   serve_keys: {observation/state: state}
 train:
   steps: 6000

@@ -15,9 +15,10 @@ using RowMajor = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::Ro
 bool ChunkCodec::per_step() const {
   if (actions.dims() == width()) return true;
   if (actions.dims() == kStateDim) return false;
-  throw DataError(fmt::format("chunk codec: action statistics have {} dimensions, expected {} "
-                              "(shared) or T_p x {} = {} (per step)",
-                              actions.dims(), kStateDim, kStateDim, width()));
+  throw DataError(
+      fmt::format("chunk codec: action statistics have {} dimensions, expected {} "
+                  "(shared) or T_p x {} = {} (per step)",
+                  actions.dims(), kStateDim, kStateDim, width()));
 }
 
 Eigen::MatrixXd ChunkCodec::map_rows(const Eigen::MatrixXd& rows, bool forward) const {

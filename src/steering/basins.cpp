@@ -23,6 +23,9 @@ void BasinConfig::validate() const {
     throw ConfigError(
         fmt::format("basins.radius_percentile must be in [0, 100], got {}", radius_percentile));
   }
+  if (!std::isfinite(min_radius) || min_radius < 0.0) {
+    throw ConfigError(fmt::format("basins.min_radius must be >= 0 m, got {}", min_radius));
+  }
 }
 
 Basins::Basins(double bandwidth, std::vector<Basin> basins)
@@ -57,7 +60,7 @@ Basins Basins::fit(const PointSet& positions, const BasinConfig& config) {
     const auto& distances = member_distances[static_cast<std::size_t>(c)];
     if (static_cast<int>(distances.size()) < config.min_support) continue;
     basins.push_back({clusters.centers.row(c).transpose(),
-                      percentile(distances, config.radius_percentile),
+                      std::max(config.min_radius, percentile(distances, config.radius_percentile)),
                       static_cast<int>(distances.size())});
   }
   if (basins.empty()) {

@@ -160,16 +160,22 @@ TEST(ChunkCodec, PerStepAndSharedStatisticsRoundTrip) {
     ChunkCodec codec;
     codec.horizon = 3;
     const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> flat = chunks;
-    codec.actions = per_step ? Normalizer::fit(chunks, NormalizationMode::kQuantile, "t")
-                             : Normalizer::fit(Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(flat.data(), 120, kStateDim),
-                                               NormalizationMode::kQuantile, "t");
+    codec.actions =
+        per_step
+            ? Normalizer::fit(chunks, NormalizationMode::kQuantile, "t")
+            : Normalizer::fit(
+                  Eigen::Map<
+                      const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
+                      flat.data(), 120, kStateDim),
+                  NormalizationMode::kQuantile, "t");
     EXPECT_EQ(codec.per_step(), per_step);
     const Eigen::MatrixXd z = codec.normalize_rows(chunks);
     // step 2, dimension 5 of chunk 7: per-step statistics use that column only
     const int column = 2 * kStateDim + 5;
     const Normalizer& n = codec.actions;
     const int d = per_step ? column : 5;
-    EXPECT_NEAR(z(7, column), (chunks(7, column) - n.q01()[d]) / (n.q99()[d] - n.q01()[d] + 1e-6) * 2 - 1, 1e-12);
+    EXPECT_NEAR(z(7, column),
+                (chunks(7, column) - n.q01()[d]) / (n.q99()[d] - n.q01()[d] + 1e-6) * 2 - 1, 1e-12);
     const ActionChunk back = codec.decode(z.row(7));
     EXPECT_NEAR(back(2, 5), chunks(7, column), 1e-12);
     EXPECT_LT((codec.encode(back) - z.row(7)).cwiseAbs().maxCoeff(), 1e-12);

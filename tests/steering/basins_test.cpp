@@ -96,3 +96,24 @@ TEST(Basins, BadJsonNamesTheField) {
 
 }  // namespace
 }  // namespace tandem
+
+namespace tandem {
+namespace {
+
+TEST(Basins, MinRadiusFloorsABasinOfIdenticalWaitingPoints) {
+  PointSet points(30, 3);
+  for (int i = 0; i < 30; ++i)
+    points.row(i) = i < 20 ? Eigen::RowVector3d(0, -0.04, 0.2) : Eigen::RowVector3d(0.3, 0, 0.2);
+  BasinConfig config;
+  config.meanshift.bandwidth = 0.05;
+  EXPECT_NEAR(Basins::fit(points, config).at(0).radius, 0.0, 1e-12);
+  config.min_radius = 0.03;
+  const Basins floored = Basins::fit(points, config);
+  EXPECT_DOUBLE_EQ(floored.at(0).radius, 0.03);
+  EXPECT_EQ(floored.at(0).support, 20);
+  config.min_radius = -1;
+  EXPECT_THROW((void)Basins::fit(points, config), ConfigError);
+}
+
+}  // namespace
+}  // namespace tandem

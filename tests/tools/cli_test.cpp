@@ -51,6 +51,7 @@ TEST_F(Cli, BasinsWritesSortedJson) {
   }
   BasinConfig config;
   config.min_support = 5;
+  config.min_radius = 0.03;  // the CLI's default floor
   EXPECT_EQ(json, Basins::fit(points, config).to_json());
 }
 

@@ -76,6 +76,10 @@ void add_basins_command(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--min-support", options->config.min_support, "drop clusters with fewer members")
       ->capture_default_str();
+  options->config.min_radius = 0.03;
+  cmd->add_option("--min-radius", options->config.min_radius,
+                  "floor on each basin radius R_j in metres (0: the percentile alone)")
+      ->capture_default_str();
   cmd->add_flag("--bin-seeding", options->config.meanshift.bin_seeding,
                 "seed MeanShift from grid bins instead of every point");
   cmd->callback([options] {

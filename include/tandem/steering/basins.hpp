@@ -23,6 +23,9 @@ struct BasinConfig {
   MeanShiftConfig meanshift;      ///< bandwidth 0 = estimated with meanshift.quantile
   int min_support = 10;           ///< clusters with fewer members are dropped (0.5 s at 20 Hz)
   double radius_percentile = 90;  ///< R_j is this percentile of member distances
+  /// Floor on R_j (m). A scripted or very steady teleoperator waits on one exact point, which
+  /// gives R_j = 0 and a reward that is zero everywhere; `tandem basins` uses 0.03.
+  double min_radius = 0.0;
 
   /// Throws ConfigError naming the field when a value is out of range.
   void validate() const;
