@@ -41,8 +41,11 @@ fs::path write_dataset(const fs::path& dir, int demos, int frames, int action_di
       quat.row(i) << 0, 0, 0, 1;
       grip(i, 0) = t < 1.0 ? 1.0f : 0.0f;
       hand.row(i) << static_cast<float>(speed), 0.3f, 0.1f;
+      Eigen::Matrix<float, 1, kStateDim> full;
+      full << x(t + 0.05), 0.1f, 0.2f, 0, 0, 0, 1, grip(i, 0);
       Eigen::RowVectorXf a = Eigen::RowVectorXf::Zero(action_dims);
-      a.head(std::min(action_dims, kStateDim)) << x(t + 0.05), 0.1f, 0.2f, 0, 0, 0, 1, grip(i, 0);
+      const int shared = std::min(action_dims, kStateDim);
+      a.head(shared) = full.head(shared);
       e.actions.row(i) = a;
       e.phase.push_back(0);
       e.robot_phase.push_back(0);
