@@ -107,10 +107,11 @@ if(TANDEM_WITH_TORCH AND TANDEM_WITH_HDF5)
     src/policy/networks.cpp
     src/policy/policy.cpp
     src/policy/policy_config.cpp
+    src/policy/threads.cpp
     src/policy/trainer.cpp
   )
   add_library(tandem::policy ALIAS tandem_policy)
-  target_link_libraries(tandem_policy PUBLIC tandem::data ${TORCH_LIBRARIES} PRIVATE yaml-cpp)
+  target_link_libraries(tandem_policy PUBLIC tandem::data ${TORCH_LIBRARIES} PRIVATE yaml-cpp ${CMAKE_DL_LIBS})
 endif()
 
 if(TARGET tandem::policy AND TARGET tandem::sim)

@@ -6,6 +6,7 @@
 
 #include <filesystem>
 
+#include "tandem/policy/threads.hpp"
 #include "tandem/policy/trainer.hpp"
 #include "tandem/steering/fk_steering.hpp"
 
@@ -52,7 +53,7 @@ void chunk_latency(benchmark::State& state, const char* config, bool steer) {
   sc.base_outside_basin = false;
   const FkSteering steering(Basins(0.05, {Basin{Eigen::Vector3d::Zero(), 0.1, 10}}), sc);
   Rng rng(2);
-  torch::set_num_threads(static_cast<int>(state.range(1)));
+  set_compute_threads(static_cast<int>(state.range(1)), static_cast<int>(state.range(2)));
   for (auto _ : state) {
     auto sampler = policy.bind(obs);
     if (steer) {
@@ -69,9 +70,14 @@ void BM_DitChunk(benchmark::State& state) {
 void BM_FlowChunk(benchmark::State& state) {
   chunk_latency(state, "flow-small.yaml", state.range(0) > 1);
 }
-// arguments: M, torch threads
-BENCHMARK(BM_DitChunk)->Args({1, 1})->Args({16, 1})->Args({16, 2})->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_FlowChunk)->Args({1, 1})->Args({16, 1})->Args({16, 2})->Unit(benchmark::kMillisecond);
+// arguments: M, torch threads, OpenBLAS threads (2: its default on this machine)
+BENCHMARK(BM_DitChunk)
+    ->Args({1, 1, 1})
+    ->Args({16, 1, 1})
+    ->Args({16, 1, 2})
+    ->Args({16, 2, 1})
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_FlowChunk)->Args({1, 1, 1})->Args({16, 1, 1})->Unit(benchmark::kMillisecond);
 
 void BM_DitTrainStep(benchmark::State& state) {
   constexpr int kSteps = 50;

@@ -8,6 +8,7 @@
 
 #include "tandem/core/error.hpp"
 #include "tandem/policy/noise_schedule.hpp"
+#include "tandem/policy/threads.hpp"
 
 namespace tandem {
 
@@ -115,7 +116,7 @@ Trainer::Trainer(RunConfig config, WindowSet train, WindowSet valid, nlohmann::j
                                                           kStateDim)
                                 .cast<double>());
   meta_.actions = Normalizer::fit(raw_actions, p.action_normalization, "training actions");
-  torch::set_num_threads(meta_.config.train.threads);
+  set_compute_threads(meta_.config.train.threads);
   torch::manual_seed(meta_.config.train.seed);
   model_ = PolicyNetwork(p, meta_.state_dim);
   ema_ = PolicyNetwork(p, meta_.state_dim);
@@ -249,7 +250,7 @@ double Trainer::validation_loss() {
 std::vector<LossRecord> Trainer::run(const std::filesystem::path& run_dir,
                                      const std::function<void(const TrainProgress&)>& progress) {
   const TrainConfig& t = meta_.config.train;
-  torch::set_num_threads(t.threads);
+  set_compute_threads(t.threads);
   model_->train();
   double loss_sum = 0.0;
   int loss_count = 0;

@@ -9,6 +9,7 @@
 
 #include "oracle.hpp"
 #include "tandem/core/error.hpp"
+#include "tandem/policy/threads.hpp"
 #include "tandem/policy/trainer.hpp"
 
 namespace tandem {
@@ -290,6 +291,13 @@ TEST(PolicyConfig, YamlPresetsOverridesAndUnknownFields) {
   apply_override(heads, "policy.model.heads=7");
   EXPECT_THROW((void)run_config_from_json(heads), ConfigError);
   EXPECT_THROW(apply_override(heads, "no-equals-sign"), ConfigError);
+}
+
+TEST(Threads, SetsTorchThreadsAndRejectsZero) {
+  (void)set_compute_threads(1);
+  EXPECT_EQ(torch::get_num_threads(), 1);
+  EXPECT_THROW((void)set_compute_threads(0), ConfigError);
+  EXPECT_THROW((void)set_compute_threads(1, 0), ConfigError);
 }
 
 TEST(Cli, TrainSampleAndBadInputs) {

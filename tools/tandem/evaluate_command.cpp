@@ -4,6 +4,7 @@
 #include "progress.hpp"
 #include "tandem/core/error.hpp"
 #include "tandem/policy/policy.hpp"
+#include "tandem/policy/threads.hpp"
 
 namespace tandem::cli {
 
@@ -13,6 +14,7 @@ void add_evaluate_command(CLI::App& app) {
     std::string dataset;
     int max_windows = 2000;
     std::uint64_t seed = 0;
+    int threads = 1;
   };
   auto o = std::make_shared<Options>();
   CLI::App* cmd = app.add_subcommand(
@@ -24,7 +26,9 @@ void add_evaluate_command(CLI::App& app) {
                   "evaluate at most this many windows (evenly spaced)")
       ->capture_default_str();
   cmd->add_option("--seed", o->seed, "sampling seed")->capture_default_str();
+  cmd->add_option("--threads", o->threads, "torch intra-op threads")->capture_default_str();
   cmd->callback([o] {
+    set_compute_threads(o->threads);
     const Policy policy = Policy::load(o->policy);
     const Dataset dataset(o->dataset);
     const std::vector<std::string> valid = dataset.mask("valid");

@@ -6,6 +6,7 @@
 #include "progress.hpp"
 #include "tandem/core/error.hpp"
 #include "tandem/data/dataset.hpp"
+#include "tandem/policy/threads.hpp"
 #include "tandem/sim/recorder.hpp"
 #include "tandem/study/local_policy.hpp"
 
@@ -30,6 +31,7 @@ struct RolloutOptions {
   double time_limit = 0.0;
   std::uint64_t seed = 1000;
   std::string out;
+  int threads = 1;
 };
 
 void print_stats_row(const std::string& label, const sim::EpisodeStats& s, int chunks) {
@@ -44,6 +46,7 @@ void run_rollouts(const RolloutOptions& o) {
     throw ConfigError(
         "--steer and --pull need --basins basins.json (from `tandem basins --dataset`)");
   }
+  set_compute_threads(o.threads);
   Policy policy = Policy::load(o.policy);
   std::optional<FkSteering> steering;
   if (o.steer || o.pull) {
@@ -146,6 +149,7 @@ void add_rollout_command(CLI::App& app) {
   cmd->add_option("--time-limit", o->time_limit, "seconds per episode (0: the task's)");
   cmd->add_option("--seed", o->seed, "first episode seed")->capture_default_str();
   cmd->add_option("--out", o->out, "rollout log (.h5)");
+  cmd->add_option("--threads", o->threads, "torch intra-op threads")->capture_default_str();
   cmd->callback([o] { run_rollouts(*o); });
 }
 

@@ -5,6 +5,7 @@
 #include "commands.hpp"
 #include "tandem/core/error.hpp"
 #include "tandem/policy/policy.hpp"
+#include "tandem/policy/threads.hpp"
 #include "tandem/steering/fk_steering.hpp"
 
 namespace tandem::cli {
@@ -18,6 +19,7 @@ void add_sample_command(CLI::App& app) {
     std::string basins;
     bool pull = false;
     std::uint64_t seed = 0;
+    int threads = 1;
   };
   auto o = std::make_shared<Options>();
   CLI::App* cmd =
@@ -30,7 +32,9 @@ void add_sample_command(CLI::App& app) {
   cmd->add_option("--steer", o->basins, "steer with FK resampling toward these basins (JSON)");
   cmd->add_flag("--pull", o->pull, "apply the basin pull (with --steer)");
   cmd->add_option("--seed", o->seed, "sampling seed")->capture_default_str();
+  cmd->add_option("--threads", o->threads, "torch intra-op threads")->capture_default_str();
   cmd->callback([o] {
+    set_compute_threads(o->threads);
     const Policy policy = Policy::load(o->policy);
     const Dataset dataset(o->dataset);
     const WindowSet windows =
