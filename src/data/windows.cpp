@@ -47,6 +47,35 @@ void fnv1a(std::uint64_t& h, const float* data, std::size_t count) {
 
 }  // namespace
 
+FrameMatrix WindowSet::gather_states(const std::vector<std::int64_t>& indices) const {
+  FrameMatrix out(static_cast<Eigen::Index>(indices.size()), states.cols());
+  for (std::size_t i = 0; i < indices.size(); ++i)
+    out.row(static_cast<Eigen::Index>(i)) = states.row(indices[i]);
+  return out;
+}
+
+std::vector<ImageSeries> WindowSet::gather_images(const std::vector<std::string>& keys,
+                                                  const std::vector<std::int64_t>& indices) const {
+  const int horizon = obs_horizon();
+  std::vector<ImageSeries> out;
+  for (const std::string& key : keys) {
+    const ImageSeries& all = images.at(key);
+    ImageSeries s{all.height, all.width, {}};
+    const std::size_t bytes = static_cast<std::size_t>(all.height) * all.width * 3;
+    s.pixels.reserve(indices.size() * static_cast<std::size_t>(horizon) * bytes);
+    for (const std::int64_t index : indices) {
+      for (int f = 0; f < horizon; ++f) {
+        const auto frame =
+            static_cast<std::size_t>(image_frames[static_cast<std::size_t>(index * horizon + f)]);
+        const auto first = all.pixels.begin() + static_cast<std::ptrdiff_t>(frame * bytes);
+        s.pixels.insert(s.pixels.end(), first, first + static_cast<std::ptrdiff_t>(bytes));
+      }
+    }
+    out.push_back(std::move(s));
+  }
+  return out;
+}
+
 std::vector<std::string> resolve_keys(const std::vector<std::string>& patterns,
                                       const std::vector<std::string>& available,
                                       const std::string& where) {

@@ -5,7 +5,6 @@
 #include <cmath>
 
 #include "tandem/core/error.hpp"
-#include "tandem/policy/flow_sampler.hpp"
 
 namespace tandem {
 

@@ -6,14 +6,6 @@
 
 namespace tandem {
 
-ParticleBatch gaussian_particles(int particles, int width, Rng& rng) {
-  if (particles < 1) throw ConfigError(fmt::format("particles must be >= 1, got {}", particles));
-  ParticleBatch x(particles, width);
-  for (Eigen::Index r = 0; r < x.rows(); ++r)
-    for (Eigen::Index c = 0; c < x.cols(); ++c) x(r, c) = rng.normal();
-  return x;
-}
-
 FlowSampler::FlowSampler(int steps, Denoiser velocity, ChunkCodec codec)
     : steps_(steps), velocity_(std::move(velocity)), codec_(std::move(codec)) {
   if (steps_ < 1) throw ConfigError(fmt::format("flow.steps must be >= 1, got {}", steps_));

@@ -52,20 +52,7 @@ PolicyObservation window_observation(const WindowSet& windows, int index,
   PolicyObservation o;
   o.states = windows.states.row(index);
   o.reference = RobotState::from_vector(windows.reference.row(index).transpose().cast<double>());
-  const int h = static_cast<int>(windows.states.cols()) / windows.state_dim;
-  for (const std::string& key : image_keys) {
-    const ImageSeries& all = windows.images.at(key);
-    ImageSeries s{all.height, all.width, {}};
-    const std::size_t bytes = static_cast<std::size_t>(all.height) * all.width * 3;
-    for (int f = 0; f < h; ++f) {
-      const auto frame =
-          static_cast<std::size_t>(windows.image_frames[static_cast<std::size_t>(index * h + f)]);
-      s.pixels.insert(s.pixels.end(),
-                      all.pixels.begin() + static_cast<std::ptrdiff_t>(frame * bytes),
-                      all.pixels.begin() + static_cast<std::ptrdiff_t>((frame + 1) * bytes));
-    }
-    o.images.push_back(std::move(s));
-  }
+  o.images = windows.gather_images(image_keys, {index});
   return o;
 }
 
@@ -82,14 +69,16 @@ Policy::Policy(CheckpointMeta meta, PolicyNetwork network)
   network_->eval();
 }
 
-ChunkCodec Policy::codec() const {
+ChunkCodec chunk_codec(const PolicyConfig& config, const Normalizer& actions) {
   ChunkCodec c;
-  c.actions = meta_->actions;
-  c.horizon = config().window.t_pred;
-  c.mask = mask();
-  c.clip = config().model.type == PolicyType::kDit && config().clip_sample;
+  c.actions = actions;
+  c.horizon = config.window.t_pred;
+  c.mask = config.window.mask;
+  c.clip = config.model.type == PolicyType::kDit && config.clip_sample;
   return c;
 }
+
+ChunkCodec Policy::codec() const { return chunk_codec(config(), meta_->actions); }
 
 std::unique_ptr<Sampler> Policy::bind(const PolicyObservation& observation) const {
   const PolicyConfig& c = config();

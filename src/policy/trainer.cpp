@@ -21,33 +21,12 @@ std::uint64_t mix_seed(std::uint64_t seed, std::uint64_t step) {
   return (z ^ (z >> 31)) & 0x7FFFFFFFFFFFULL;
 }
 
-// Raw states and per-camera image frames of the windows `indices`, in batch order.
-FrameMatrix gather_states(const WindowSet& set, const std::vector<std::int64_t>& indices) {
-  FrameMatrix out(static_cast<Eigen::Index>(indices.size()), set.states.cols());
-  for (std::size_t i = 0; i < indices.size(); ++i)
-    out.row(static_cast<Eigen::Index>(i)) = set.states.row(indices[i]);
-  return out;
-}
-
-std::vector<ImageSeries> gather_images(const WindowSet& set, const std::vector<std::string>& keys,
-                                       const std::vector<std::int64_t>& indices, int horizon) {
-  std::vector<ImageSeries> out;
-  for (const std::string& key : keys) {
-    const ImageSeries& all = set.images.at(key);
-    ImageSeries s{all.height, all.width, {}};
-    const std::size_t bytes = static_cast<std::size_t>(all.height) * all.width * 3;
-    s.pixels.reserve(indices.size() * static_cast<std::size_t>(horizon) * bytes);
-    for (const std::int64_t index : indices) {
-      for (int f = 0; f < horizon; ++f) {
-        const auto frame = static_cast<std::size_t>(
-            set.image_frames[static_cast<std::size_t>(index * horizon + f)]);
-        const auto first = all.pixels.begin() + static_cast<std::ptrdiff_t>(frame * bytes);
-        s.pixels.insert(s.pixels.end(), first, first + static_cast<std::ptrdiff_t>(bytes));
-      }
-    }
-    out.push_back(std::move(s));
-  }
-  return out;
+// Copies every parameter of `from` into `to` (two networks of the same config).
+void copy_parameters(const PolicyNetwork& from, const PolicyNetwork& to) {
+  torch::NoGradGuard guard;
+  auto source = from->parameters();
+  auto target = to->parameters();
+  for (std::size_t i = 0; i < source.size(); ++i) target[i].copy_(source[i]);
 }
 
 void check_windows(const WindowSet& set, const PolicyConfig& config, const char* which) {
@@ -120,12 +99,7 @@ Trainer::Trainer(RunConfig config, WindowSet train, WindowSet valid, nlohmann::j
   torch::manual_seed(meta_.config.train.seed);
   model_ = PolicyNetwork(p, meta_.state_dim);
   ema_ = PolicyNetwork(p, meta_.state_dim);
-  {
-    torch::NoGradGuard guard;
-    auto from = model_->parameters();
-    auto to = ema_->parameters();
-    for (std::size_t i = 0; i < from.size(); ++i) to[i].copy_(from[i]);
-  }
+  copy_parameters(model_, ema_);
   ema_->eval();
   const TrainConfig& t = meta_.config.train;
   optimizer_ = std::make_unique<torch::optim::AdamW>(model_->parameters(),
@@ -187,14 +161,13 @@ torch::Tensor Trainer::batch_loss(PolicyNetwork& network, const WindowSet& set,
   const std::vector<std::int64_t> idx(first, first + indices.numel());
   const auto b = static_cast<std::int64_t>(idx.size());
   const ObservationTensors obs =
-      observation_tensors(meta_.states, p.window.obs_horizon, gather_states(set, idx),
-                          gather_images(set, p.window.image_keys, idx, p.window.obs_horizon));
+      observation_tensors(meta_.states, p.window.obs_horizon, set.gather_states(idx),
+                          set.gather_images(p.window.image_keys, idx));
   Eigen::MatrixXd raw_actions(b, p.window.t_pred * kStateDim);
   for (std::int64_t i = 0; i < b; ++i)
     raw_actions.row(i) = set.actions.row(idx[static_cast<std::size_t>(i)]).cast<double>();
-  ChunkCodec codec{meta_.actions, p.window.t_pred, p.window.mask, false, 1.0};
   const Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> normalized =
-      codec.normalize_rows(raw_actions).cast<float>();
+      chunk_codec(p, meta_.actions).normalize_rows(raw_actions).cast<float>();
   torch::Tensor x0 = torch::from_blob(const_cast<float*>(normalized.data()),
                                       {b, p.window.t_pred, kStateDim}, torch::kFloat32)
                          .clone();
@@ -306,10 +279,7 @@ std::vector<LossRecord> Trainer::run(const std::filesystem::path& run_dir,
 
 Policy Trainer::policy() const {
   PolicyNetwork copy(meta_.config.policy, meta_.state_dim);
-  torch::NoGradGuard guard;
-  auto from = ema_->parameters();
-  auto to = copy->parameters();
-  for (std::size_t i = 0; i < from.size(); ++i) to[i].copy_(from[i]);
+  copy_parameters(ema_, copy);
   return Policy(meta_, copy);
 }
 

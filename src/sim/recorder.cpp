@@ -70,10 +70,12 @@ EpisodeBuilder::EpisodeBuilder(const Env& env, std::uint64_t seed) : env_(env) {
   record_.seed = seed;
 }
 
-void EpisodeBuilder::add_frame(const Observation& o, const StateVector& action, int robot_phase,
+void EpisodeBuilder::add_frame(const Observation& o,
+                               const std::map<std::string, Eigen::VectorXf>& features,
+                               const StateVector& action, int robot_phase,
                                const std::map<std::string, Image>& images) {
   record_.timestamps.push_back(o.time);
-  for (auto& [key, value] : observation_features(env_, o)) rows_[key].push_back(std::move(value));
+  for (const auto& [key, value] : features) rows_[key].push_back(value);
   for (const auto& [camera, image] : images) {
     ImageSeries& series = record_.images[camera + "_image"];
     series.height = image.height;
@@ -134,7 +136,7 @@ EpisodeRecord record_episode(Env& env, std::uint64_t seed, const Driver& driver,
     if (renderer) {
       for (const std::string& camera : cameras) images[camera] = renderer->render(env, camera);
     }
-    builder.add_frame(o, action, phase, images);
+    builder.add_frame(o, observation_features(env, o), action, phase, images);
     const StepResult r = env.step(action);
     builder.add_events(r.events);
     o = r.observation;

@@ -54,9 +54,7 @@ MixtureFlowSampler MixtureFlowSampler::stay_or_move(double stay_weight, const Ei
 }
 
 ParticleBatch MixtureFlowSampler::prior(int particles, Rng& rng) {
-  ParticleBatch x(particles, horizon_ * kStateDim);
-  for (Eigen::Index i = 0; i < x.size(); ++i) x.data()[i] = rng.normal();
-  return x;
+  return gaussian_particles(particles, horizon_ * kStateDim, rng);
 }
 
 ParticleBatch MixtureFlowSampler::predict(const ParticleBatch& x, int tau) {

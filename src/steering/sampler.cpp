@@ -1,6 +1,18 @@
 #include "tandem/steering/sampler.hpp"
 
+#include <fmt/format.h>
+
+#include "tandem/core/error.hpp"
+
 namespace tandem {
+
+ParticleBatch gaussian_particles(int particles, int width, Rng& rng) {
+  if (particles < 1) throw ConfigError(fmt::format("particles must be >= 1, got {}", particles));
+  ParticleBatch x(particles, width);
+  for (Eigen::Index r = 0; r < x.rows(); ++r)
+    for (Eigen::Index c = 0; c < x.cols(); ++c) x(r, c) = rng.normal();
+  return x;
+}
 
 ActionChunk sample_base(Sampler& sampler, Rng& rng) {
   ParticleBatch x = sampler.prior(1, rng);

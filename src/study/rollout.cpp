@@ -57,9 +57,12 @@ RolloutEpisode Rollout::run(std::uint64_t seed, Rng& rng,
   bool done = false;
   StateVector command = executor.last_command();
   while (!done) {
+    std::map<std::string, sim::Image> views;  // camera -> image, as the recorder names them
+    for (const std::string& camera : cameras) views[camera] = env_.render(camera);
     ObservationFrame frame{o.time, o.robot, sim::observation_features(env_, o), {}};
-    for (const std::string& camera : cameras) frame.images[camera + "_image"] = env_.render(camera);
-    history.push_back(frame);
+    for (const auto& [camera, image] : views) frame.images[camera + "_image"] = image;
+    history.push_back(std::move(frame));
+    const ObservationFrame& now = history.back();
     while (!history.empty() && history.front().time < o.time - config_.history_s - 1e-9)
       history.pop_front();
     if (tick % config_.ticks_per_action == 0) {
@@ -75,9 +78,7 @@ RolloutEpisode Rollout::run(std::uint64_t seed, Rng& rng,
       chunk = step.chunk;
       out.executed.push_back(command);
     }
-    std::map<std::string, sim::Image> images;
-    for (const auto& [key, image] : frame.images) images[key.substr(0, key.size() - 6)] = image;
-    builder.add_frame(o, command, chunk, images);
+    builder.add_frame(o, now.features, command, chunk, views);
     builder.add_info("reward", Eigen::VectorXf::Constant(1, static_cast<float>(current.reward)));
     builder.add_info("active_basin",
                      Eigen::VectorXf::Constant(1, static_cast<float>(current.active_basin)));

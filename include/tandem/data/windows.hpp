@@ -41,6 +41,15 @@ struct WindowSet {
 
   /// Number of windows.
   [[nodiscard]] int size() const { return static_cast<int>(states.rows()); }
+  /// Frames per observation, H.
+  [[nodiscard]] int obs_horizon() const {
+    return state_dim == 0 ? 0 : static_cast<int>(states.cols()) / state_dim;
+  }
+  /// The raw states of windows `indices`, in that order.
+  [[nodiscard]] FrameMatrix gather_states(const std::vector<std::int64_t>& indices) const;
+  /// Per image key, the H frames of each of windows `indices` (observation-major).
+  [[nodiscard]] std::vector<ImageSeries> gather_images(
+      const std::vector<std::string>& keys, const std::vector<std::int64_t>& indices) const;
 };
 
 /// Cuts the windows of `demos` (names in `dataset`). Frame k of a demo (at the policy rate) is

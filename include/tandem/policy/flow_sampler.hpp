@@ -34,7 +34,4 @@ class FlowSampler final : public Sampler {
   ChunkCodec codec_;
 };
 
-/// Standard normal particles: `particles` rows of `width` values drawn row by row from `rng`.
-[[nodiscard]] ParticleBatch gaussian_particles(int particles, int width, Rng& rng);
-
 }  // namespace tandem

@@ -26,6 +26,10 @@ struct PolicyObservation {
                                                      const FrameMatrix& states,
                                                      const std::vector<ImageSeries>& images);
 
+/// The codec of a policy with `config` and action statistics `actions`: clipping for DiT with
+/// clip_sample.
+[[nodiscard]] ChunkCodec chunk_codec(const PolicyConfig& config, const Normalizer& actions);
+
 /// The observation of window `index` of `windows`.
 [[nodiscard]] PolicyObservation window_observation(const WindowSet& windows, int index,
                                                    const std::vector<std::string>& image_keys);

@@ -32,9 +32,10 @@ class EpisodeBuilder {
  public:
   /// Starts an episode of `env` with `seed`; the env must be reset by the caller.
   EpisodeBuilder(const Env& env, std::uint64_t seed);
-  /// One frame: the observation, the action commanded from it, the robot phase code and the
-  /// camera images (camera name -> image, stored as <camera>_image).
-  void add_frame(const Observation& o, const StateVector& action, int robot_phase,
+  /// One frame: the observation with its observation_features(), the action commanded from it,
+  /// the robot phase code and the camera images (camera name -> image, stored as <camera>_image).
+  void add_frame(const Observation& o, const std::map<std::string, Eigen::VectorXf>& features,
+                 const StateVector& action, int robot_phase,
                  const std::map<std::string, Image>& images = {});
   /// A per-frame extra under /info/<key>; call once per frame for each key used.
   void add_info(const std::string& key, const Eigen::VectorXf& value);

@@ -40,6 +40,10 @@ class Sampler {
   [[nodiscard]] virtual std::vector<ActionChunk> decode(const ParticleBatch& x) = 0;
 };
 
+/// Standard normal particles: `particles` rows of `width` values drawn row by row from `rng`;
+/// throws ConfigError for fewer than one particle.
+[[nodiscard]] ParticleBatch gaussian_particles(int particles, int width, Rng& rng);
+
 /// The base policy: one particle from the prior, S plain steps, decoded. This is what the
 /// unsteered policy commands and what steering returns outside the active basin.
 [[nodiscard]] ActionChunk sample_base(Sampler& sampler, Rng& rng);
