@@ -11,6 +11,7 @@ option(TANDEM_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitiz
 option(TANDEM_WITH_SIM "Build the MuJoCo simulator (libmujoco-dev, libosmesa6-dev, libpng-dev)" ON)
 option(TANDEM_WITH_HDF5 "Build HDF5 dataset reading and writing (libhdf5-dev)" ON)
 option(TANDEM_WITH_TORCH "Build the LibTorch policies (libtorch-dev; CPU or CUDA builds)" ON)
+option(TANDEM_WITH_SERVER "Build the openpi-protocol server and client (libmsgpack-cxx-dev, libboost-dev)" ON)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -118,6 +119,24 @@ if(TARGET tandem::policy AND TARGET tandem::sim)
   add_library(tandem_study src/study/local_policy.cpp src/study/rollout.cpp)
   add_library(tandem::study ALIAS tandem_study)
   target_link_libraries(tandem_study PUBLIC tandem::policy tandem::sim)
+endif()
+
+if(TANDEM_WITH_SERVER AND TARGET tandem::study)
+  find_package(msgpack REQUIRED CONFIG)
+  find_package(Boost 1.74 REQUIRED)
+  find_package(Threads REQUIRED)
+  add_library(tandem_serve
+    src/serve/msgpack_numpy.cpp
+    src/serve/observation_schema.cpp
+    src/serve/policy_server.cpp
+    src/serve/remote_policy.cpp
+    src/serve/served_policy.cpp
+    src/serve/session.cpp
+  )
+  add_library(tandem::serve ALIAS tandem_serve)
+  target_link_libraries(tandem_serve PUBLIC tandem::study PRIVATE msgpackc-cxx Boost::headers Threads::Threads)
+  # msgpack-cxx only for its parser here; Boost.Asio/Beast are header-only in 1.74
+  target_compile_definitions(tandem_serve PRIVATE BOOST_ASIO_NO_DEPRECATED)
 endif()
 
 if(TANDEM_BUILD_TOOLS)

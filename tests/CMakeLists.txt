@@ -49,10 +49,23 @@ if(TANDEM_WITH_SIM AND TANDEM_WITH_HDF5)
 endif()
 
 if(TARGET tandem::policy)
-  tandem_test(tandem_policy_tests LIBRARIES tandem::policy SOURCES policy/policy_test.cpp)
+  tandem_test(tandem_policy_tests LIBRARIES tandem::policy SOURCES
+    policy/policy_test.cpp
+    policy/synthetic_data.cpp
+  )
   target_compile_definitions(tandem_policy_tests PRIVATE TANDEM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endif()
 
 if(TARGET tandem::study)
   tandem_test(tandem_study_tests LIBRARIES tandem::study SOURCES study/rollout_test.cpp)
+endif()
+
+if(TARGET tandem::serve)
+  tandem_test(tandem_serve_tests LIBRARIES tandem::serve SOURCES
+    serve/msgpack_numpy_test.cpp
+    serve/server_test.cpp
+    policy/synthetic_data.cpp
+  )
+  target_compile_definitions(tandem_serve_tests PRIVATE
+    TANDEM_SERVE_CLIENT="${CMAKE_CURRENT_SOURCE_DIR}/serve/openpi_client.py")
 endif()

@@ -142,15 +142,18 @@ WindowSet make_windows(const Dataset& dataset, const std::vector<std::string>& d
     }
     int width = 0;
     std::vector<const FrameMatrix*> keys;
+    std::vector<int> widths;
     for (const std::string& key : spec.state_keys) {
       keys.push_back(&require_key(e, key, where));
-      width += static_cast<int>(keys.back()->cols());
+      widths.push_back(static_cast<int>(keys.back()->cols()));
+      width += widths.back();
     }
     if (set.state_dim != 0 && width != set.state_dim) {
       throw DataError(fmt::format("{}: the state keys give {} values per frame, other demos {}",
                                   where, width, set.state_dim));
     }
     set.state_dim = width;
+    set.state_widths = widths;
     const FrameMatrix robot = robot_states(e, where);
     const int frames = (n + stride - 1) / stride;
     FrameMatrix states(frames, h_obs * width);

@@ -82,6 +82,13 @@ Trainer::Trainer(RunConfig config, WindowSet train, WindowSet valid, nlohmann::j
   meta_.state_dim = train_.state_dim;
   meta_.dataset = std::move(dataset);
   const PolicyConfig& p = meta_.config.policy;
+  // what a server needs to check and split observations (tandem serve's observation_shapes)
+  if (train_.state_widths.size() == p.window.state_keys.size()) {
+    for (std::size_t i = 0; i < p.window.state_keys.size(); ++i)
+      meta_.dataset["state_widths"][p.window.state_keys[i]] = train_.state_widths[i];
+  }
+  for (const auto& [key, series] : train_.images)
+    meta_.dataset["image_shapes"][key] = {series.height, series.width, 3};
   const Eigen::MatrixXd raw_states =
       Eigen::Map<const FrameMatrix>(train_.states.data(),
                                     train_.states.rows() * p.window.obs_horizon, train_.state_dim)

@@ -10,8 +10,12 @@ LocalPolicy::LocalPolicy(Policy policy, std::optional<FkSteering> steering)
     : policy_(std::move(policy)), steering_(std::move(steering)) {}
 
 std::vector<std::string> LocalPolicy::cameras() const {
+  return camera_names(policy_.config().window.image_keys);
+}
+
+std::vector<std::string> camera_names(const std::vector<std::string>& image_keys) {
   std::vector<std::string> names;
-  for (const std::string& key : policy_.config().window.image_keys) {
+  for (const std::string& key : image_keys) {
     if (!key.ends_with("_image")) {
       throw ConfigError(
           fmt::format("policy image key \"{}\" must name a camera as <camera>_image", key));
@@ -21,9 +25,9 @@ std::vector<std::string> LocalPolicy::cameras() const {
   return names;
 }
 
-PolicyObservation LocalPolicy::observation(const std::deque<ObservationFrame>& history) const {
+PolicyObservation policy_observation(const std::deque<ObservationFrame>& history,
+                                     const WindowSpec& w) {
   if (history.empty()) throw DataError("policy: no observation yet");
-  const WindowSpec& w = policy_.config().window;
   const int h_obs = w.obs_horizon;
   const double now = history.back().time;
   std::vector<const ObservationFrame*> frames;
@@ -83,7 +87,7 @@ ChunkDecision sample_decision(Sampler& sampler, const FkSteering* steering,
 }
 
 ChunkDecision LocalPolicy::decide(const std::deque<ObservationFrame>& history, Rng& rng) {
-  const PolicyObservation obs = observation(history);
+  const PolicyObservation obs = policy_observation(history, policy_.config().window);
   const auto sampler = policy_.bind(obs);
   return sample_decision(*sampler, steering_ ? &*steering_ : nullptr, obs.reference, rng);
 }

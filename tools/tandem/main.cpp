@@ -28,6 +28,9 @@ int main(int argc, char** argv) {
 #if defined(TANDEM_WITH_TORCH) && defined(TANDEM_WITH_SIM)
   tandem::cli::add_rollout_command(app);
 #endif
+#ifdef TANDEM_WITH_SERVER
+  tandem::cli::add_serve_command(app);
+#endif
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

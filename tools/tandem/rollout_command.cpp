@@ -4,10 +4,14 @@
 
 #include "commands.hpp"
 #include "progress.hpp"
+#include "steering_options.hpp"
 #include "tandem/core/error.hpp"
 #include "tandem/data/dataset.hpp"
 #include "tandem/policy/threads.hpp"
 #include "tandem/sim/recorder.hpp"
+#ifdef TANDEM_WITH_SERVER
+#include "tandem/serve/remote_policy.hpp"
+#endif
 #include "tandem/study/local_policy.hpp"
 
 namespace tandem::cli {
@@ -19,12 +23,10 @@ struct RolloutOptions {
   std::string task = "mini-chair";
   std::string profile = "held-out-1";
   int episodes = 10;
+  std::string remote;
   int t_exec = 8;
   double speed = 1.0;
-  bool steer = false;
-  bool pull = false;
-  std::string basins;
-  int particles = 16;
+  SteeringOptions steering;
   double latency_ms = 0.0;
   bool blocking = false;
   bool idle = false;
@@ -41,35 +43,45 @@ void print_stats_row(const std::string& label, const sim::EpisodeStats& s, int c
              s.success ? "yes" : "no");
 }
 
-void run_rollouts(const RolloutOptions& o) {
-  if ((o.steer || o.pull) && o.basins.empty()) {
-    throw ConfigError(
-        "--steer and --pull need --basins basins.json (from `tandem basins --dataset`)");
+// the policy the options name: a checkpoint run in-process, or a remote openpi server
+std::unique_ptr<ChunkPolicy> make_policy(const RolloutOptions& o, double& policy_rate_hz) {
+  if (o.policy.empty() == o.remote.empty())
+    throw ConfigError("give either --policy runs/NAME or --remote ws://host:port");
+  if (!o.remote.empty()) {
+#ifndef TANDEM_WITH_SERVER
+    throw ConfigError("--remote: this tandem was built without the server (TANDEM_WITH_SERVER)");
+#else
+    if (o.steering.any()) {
+      throw ConfigError(
+          "with --remote the server samples and steers: start `tandem serve` with --steer/--pull");
+    }
+    auto remote = std::make_unique<serve::RemotePolicy>(o.remote);
+    policy_rate_hz = remote->metadata().value("policy_rate_hz", 10.0);
+    return remote;
+#endif
   }
   set_compute_threads(o.threads);
   Policy policy = Policy::load(o.policy);
-  std::optional<FkSteering> steering;
-  if (o.steer || o.pull) {
-    SteeringConfig sc;
-    sc.steer = o.steer;
-    sc.pull = o.pull;
-    sc.particles = o.particles;
-    steering.emplace(Basins::load(o.basins), sc);
-  }
+  policy_rate_hz = policy.config().window.policy_rate_hz;
+  return std::make_unique<LocalPolicy>(std::move(policy), make_steering(o.steering));
+}
+
+void run_rollouts(const RolloutOptions& o) {
+  double policy_rate_hz = 10.0;
+  const std::unique_ptr<ChunkPolicy> policy = make_policy(o, policy_rate_hz);
   RolloutConfig config;
   config.env.task = o.task;
   config.env.profile = sim::profile_by_name(o.profile);
   config.env.idle = o.idle;
   config.env.time_limit = o.time_limit;
-  config.executor.t_pred = policy.config().window.t_pred;
+  config.executor.t_pred = policy->horizon();
   config.executor.t_exec = o.t_exec;
   config.executor.speed = o.speed;
-  config.executor.policy_rate_hz = policy.config().window.policy_rate_hz;
+  config.executor.policy_rate_hz = policy_rate_hz;
   config.executor.latency_s = o.latency_ms / 1000.0;
   config.executor.mode =
       o.blocking || o.latency_ms == 0.0 ? InferenceMode::kBlocking : InferenceMode::kAsync;
-  LocalPolicy local(std::move(policy), std::move(steering));
-  Rollout rollout(config, local);
+  Rollout rollout(config, *policy);
   std::optional<DatasetWriter> writer;
   if (!o.out.empty()) {
     DatasetInfo info;
@@ -79,8 +91,9 @@ void run_rollouts(const RolloutOptions& o) {
     info.phase_codes = sim::collaborator_phase_codes();
     writer.emplace(o.out, info);
   }
-  fmt::print("{} on {} with {}: T_a {}, speed {}, {}{}latency {} ms\n", o.policy, o.task, o.profile,
-             o.t_exec, o.speed, o.steer ? "steer " : "", o.pull ? "pull " : "", o.latency_ms);
+  fmt::print("{} on {} with {}: T_a {}, speed {}, {}{}latency {} ms\n",
+             o.remote.empty() ? o.policy : o.remote, o.task, o.profile, o.t_exec, o.speed,
+             o.steering.steer ? "steer " : "", o.steering.pull ? "pull " : "", o.latency_ms);
   std::vector<sim::EpisodeStats> all;
   std::vector<int> chunks;
   Progress progress("rollout", o.episodes);
@@ -128,7 +141,9 @@ void add_rollout_command(CLI::App& app) {
   auto o = std::make_shared<RolloutOptions>();
   CLI::App* cmd =
       app.add_subcommand("rollout", "Closed-loop episodes of a policy in the simulator");
-  cmd->add_option("--policy", o->policy, "run directory or checkpoint")->required();
+  cmd->add_option("--policy", o->policy, "run directory or checkpoint");
+  cmd->add_option("--remote", o->remote,
+                  "an openpi-protocol server (tandem serve) instead: ws://host:port");
   cmd->add_option("--task", o->task, "mini-chair, abstract-assembly or radio")
       ->capture_default_str();
   cmd->add_option("--profile", o->profile, "collaborator profile")->capture_default_str();
@@ -137,10 +152,7 @@ void add_rollout_command(CLI::App& app) {
       ->check(CLI::PositiveNumber);
   cmd->add_option("--t-exec", o->t_exec, "T_a: actions executed per chunk")->capture_default_str();
   cmd->add_option("--speed", o->speed, "execution rate / training rate")->capture_default_str();
-  cmd->add_flag("--steer", o->steer, "FK steering toward the basins");
-  cmd->add_flag("--pull", o->pull, "basin pull");
-  cmd->add_option("--basins", o->basins, "basins JSON (with --steer / --pull)");
-  cmd->add_option("--particles", o->particles, "M for steering")->capture_default_str();
+  add_steering_options(*cmd, o->steering);
   cmd->add_option("--latency-ms", o->latency_ms, "simulated inference latency")
       ->capture_default_str();
   cmd->add_flag("--blocking", o->blocking,

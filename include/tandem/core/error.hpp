@@ -31,4 +31,11 @@ class SafetyError : public Error {
   using Error::Error;
 };
 
+/// A message from a network peer is malformed or does not fit the policy (names the key, the
+/// shape or dtype that was expected, and what arrived).
+class ProtocolError : public Error {
+ public:
+  using Error::Error;
+};
+
 }  // namespace tandem

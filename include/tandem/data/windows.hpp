@@ -26,9 +26,10 @@ struct WindowSpec {
 
 /// All windows of a set of demos, in memory. Rows are windows.
 struct WindowSet {
-  int state_dim = 0;      ///< values per frame (sum of the state keys' widths)
-  FrameMatrix states;     ///< N x (H * state_dim), raw, oldest frame first
-  FrameMatrix actions;    ///< N x (T_p * 8), the mask's action space, row-major per chunk
+  int state_dim = 0;              ///< values per frame (sum of the state keys' widths)
+  std::vector<int> state_widths;  ///< values per frame of each state key, in key order
+  FrameMatrix states;             ///< N x (H * state_dim), raw, oldest frame first
+  FrameMatrix actions;            ///< N x (T_p * 8), the mask's action space, row-major per chunk
   FrameMatrix reference;  ///< N x 8: the robot state [x y z qx qy qz qw g] of the newest frame
   std::vector<int> demo;  ///< N: index into `demos` of each window's demo
   std::vector<std::string> demos;

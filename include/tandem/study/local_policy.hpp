@@ -14,6 +14,14 @@ namespace tandem {
 [[nodiscard]] ChunkDecision sample_decision(Sampler& sampler, const FkSteering* steering,
                                             const RobotState& current, Rng& rng);
 
+/// The policy observation for `history` under `window` (H frames 1 / policy rate apart in
+/// simulated time, the oldest repeated at the start); throws DataError naming a missing key.
+[[nodiscard]] PolicyObservation policy_observation(const std::deque<ObservationFrame>& history,
+                                                   const WindowSpec& window);
+
+/// The cameras of image keys named <camera>_image; throws ConfigError for other names.
+[[nodiscard]] std::vector<std::string> camera_names(const std::vector<std::string>& image_keys);
+
 /// Runs a Policy in-process: builds its observation from the history (frames 1 / policy rate
 /// apart in simulated time, the oldest repeated at the start), then samples the base policy or
 /// the FK-steered one.
@@ -27,8 +35,6 @@ class LocalPolicy final : public ChunkPolicy {
   [[nodiscard]] std::vector<std::string> cameras() const override;
   [[nodiscard]] ChunkDecision decide(const std::deque<ObservationFrame>& history,
                                      Rng& rng) override;
-  /// The policy observation for `history`; throws DataError naming a missing key.
-  [[nodiscard]] PolicyObservation observation(const std::deque<ObservationFrame>& history) const;
 
  private:
   Policy policy_;

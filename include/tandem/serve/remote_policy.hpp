@@ -1,0 +1,51 @@
+#pragma once
+// A policy behind an openpi-protocol websocket server (`tandem serve`, or any server that
+// announces tandem's observation layout) as a ChunkPolicy, so that tandem's executor, rollouts
+// and metrics run over it unchanged.
+
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "tandem/serve/observation_schema.hpp"
+#include "tandem/study/rollout.hpp"
+
+namespace tandem::serve {
+
+/// A remote policy:
+///
+///   RemotePolicy remote("ws://127.0.0.1:8000");
+///   Rollout rollout(config, remote);
+class RemotePolicy final : public ChunkPolicy {
+ public:
+  /// Connects to ws://host:port[/path] and reads the metadata frame. Throws Error when the server
+  /// cannot be reached within `timeout_s`, ProtocolError when its metadata lacks what tandem needs.
+  explicit RemotePolicy(const std::string& url, double timeout_s = 10.0);
+  ~RemotePolicy() override;
+  RemotePolicy(const RemotePolicy&) = delete;
+  RemotePolicy& operator=(const RemotePolicy&) = delete;
+
+  /// Every dimension absolute: servers answer with absolute targets (openpi's AbsoluteActions).
+  [[nodiscard]] ActionMask mask() const override { return ActionMask(); }
+  /// Rows per reply (the metadata's action_horizon).
+  [[nodiscard]] int horizon() const override;
+  [[nodiscard]] std::vector<std::string> cameras() const override;
+  /// One request. The server samples (its seed, its steering); `rng` is not used. Throws Error
+  /// with the server's message when it answers with an error frame, or on a timeout.
+  [[nodiscard]] ChunkDecision decide(const std::deque<ObservationFrame>& history,
+                                     Rng& rng) override;
+  /// The server's metadata.
+  [[nodiscard]] const nlohmann::json& metadata() const { return metadata_; }
+  /// The server's last policy_timing/infer_ms (ms), -1 before the first request.
+  [[nodiscard]] double last_infer_ms() const { return last_infer_ms_; }
+
+ private:
+  struct Connection;
+  std::unique_ptr<Connection> connection_;
+  nlohmann::json metadata_;
+  ObservationSchema schema_;
+  WindowSpec window_;
+  double last_infer_ms_ = -1.0;
+};
+
+}  // namespace tandem::serve

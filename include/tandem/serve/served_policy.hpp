@@ -1,0 +1,55 @@
+#pragma once
+// A trained policy as `tandem serve` offers it: steering, execution settings, observation schema
+// and the metadata frame every connection receives first.
+
+#include <cstdint>
+#include <nlohmann/json.hpp>
+#include <optional>
+
+#include "tandem/control/safety_filter.hpp"
+#include "tandem/policy/policy.hpp"
+#include "tandem/serve/observation_schema.hpp"
+#include "tandem/steering/fk_steering.hpp"
+
+namespace tandem::serve {
+
+/// How replies are cut from the sampled chunk.
+struct ServeOptions {
+  /// Unset: reply with the whole chunk (T_p absolute targets, as openpi servers do). Set: the
+  /// server executes like tandem's executor: replies hold T_a targets starting at the aligned
+  /// t_s* (Eq. 3) against the previous reply's last command, for a client that runs them all.
+  std::optional<int> t_exec;
+  int max_truncation = 3;  ///< k of Eq. 3
+  double speed = 1.0;      ///< the client should run targets at speed x policy rate (metadata)
+  /// Every reply passes the safety filter (the same defaults as tandem rollout's).
+  SafetyLimits limits{Eigen::Vector3d(-1.0, -1.0, 0.0), Eigen::Vector3d(1.0, 1.0, 1.5), 0.08, 0.5};
+  std::uint64_t seed = 0;  ///< every connection's sampling starts from Rng(seed)
+  /// Throws ConfigError naming the field when a value is out of range for a policy with T_p.
+  void validate(int t_pred) const;
+};
+
+/// The shared, read-only part of every connection's session.
+class ServedPolicy {
+ public:
+  /// Throws ConfigError when the options do not fit the policy or its observation keys cannot
+  /// be served (a delta action mask needs eef_pos in the state).
+  ServedPolicy(Policy policy, std::optional<FkSteering> steering, ServeOptions options);
+
+  [[nodiscard]] const Policy& policy() const { return policy_; }
+  [[nodiscard]] const FkSteering* steering() const { return steering_ ? &*steering_ : nullptr; }
+  [[nodiscard]] const ServeOptions& options() const { return options_; }
+  [[nodiscard]] const ObservationSchema& schema() const { return schema_; }
+  /// Rows of `actions` in every reply: T_p, or T_a when the server executes.
+  [[nodiscard]] int reply_rows() const;
+  /// The metadata frame: action_horizon, action_dim, tandem_version, steering settings,
+  /// observation_shapes and what a tandem client needs to build observations.
+  [[nodiscard]] nlohmann::json metadata() const;
+
+ private:
+  Policy policy_;
+  std::optional<FkSteering> steering_;
+  ServeOptions options_;
+  ObservationSchema schema_;
+};
+
+}  // namespace tandem::serve

@@ -1,0 +1,344 @@
+#include "tandem/serve/msgpack_numpy.hpp"
+
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+
+#include <cstring>
+#include <limits>
+#include <msgpack.hpp>
+
+#include "tandem/core/error.hpp"
+
+namespace tandem::serve {
+
+namespace {
+
+std::string_view raw_text(const msgpack::object& o) {
+  if (o.type == msgpack::type::STR) return {o.via.str.ptr, o.via.str.size};
+  if (o.type == msgpack::type::BIN) return {o.via.bin.ptr, o.via.bin.size};
+  return {};
+}
+
+bool is_text(const msgpack::object& o) {
+  return o.type == msgpack::type::STR || o.type == msgpack::type::BIN;
+}
+
+// the value of map entry `name` (a bin key as openpi writes it, or a str key), or null
+const msgpack::object* field(const msgpack::object& map, std::string_view name) {
+  for (std::uint32_t i = 0; i < map.via.map.size; ++i) {
+    const msgpack::object_kv& kv = map.via.map.ptr[i];
+    if (is_text(kv.key) && raw_text(kv.key) == name) return &kv.val;
+  }
+  return nullptr;
+}
+
+std::string where(const std::string& key) {
+  return key.empty() ? "the message" : "\"" + key + "\"";
+}
+
+NdArray parse_ndarray(const msgpack::object& map, const std::string& key) {
+  const msgpack::object* data = field(map, "data");
+  const msgpack::object* dtype = field(map, "dtype");
+  const msgpack::object* shape = field(map, "shape");
+  if (!data || !dtype || !shape) {
+    throw ProtocolError(fmt::format(
+        "{}: a numpy array needs the keys data, dtype and shape (msgpack_numpy)", where(key)));
+  }
+  if (!is_text(*dtype)) throw ProtocolError(fmt::format("{}: dtype must be a string", where(key)));
+  if (!is_text(*data)) throw ProtocolError(fmt::format("{}: data must be bytes", where(key)));
+  if (shape->type != msgpack::type::ARRAY) {
+    throw ProtocolError(fmt::format("{}: shape must be a list of integers", where(key)));
+  }
+  NdArray a;
+  a.dtype = std::string(raw_text(*dtype));
+  const std::size_t item = dtype_size(a.dtype, key);
+  // bounded by the frame's size, so the product below cannot overflow
+  std::uint64_t elements = 1;
+  for (std::uint32_t i = 0; i < shape->via.array.size; ++i) {
+    const msgpack::object& d = shape->via.array.ptr[i];
+    if (d.type != msgpack::type::POSITIVE_INTEGER ||
+        d.via.u64 > static_cast<std::uint64_t>(std::numeric_limits<std::int32_t>::max())) {
+      throw ProtocolError(
+          fmt::format("{}: shape entries must be non-negative integers", where(key)));
+    }
+    a.shape.push_back(static_cast<std::int64_t>(d.via.u64));
+    elements = d.via.u64 == 0 ? 0 : elements;
+    if (elements != 0 && d.via.u64 > std::numeric_limits<std::uint32_t>::max() / elements) {
+      throw ProtocolError(fmt::format("{}: shape {} is too large", where(key), a.shape_text()));
+    }
+    elements *= d.via.u64;
+  }
+  const std::string_view bytes = raw_text(*data);
+  if (bytes.size() != elements * item) {
+    throw ProtocolError(
+        fmt::format("{}: {} bytes of data for shape {} and dtype {} ({} bytes expected)",
+                    where(key), bytes.size(), a.shape_text(), a.dtype, elements * item));
+  }
+  a.data.assign(bytes.begin(), bytes.end());
+  return a;
+}
+
+WireValue scalar(const msgpack::object& o, const std::string& key) {
+  switch (o.type) {
+    case msgpack::type::NIL:
+      return std::monostate{};
+    case msgpack::type::BOOLEAN:
+      return o.via.boolean;
+    case msgpack::type::POSITIVE_INTEGER:
+      if (o.via.u64 > static_cast<std::uint64_t>(std::numeric_limits<std::int64_t>::max()))
+        return static_cast<double>(o.via.u64);
+      return static_cast<std::int64_t>(o.via.u64);
+    case msgpack::type::NEGATIVE_INTEGER:
+      return o.via.i64;
+    case msgpack::type::FLOAT32:
+    case msgpack::type::FLOAT64:
+      return o.via.f64;
+    case msgpack::type::STR:
+      return std::string(o.via.str.ptr, o.via.str.size);
+    case msgpack::type::BIN:
+      return std::vector<std::uint8_t>(o.via.bin.ptr, o.via.bin.ptr + o.via.bin.size);
+    case msgpack::type::ARRAY: {
+      std::vector<double> values;
+      for (std::uint32_t i = 0; i < o.via.array.size; ++i) {
+        const WireValue v = scalar(o.via.array.ptr[i], key);
+        if (const auto* x = std::get_if<double>(&v)) {
+          values.push_back(*x);
+        } else if (const auto* n = std::get_if<std::int64_t>(&v)) {
+          values.push_back(static_cast<double>(*n));
+        } else {
+          throw ProtocolError(fmt::format(
+              "{}: lists may hold only numbers (send arrays as numpy arrays)", where(key)));
+        }
+      }
+      return NdArray::from_doubles(values, {static_cast<std::int64_t>(values.size())});
+    }
+    default:
+      throw ProtocolError(
+          fmt::format("{}: unsupported msgpack type (extension or nested map)", where(key)));
+  }
+}
+
+void flatten(const msgpack::object& o, const std::string& key, WireMessage& out) {
+  if (o.type != msgpack::type::MAP) {
+    if (key.empty()) throw ProtocolError("the message must be a msgpack map of named values");
+    if (out.contains(key)) throw ProtocolError(fmt::format("{} appears twice", where(key)));
+    out.emplace(key, scalar(o, key));
+    return;
+  }
+  if (field(o, "__ndarray__")) {
+    if (key.empty()) throw ProtocolError("the message must be a map, not a bare numpy array");
+    if (out.contains(key)) throw ProtocolError(fmt::format("{} appears twice", where(key)));
+    out.emplace(key, parse_ndarray(o, key));
+    return;
+  }
+  if (field(o, "__npgeneric__")) {
+    const msgpack::object* data = field(o, "data");
+    if (!data || key.empty())
+      throw ProtocolError(fmt::format("{}: a numpy scalar needs data", where(key)));
+    if (out.contains(key)) throw ProtocolError(fmt::format("{} appears twice", where(key)));
+    out.emplace(key, scalar(*data, key));
+    return;
+  }
+  for (std::uint32_t i = 0; i < o.via.map.size; ++i) {
+    const msgpack::object_kv& kv = o.via.map.ptr[i];
+    if (kv.key.type != msgpack::type::STR) {
+      throw ProtocolError(fmt::format("{}: map keys must be strings", where(key)));
+    }
+    const std::string name(kv.key.via.str.ptr, kv.key.via.str.size);
+    flatten(kv.val, key.empty() ? name : key + "/" + name, out);
+  }
+}
+
+void pack_json(msgpack::packer<msgpack::sbuffer>& pk, const nlohmann::json& j) {
+  switch (j.type()) {
+    case nlohmann::json::value_t::object:
+      pk.pack_map(static_cast<std::uint32_t>(j.size()));
+      for (const auto& [k, v] : j.items()) {
+        pk.pack(k);
+        pack_json(pk, v);
+      }
+      break;
+    case nlohmann::json::value_t::array:
+      pk.pack_array(static_cast<std::uint32_t>(j.size()));
+      for (const auto& v : j) pack_json(pk, v);
+      break;
+    case nlohmann::json::value_t::string:
+      pk.pack(j.get<std::string>());
+      break;
+    case nlohmann::json::value_t::boolean:
+      pk.pack(j.get<bool>());
+      break;
+    case nlohmann::json::value_t::number_integer:
+      pk.pack(j.get<std::int64_t>());
+      break;
+    case nlohmann::json::value_t::number_unsigned:
+      pk.pack(j.get<std::uint64_t>());
+      break;
+    case nlohmann::json::value_t::number_float:
+      pk.pack_double(j.get<double>());
+      break;
+    default:
+      pk.pack_nil();
+  }
+}
+
+}  // namespace
+
+std::int64_t NdArray::elements() const {
+  std::int64_t n = 1;
+  for (std::int64_t d : shape) n *= d;
+  return n;
+}
+
+std::string NdArray::shape_text() const { return fmt::format("[{}]", fmt::join(shape, ", ")); }
+
+std::vector<double> NdArray::to_doubles(std::string_view key) const {
+  const std::size_t n = static_cast<std::size_t>(elements());
+  std::vector<double> out(n);
+  if (dtype == "<f4" || dtype == "=f4") {
+    for (std::size_t i = 0; i < n; ++i) {
+      float v;
+      std::memcpy(&v, data.data() + 4 * i, 4);
+      out[i] = v;
+    }
+  } else if (dtype == "<f8" || dtype == "=f8") {
+    std::memcpy(out.data(), data.data(), 8 * n);
+  } else {
+    throw ProtocolError(
+        fmt::format("\"{}\": dtype {} where float32 (<f4) or float64 (<f8) is "
+                    "expected",
+                    key, dtype));
+  }
+  return out;
+}
+
+NdArray NdArray::from_doubles(std::span<const double> values, std::vector<std::int64_t> shape) {
+  NdArray a{"<f8", std::move(shape), {}};
+  if (a.elements() != static_cast<std::int64_t>(values.size()))
+    throw ProtocolError(
+        fmt::format("array of {} values for shape {}", values.size(), a.shape_text()));
+  a.data.resize(values.size() * 8);
+  std::memcpy(a.data.data(), values.data(), a.data.size());
+  return a;
+}
+
+NdArray NdArray::from_floats(std::span<const float> values, std::vector<std::int64_t> shape) {
+  NdArray a{"<f4", std::move(shape), {}};
+  if (a.elements() != static_cast<std::int64_t>(values.size()))
+    throw ProtocolError(
+        fmt::format("array of {} values for shape {}", values.size(), a.shape_text()));
+  a.data.resize(values.size() * 4);
+  std::memcpy(a.data.data(), values.data(), a.data.size());
+  return a;
+}
+
+std::size_t dtype_size(std::string_view dtype, std::string_view key) {
+  const auto bad = [&](const char* why) {
+    return ProtocolError(fmt::format("\"{}\": dtype \"{}\" {}", key, dtype, why));
+  };
+  std::string_view s = dtype;
+  if (!s.empty() && (s[0] == '<' || s[0] == '>' || s[0] == '|' || s[0] == '=')) s.remove_prefix(1);
+  if (s.size() < 2 || s.size() > 6) throw bad("is not a numpy dtype string such as <f4 or |u1");
+  const char kind = s[0];
+  std::size_t size = 0;
+  for (char c : s.substr(1)) {
+    if (c < '0' || c > '9') throw bad("is not a numpy dtype string such as <f4 or |u1");
+    size = size * 10 + static_cast<std::size_t>(c - '0');
+  }
+  switch (kind) {
+    case 'b':
+      if (size == 1) return size;
+      break;
+    case 'i':
+    case 'u':
+      if (size == 1 || size == 2 || size == 4 || size == 8) return size;
+      break;
+    case 'f':
+      if (size == 2 || size == 4 || size == 8) return size;
+      break;
+    case 'S':
+      if (size >= 1) return size;
+      break;
+    case 'U':
+      if (size >= 1) return 4 * size;
+      break;
+    default:
+      throw bad("has a kind msgpack_numpy does not carry (object, void, complex, ...)");
+  }
+  throw bad("has an item size numpy does not have");
+}
+
+WireMessage decode_message(std::span<const std::uint8_t> frame, const DecodeLimits& limits) {
+  // every element takes at least one byte, so the frame's size bounds every count
+  const std::size_t n = frame.size();
+  const msgpack::unpack_limit limit(n, n, n, n, n, limits.max_depth);
+  std::size_t offset = 0;
+  msgpack::object_handle handle;
+  try {
+    // strings and bytes refer into the frame instead of being copied (flatten copies them once)
+    const auto reference = [](msgpack::type::object_type, std::size_t, void*) { return true; };
+    handle = msgpack::unpack(reinterpret_cast<const char*>(frame.data()), n, offset, reference,
+                             nullptr, limit);
+  } catch (const msgpack::insufficient_bytes&) {
+    throw ProtocolError(fmt::format("malformed msgpack: the frame of {} bytes is truncated", n));
+  } catch (const msgpack::depth_size_overflow&) {
+    throw ProtocolError(
+        fmt::format("malformed msgpack: nested deeper than {} levels", limits.max_depth));
+  } catch (const std::bad_alloc&) {
+    throw ProtocolError("malformed msgpack: sizes beyond what the frame can hold");
+  } catch (const std::exception& e) {
+    throw ProtocolError(fmt::format("malformed msgpack: {}", e.what()));
+  }
+  if (offset != n) {
+    throw ProtocolError(
+        fmt::format("malformed msgpack: {} bytes after the end of the message", n - offset));
+  }
+  WireMessage out;
+  flatten(handle.get(), "", out);
+  return out;
+}
+
+struct MessageWriter::Impl {
+  msgpack::sbuffer buffer;
+  msgpack::packer<msgpack::sbuffer> packer{buffer};
+};
+
+MessageWriter::MessageWriter() : impl_(std::make_unique<Impl>()) {}
+MessageWriter::~MessageWriter() = default;
+
+void MessageWriter::map(std::size_t entries) {
+  impl_->packer.pack_map(static_cast<std::uint32_t>(entries));
+}
+
+void MessageWriter::key(std::string_view name) {
+  impl_->packer.pack_str(static_cast<std::uint32_t>(name.size()));
+  impl_->packer.pack_str_body(name.data(), static_cast<std::uint32_t>(name.size()));
+}
+
+void MessageWriter::array(const NdArray& value) {
+  auto& pk = impl_->packer;
+  const auto bin = [&pk](std::string_view s) {
+    pk.pack_bin(static_cast<std::uint32_t>(s.size()));
+    pk.pack_bin_body(s.data(), static_cast<std::uint32_t>(s.size()));
+  };
+  pk.pack_map(4);
+  bin("__ndarray__");
+  pk.pack_true();
+  bin("data");
+  pk.pack_bin(static_cast<std::uint32_t>(value.data.size()));
+  pk.pack_bin_body(reinterpret_cast<const char*>(value.data.data()),
+                   static_cast<std::uint32_t>(value.data.size()));
+  bin("dtype");
+  string(value.dtype);
+  bin("shape");
+  pk.pack_array(static_cast<std::uint32_t>(value.shape.size()));
+  for (std::int64_t d : value.shape) pk.pack(d);
+}
+
+void MessageWriter::string(std::string_view value) { key(value); }
+
+void MessageWriter::json(const nlohmann::json& value) { pack_json(impl_->packer, value); }
+
+std::string MessageWriter::bytes() const { return {impl_->buffer.data(), impl_->buffer.size()}; }
+
+}  // namespace tandem::serve

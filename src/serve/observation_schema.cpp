@@ -1,0 +1,274 @@
+#include "tandem/serve/observation_schema.hpp"
+
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "tandem/core/error.hpp"
+
+namespace tandem::serve {
+
+namespace {
+
+std::map<std::string, std::string> default_serve_keys(const WindowSpec& w) {
+  std::map<std::string, std::string> keys{{"observation/state", "state"}, {"prompt", "prompt"}};
+  for (std::size_t i = 0; i < w.image_keys.size(); ++i) {
+    const std::string wire = i == 0   ? "observation/image"
+                             : i == 1 ? "observation/wrist_image"
+                                      : "observation/" + w.image_keys[i];
+    keys[wire] = w.image_keys[i];
+  }
+  return keys;
+}
+
+std::string expected(const WireField& f) {
+  return f.dtype == "str" ? "a string"
+                          : fmt::format("{} with shape [{}]", f.dtype, fmt::join(f.shape, ", "));
+}
+
+std::string keys_of(const WireMessage& message) {
+  std::vector<std::string> names;
+  for (const auto& [k, _] : message) names.push_back(k);
+  return names.empty() ? "none" : fmt::format("{}", fmt::join(names, ", "));
+}
+
+// the array under field `f`, checked against the field's shape (or the one-frame shape when H is
+// 1); `dtypes` lists the accepted dtypes
+const NdArray& require_array(const WireMessage& message, const WireField& f, int obs_horizon,
+                             std::initializer_list<const char*> dtypes) {
+  const auto it = message.find(f.key);
+  if (it == message.end()) {
+    throw ProtocolError(fmt::format("observation has no \"{}\" (expected {}); its keys: {}", f.key,
+                                    expected(f), keys_of(message)));
+  }
+  const NdArray* a = std::get_if<NdArray>(&it->second);
+  if (!a) {
+    throw ProtocolError(
+        fmt::format("\"{}\" must be a numpy array ({}), got a plain value", f.key, expected(f)));
+  }
+  if (std::none_of(dtypes.begin(), dtypes.end(), [&](const char* d) { return a->dtype == d; })) {
+    throw ProtocolError(fmt::format("\"{}\" has dtype {}, expected {}", f.key, a->dtype,
+                                    fmt::join(dtypes, " or ")));
+  }
+  const std::vector<std::int64_t> one_frame(f.shape.begin() + 1, f.shape.end());
+  if (a->shape != f.shape && !(obs_horizon == 1 && a->shape == one_frame)) {
+    throw ProtocolError(
+        fmt::format("\"{}\" has shape {}, expected [{}] (H = {} frames, oldest "
+                    "first)",
+                    f.key, a->shape_text(), fmt::join(f.shape, ", "), obs_horizon));
+  }
+  return *a;
+}
+
+}  // namespace
+
+ObservationSchema ObservationSchema::from_policy(const Policy& policy) {
+  const PolicyConfig& c = policy.config();
+  const nlohmann::json& dataset = policy.meta().dataset;
+  ObservationSchema s;
+  s.obs_horizon_ = c.window.obs_horizon;
+  s.state_dim_ = policy.meta().state_dim;
+  s.state_keys_ = c.window.state_keys;
+  s.image_keys_ = c.window.image_keys;
+  const nlohmann::json widths = dataset.value("state_widths", nlohmann::json::object());
+  int total = 0;
+  for (const std::string& key : s.state_keys_) {
+    if (!widths.contains(key) || !widths[key].is_number_integer()) {
+      throw ConfigError(fmt::format(
+          "checkpoint: dataset.json has no state_widths for \"{}\" (retrain with this tandem "
+          "version so that tandem serve can split observation/state)",
+          key));
+    }
+    s.state_widths_.push_back(widths[key].get<int>());
+    total += s.state_widths_.back();
+  }
+  if (total != s.state_dim_) {
+    throw ConfigError(fmt::format("checkpoint: state_widths sum to {}, the policy reads {}", total,
+                                  s.state_dim_));
+  }
+  const std::map<std::string, std::string> keys =
+      c.serve_keys.empty() ? default_serve_keys(c.window) : c.serve_keys;
+  std::vector<std::string> inputs{"state"};
+  inputs.insert(inputs.end(), s.image_keys_.begin(), s.image_keys_.end());
+  for (const std::string& input : inputs) {
+    const auto it =
+        std::find_if(keys.begin(), keys.end(), [&](const auto& kv) { return kv.second == input; });
+    if (it == keys.end()) {
+      throw ConfigError(
+          fmt::format("policy.serve_keys maps no wire key to the policy input \"{}\" (e.g. "
+                      "\"observation/state\": state)",
+                      input));
+    }
+    WireField f{it->first, input, {s.obs_horizon_}, "<f4"};
+    if (input == "state") {
+      f.shape.push_back(s.state_dim_);
+    } else {
+      const nlohmann::json shape = dataset.value("image_shapes", nlohmann::json::object());
+      if (!shape.contains(input)) {
+        throw ConfigError(fmt::format(
+            "checkpoint: dataset.json has no image_shapes for \"{}\" (retrain with this tandem "
+            "version)",
+            input));
+      }
+      for (const auto& d : shape[input]) f.shape.push_back(d.get<std::int64_t>());
+      f.dtype = "|u1";
+    }
+    s.fields_.push_back(std::move(f));
+  }
+  for (const auto& [wire, input] : keys) {
+    if (input == "prompt") {
+      s.fields_.push_back({wire, "prompt", {}, "str"});
+    } else if (std::find(inputs.begin(), inputs.end(), input) == inputs.end()) {
+      throw ConfigError(fmt::format(
+          "policy.serve_keys: \"{}\" maps to \"{}\", which is not an input of this policy "
+          "(state, prompt{}{})",
+          wire, input, s.image_keys_.empty() ? "" : ", ", fmt::join(s.image_keys_, ", ")));
+    }
+  }
+  return s;
+}
+
+ObservationSchema ObservationSchema::from_metadata(const nlohmann::json& metadata) {
+  const auto need = [&](const char* name) -> const nlohmann::json& {
+    if (!metadata.contains(name)) {
+      throw ProtocolError(fmt::format(
+          "server metadata has no \"{}\" (is it a tandem server? other openpi servers need "
+          "the observation layout given explicitly)",
+          name));
+    }
+    return metadata[name];
+  };
+  ObservationSchema s;
+  try {
+    s.obs_horizon_ = need("obs_horizon").get<int>();
+    s.state_keys_ = need("state_keys").get<std::vector<std::string>>();
+    s.image_keys_ = need("image_keys").get<std::vector<std::string>>();
+    const nlohmann::json& widths = need("state_widths");
+    for (const std::string& key : s.state_keys_) {
+      s.state_widths_.push_back(widths.at(key).get<int>());
+      s.state_dim_ += s.state_widths_.back();
+    }
+    for (const auto& field : need("observation_fields")) {
+      s.fields_.push_back({field.at("key").get<std::string>(), field.at("input").get<std::string>(),
+                           field.at("shape").get<std::vector<std::int64_t>>(),
+                           field.at("dtype").get<std::string>()});
+    }
+  } catch (const nlohmann::json::exception& e) {
+    throw ProtocolError(fmt::format("server metadata: {}", e.what()));
+  }
+  return s;
+}
+
+nlohmann::json ObservationSchema::shapes_json() const {
+  nlohmann::json j = nlohmann::json::object();
+  for (const WireField& f : fields_) j[f.key] = {{"shape", f.shape}, {"dtype", f.dtype}};
+  return j;
+}
+
+nlohmann::json ObservationSchema::to_json() const {
+  nlohmann::json widths = nlohmann::json::object();
+  for (std::size_t i = 0; i < state_keys_.size(); ++i) widths[state_keys_[i]] = state_widths_[i];
+  nlohmann::json fields = nlohmann::json::array();
+  for (const WireField& f : fields_) {
+    fields.push_back({{"key", f.key}, {"input", f.input}, {"shape", f.shape}, {"dtype", f.dtype}});
+  }
+  return {{"obs_horizon", obs_horizon_},  {"state_keys", state_keys_},
+          {"state_widths", widths},       {"image_keys", image_keys_},
+          {"observation_fields", fields}, {"observation_shapes", shapes_json()}};
+}
+
+int ObservationSchema::offset(const std::string& state_key) const {
+  int at = 0;
+  for (std::size_t i = 0; i < state_keys_.size(); ++i) {
+    if (state_keys_[i] == state_key) return at;
+    at += state_widths_[i];
+  }
+  return -1;
+}
+
+PolicyObservation ObservationSchema::decode(const WireMessage& message) const {
+  PolicyObservation o;
+  std::map<std::string, ImageSeries> images;
+  for (const WireField& f : fields_) {
+    if (f.input == "prompt") {
+      const auto it = message.find(f.key);
+      if (it != message.end() && !std::holds_alternative<std::string>(it->second))
+        throw ProtocolError(fmt::format("\"{}\" must be a string", f.key));
+      continue;
+    }
+    if (f.input == "state") {
+      const NdArray& a = require_array(message, f, obs_horizon_, {"<f4", "<f8"});
+      const std::vector<double> v = a.to_doubles(f.key);
+      for (std::size_t i = 0; i < v.size(); ++i) {
+        if (!std::isfinite(v[i])) {
+          throw ProtocolError(
+              fmt::format("\"{}\" has a non-finite value ({}) in frame {}, "
+                          "entry {}",
+                          f.key, v[i], i / state_dim_, i % state_dim_));
+        }
+      }
+      o.states.resize(1, static_cast<Eigen::Index>(v.size()));
+      for (std::size_t i = 0; i < v.size(); ++i)
+        o.states(0, static_cast<Eigen::Index>(i)) = static_cast<float>(v[i]);
+      continue;
+    }
+    const NdArray& a = require_array(message, f, obs_horizon_, {"|u1"});
+    ImageSeries s;
+    s.height = static_cast<int>(f.shape[1]);
+    s.width = static_cast<int>(f.shape[2]);
+    s.pixels = a.data;
+    images[f.input] = std::move(s);
+  }
+  for (const std::string& key : image_keys_) o.images.push_back(std::move(images.at(key)));
+  // the deltas' origin: the newest frame's robot state
+  const auto newest = [&](int at, int i) {
+    return at < 0 ? std::numeric_limits<double>::quiet_NaN()
+                  : static_cast<double>(o.states(0, (obs_horizon_ - 1) * state_dim_ + at + i));
+  };
+  StateVector ref;
+  const int pos = offset("eef_pos"), quat = offset("eef_quat"), grip = offset("gripper");
+  for (int i = 0; i < 3; ++i) ref(i) = newest(pos, i);
+  for (int i = 0; i < 4; ++i) ref(3 + i) = newest(quat, i);
+  ref(7) = newest(grip, 0);
+  o.reference = RobotState::from_vector(ref);
+  return o;
+}
+
+void ObservationSchema::encode(const PolicyObservation& observation, const std::string& prompt,
+                               MessageWriter& writer) const {
+  std::size_t entries = 0;
+  for (const WireField& f : fields_) entries += f.input != "prompt" || !prompt.empty() ? 1 : 0;
+  writer.map(entries);
+  for (const WireField& f : fields_) {
+    if (f.input == "prompt") {
+      if (prompt.empty()) continue;
+      writer.key(f.key);
+      writer.string(prompt);
+    } else if (f.input == "state") {
+      if (observation.states.size() != obs_horizon_ * state_dim_) {
+        throw DataError(fmt::format(
+            "remote policy: the observation has {} state values, the "
+            "server expects {} ({} frames of {})",
+            observation.states.size(), obs_horizon_ * state_dim_, obs_horizon_, state_dim_));
+      }
+      writer.key(f.key);
+      writer.array(NdArray::from_floats(
+          std::span<const float>(observation.states.data(),
+                                 static_cast<std::size_t>(observation.states.size())),
+          f.shape));
+    } else {
+      const auto at = std::find(image_keys_.begin(), image_keys_.end(), f.input);
+      const auto i = static_cast<std::size_t>(at - image_keys_.begin());
+      if (at == image_keys_.end() || i >= observation.images.size())
+        throw DataError(fmt::format("remote policy: no camera image \"{}\"", f.input));
+      const ImageSeries& s = observation.images[i];
+      writer.key(f.key);
+      writer.array(NdArray{"|u1", {obs_horizon_, s.height, s.width, 3}, s.pixels});
+    }
+  }
+}
+
+}  // namespace tandem::serve

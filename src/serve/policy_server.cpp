@@ -1,0 +1,472 @@
+#include "tandem/serve/policy_server.hpp"
+
+#include <fmt/format.h>
+
+#include <atomic>
+#include <boost/asio.hpp>
+#include <boost/beast.hpp>
+#include <chrono>
+#include <condition_variable>
+#include <deque>
+#include <list>
+#include <mutex>
+#include <optional>
+#include <thread>
+
+#include "tandem/core/error.hpp"
+#include "tandem/serve/session.hpp"
+
+namespace tandem::serve {
+
+namespace net = boost::asio;
+namespace beast = boost::beast;
+namespace http = beast::http;
+namespace websocket = beast::websocket;
+using tcp = net::ip::tcp;
+
+void ServerConfig::validate() const {
+  if (max_frame_bytes < 1024) {
+    throw ConfigError(
+        fmt::format("serve: max_frame_bytes must be at least 1024, got {}", max_frame_bytes));
+  }
+  if (!(request_timeout_s > 0.0)) {
+    throw ConfigError(
+        fmt::format("serve: request_timeout_s must be positive, got {}", request_timeout_s));
+  }
+  if (!(idle_timeout_s > 0.0))
+    throw ConfigError(
+        fmt::format("serve: idle_timeout_s must be positive, got {}", idle_timeout_s));
+  if (io_threads < 1)
+    throw ConfigError(fmt::format("serve: io_threads must be >= 1, got {}", io_threads));
+}
+
+namespace {
+
+// per read: large enough that a frame with two 224 x 224 images arrives in one or two reads, small
+// enough that the size limit is checked long before memory matters
+constexpr std::size_t kReadChunk = 1 << 20;
+
+std::chrono::steady_clock::duration seconds(double s) {
+  return std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+      std::chrono::duration<double>(s));
+}
+
+// One thread that runs inference jobs in order: the policy and torch see one caller at a time.
+class InferenceWorker {
+ public:
+  InferenceWorker() : thread_([this] { loop(); }) {}
+  ~InferenceWorker() {
+    {
+      std::lock_guard lock(mutex_);
+      stopping_ = true;
+    }
+    ready_.notify_one();
+    thread_.join();
+  }
+  void post(std::function<void()> job) {
+    {
+      std::lock_guard lock(mutex_);
+      jobs_.push_back(std::move(job));
+    }
+    ready_.notify_one();
+  }
+
+ private:
+  void loop() {
+    for (;;) {
+      std::function<void()> job;
+      {
+        std::unique_lock lock(mutex_);
+        ready_.wait(lock, [this] { return stopping_ || !jobs_.empty(); });
+        if (jobs_.empty()) return;
+        job = std::move(jobs_.front());
+        jobs_.pop_front();
+      }
+      job();
+    }
+  }
+  std::mutex mutex_;
+  std::condition_variable ready_;
+  std::deque<std::function<void()>> jobs_;
+  bool stopping_ = false;
+  std::thread thread_;
+};
+
+struct Shared {
+  Shared(std::shared_ptr<const ServedPolicy> p, ServerConfig c)
+      : policy(std::move(p)), config(std::move(c)) {}
+
+  std::shared_ptr<const ServedPolicy> policy;
+  ServerConfig config;
+  std::string metadata;  // the packed metadata frame
+  std::atomic<std::uint64_t> connections{0}, requests{0}, errors{0};
+  std::atomic<bool> stopping{false};
+  InferenceWorker inference;
+
+  void log(const std::string& line) const {
+    if (config.log) config.log(line);
+  }
+};
+
+// One TCP connection: an HTTP request (a websocket upgrade or GET /healthz), then the openpi
+// request/reply loop. Every handler runs on the connection's strand.
+class Connection : public std::enable_shared_from_this<Connection> {
+ public:
+  Connection(tcp::socket socket, Shared& shared)
+      : shared_(shared), stream_(std::move(socket)), timer_(stream_.get_executor()) {
+    beast::error_code ec;
+    const tcp::endpoint peer = stream_.socket().remote_endpoint(ec);
+    peer_ = ec ? std::string("?") : fmt::format("{}:{}", peer.address().to_string(), peer.port());
+  }
+
+  void start() {
+    net::dispatch(stream_.get_executor(), [self = shared_from_this()] { self->read_http(); });
+  }
+
+  // closes with 1001 (going away) from any thread
+  void shut_down() {
+    net::post(stream_.get_executor(), [self = shared_from_this()] {
+      if (!self->ws_) {
+        beast::error_code ignored;
+        self->stream_.socket().close(ignored);
+        return;
+      }
+      if (self->closing_) return;
+      self->closing_ = true;
+      self->timer_.cancel();
+      self->ws_->async_close(websocket::close_code::going_away, [self](beast::error_code) {});
+    });
+  }
+
+ private:
+  void read_http() {
+    stream_.expires_after(seconds(shared_.config.request_timeout_s));
+    parser_.emplace();
+    parser_->header_limit(16 * 1024);
+    parser_->body_limit(16 * 1024);
+    http::async_read(
+        stream_, buffer_, *parser_,
+        [self = shared_from_this()](beast::error_code ec, std::size_t) { self->on_http(ec); });
+  }
+
+  void on_http(beast::error_code ec) {
+    if (ec) return;  // not HTTP, or gone: nothing to answer
+    http::request<http::string_body> request = parser_->release();
+    if (websocket::is_upgrade(request)) {
+      stream_.expires_never();
+      ws_.emplace(std::move(stream_));
+      websocket::stream_base::timeout timeouts;
+      timeouts.handshake_timeout = seconds(shared_.config.request_timeout_s);
+      timeouts.idle_timeout = seconds(shared_.config.idle_timeout_s);
+      timeouts.keep_alive_pings = true;
+      ws_->set_option(timeouts);
+      ws_->set_option(websocket::stream_base::decorator([](websocket::response_type& r) {
+        r.set(http::field::server, "tandem/" TANDEM_VERSION);
+      }));
+      // tandem enforces max_frame_bytes itself while reading, so that the client gets an error
+      // frame; Beast's own limit would refuse at the frame header with a bare 1009
+      ws_->read_message_max(0);
+      ws_->async_accept(request,
+                        [self = shared_from_this()](beast::error_code e) { self->on_accept(e); });
+      return;
+    }
+    auto response = std::make_shared<http::response<http::string_body>>();
+    response->version(request.version());
+    response->set(http::field::server, "tandem/" TANDEM_VERSION);
+    response->set(http::field::content_type, "text/plain");
+    if (request.target() == "/healthz") {
+      response->result(http::status::ok);
+      response->body() = "OK\n";
+    } else {
+      response->result(http::status::upgrade_required);
+      response->body() =
+          "tandem serve speaks the openpi websocket protocol; GET /healthz checks health\n";
+    }
+    response->keep_alive(false);
+    response->prepare_payload();
+    http::async_write(stream_, *response,
+                      [self = shared_from_this(), response](beast::error_code, std::size_t) {
+                        beast::error_code ignored;
+                        self->stream_.socket().shutdown(tcp::socket::shutdown_send, ignored);
+                      });
+  }
+
+  void on_accept(beast::error_code ec) {
+    if (ec) return;
+    if (shared_.stopping) {
+      shut_down();
+      return;
+    }
+    ++shared_.connections;
+    shared_.log(fmt::format("connection from {} opened", peer_));
+    session_.emplace(*shared_.policy);
+    ws_->binary(true);
+    ws_->async_write(net::buffer(shared_.metadata),
+                     [self = shared_from_this()](beast::error_code e, std::size_t) {
+                       if (!e) self->read_next();
+                     });
+  }
+
+  void read_next() {
+    if (closing_) return;
+    frame_.clear();
+    frame_started_ = false;
+    read_some();
+  }
+
+  void read_some() {
+    ws_->async_read_some(
+        frame_, kReadChunk,
+        [self = shared_from_this()](beast::error_code ec, std::size_t) { self->on_read(ec); });
+  }
+
+  void on_read(beast::error_code ec) {
+    if (ec) {
+      timer_.cancel();
+      if (!closing_) {
+        shared_.log(fmt::format("connection from {} closed ({})", peer_,
+                                ec == websocket::error::closed ? "by the client" : ec.message()));
+      }
+      closing_ = true;
+      return;
+    }
+    if (closing_) return;
+    if (ws_->got_text()) {
+      fail("tandem serve expects binary msgpack frames (openpi protocol), got a text frame");
+      return;
+    }
+    if (frame_.size() > shared_.config.max_frame_bytes) {
+      fail(
+          fmt::format("frame too large: more than the limit of {} bytes (tandem serve "
+                      "--max-frame-mb)",
+                      shared_.config.max_frame_bytes));
+      return;
+    }
+    if (!ws_->is_message_done()) {
+      if (!frame_started_) {
+        frame_started_ = true;
+        timer_.expires_after(seconds(shared_.config.request_timeout_s));
+        timer_.async_wait([self = shared_from_this()](beast::error_code e) {
+          if (!e) self->on_stall();
+        });
+      }
+      read_some();
+      return;
+    }
+    timer_.cancel();
+    infer();
+  }
+
+  void on_stall() {
+    if (closing_ || !frame_started_) return;
+    fail(fmt::format("request stalled: {} bytes of the frame arrived, the rest not within {} s",
+                     frame_.size(), shared_.config.request_timeout_s));
+  }
+
+  void infer() {
+    // the frame's buffer goes to the worker; the next read starts in a fresh one
+    auto frame = std::make_shared<beast::flat_buffer>(std::move(frame_));
+    frame_ = beast::flat_buffer();
+    shared_.inference.post([self = shared_from_this(), frame] {
+      const auto start = std::chrono::steady_clock::now();
+      std::string reply, error;
+      try {
+        const auto* data = static_cast<const std::uint8_t*>(frame->data().data());
+        const SessionReply r = self->session_->infer(decode_message({data, frame->size()}));
+        const double ms =
+            std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
+                .count();
+        reply = Session::encode(r, ms);
+      } catch (const Error& e) {
+        error = e.what();
+      } catch (const std::exception& e) {
+        error = fmt::format("internal error: {}", e.what());
+      }
+      net::post(self->stream_executor(),
+                [self, reply = std::move(reply), error = std::move(error)]() mutable {
+                  self->on_inferred(std::move(reply), error);
+                });
+    });
+  }
+
+  void on_inferred(std::string reply, const std::string& error) {
+    if (closing_) return;
+    if (!error.empty()) {
+      fail(error);
+      return;
+    }
+    reply_ = std::move(reply);
+    ws_->binary(true);
+    ws_->async_write(net::buffer(reply_),
+                     [self = shared_from_this()](beast::error_code ec, std::size_t) {
+                       if (ec) return;
+                       ++self->shared_.requests;
+                       self->read_next();
+                     });
+  }
+
+  // openpi's error contract: a text frame naming the problem, then close code 1011
+  void fail(const std::string& message) {
+    if (closing_) return;
+    closing_ = true;
+    timer_.cancel();
+    ++shared_.errors;
+    shared_.log(fmt::format("connection from {}: {}", peer_, message));
+    reply_ = message;
+    ws_->text(true);
+    ws_->async_write(
+        net::buffer(reply_), [self = shared_from_this()](beast::error_code ec, std::size_t) {
+          if (ec) return;
+          self->ws_->async_close(
+              websocket::close_reason(websocket::close_code::internal_error,
+                                      "Internal server error. Error included in previous frame."),
+              [self](beast::error_code) {});
+        });
+  }
+
+  net::any_io_executor stream_executor() {
+    return ws_ ? ws_->get_executor() : stream_.get_executor();
+  }
+
+  Shared& shared_;
+  beast::tcp_stream stream_;
+  std::optional<websocket::stream<beast::tcp_stream>> ws_;
+  net::steady_timer timer_;
+  beast::flat_buffer buffer_;
+  std::optional<http::request_parser<http::string_body>> parser_;
+  beast::flat_buffer frame_;
+  std::string reply_;
+  std::optional<Session> session_;
+  std::string peer_;
+  bool frame_started_ = false;
+  bool closing_ = false;
+};
+
+std::string pack_metadata(const nlohmann::json& metadata) {
+  MessageWriter w;
+  w.json(metadata);
+  return w.bytes();
+}
+
+}  // namespace
+
+struct PolicyServer::Impl {
+  net::io_context io;
+  Shared shared;
+  tcp::acceptor acceptor{io};
+  net::signal_set signals{io};
+  net::steady_timer drain{io};
+  std::mutex connections_mutex;
+  std::list<std::weak_ptr<Connection>> connections;
+  std::atomic<bool> running{false};
+
+  Impl(std::shared_ptr<const ServedPolicy> policy, ServerConfig config)
+      : shared(std::move(policy), std::move(config)) {}
+
+  void accept() {
+    acceptor.async_accept(net::make_strand(io), [this](beast::error_code ec, tcp::socket socket) {
+      if (ec) return;  // closed by stop()
+      auto c = std::make_shared<Connection>(std::move(socket), shared);
+      {
+        std::lock_guard lock(connections_mutex);
+        connections.remove_if([](const auto& w) { return w.expired(); });
+        connections.push_back(c);
+      }
+      c->start();
+      accept();
+    });
+  }
+
+  void stop() {
+    if (shared.stopping.exchange(true)) return;
+    net::post(io, [this] {
+      beast::error_code ignored;
+      acceptor.close(ignored);
+      signals.cancel(ignored);
+      {
+        std::lock_guard lock(connections_mutex);
+        for (const auto& w : connections) {
+          if (auto c = w.lock()) c->shut_down();
+        }
+      }
+      drain_until(std::chrono::steady_clock::now() + std::chrono::seconds(2));
+    });
+  }
+
+  // run() returns once every connection is gone, or at `deadline` for peers that do not answer
+  // the close handshake
+  void drain_until(std::chrono::steady_clock::time_point deadline) {
+    {
+      std::lock_guard lock(connections_mutex);
+      connections.remove_if([](const auto& w) { return w.expired(); });
+      if (connections.empty()) return;
+    }
+    if (std::chrono::steady_clock::now() >= deadline) {
+      io.stop();
+      return;
+    }
+    drain.expires_after(std::chrono::milliseconds(20));
+    drain.async_wait([this, deadline](beast::error_code ec) {
+      if (!ec) drain_until(deadline);
+    });
+  }
+};
+
+PolicyServer::PolicyServer(std::shared_ptr<const ServedPolicy> policy, ServerConfig config) {
+  if (!policy) throw ConfigError("serve: no policy");
+  config.validate();
+  impl_ = std::make_unique<Impl>(std::move(policy), std::move(config));
+  impl_->shared.metadata = pack_metadata(impl_->shared.policy->metadata());
+  const ServerConfig& c = impl_->shared.config;
+  beast::error_code ec;
+  const net::ip::address address = net::ip::make_address(c.host, ec);
+  if (ec) throw ConfigError(fmt::format("serve: --host \"{}\" is not an IP address", c.host));
+  const tcp::endpoint endpoint(address, c.port);
+  auto& a = impl_->acceptor;
+  a.open(endpoint.protocol(), ec);
+  if (!ec) a.set_option(net::socket_base::reuse_address(true), ec);
+  if (!ec) a.bind(endpoint, ec);
+  if (!ec) a.listen(net::socket_base::max_listen_connections, ec);
+  if (ec) {
+    throw Error(fmt::format("serve: cannot listen on {}:{}: {}", c.host, c.port, ec.message()));
+  }
+  impl_->accept();
+}
+
+PolicyServer::~PolicyServer() {
+  stop();
+  if (!impl_->running) {
+    // never ran: the posted shutdown still has to close the acceptor
+    impl_->io.restart();
+    impl_->io.run_for(std::chrono::seconds(1));
+  }
+}
+
+unsigned short PolicyServer::port() const { return impl_->acceptor.local_endpoint().port(); }
+
+void PolicyServer::run() {
+  impl_->running = true;
+  std::vector<std::thread> threads;
+  for (int i = 1; i < impl_->shared.config.io_threads; ++i)
+    threads.emplace_back([this] { impl_->io.run(); });
+  impl_->io.run();
+  for (std::thread& t : threads) t.join();
+}
+
+void PolicyServer::stop() { impl_->stop(); }
+
+void PolicyServer::stop_on_signals() {
+  impl_->signals.add(SIGINT);
+  impl_->signals.add(SIGTERM);
+  impl_->signals.async_wait([this](beast::error_code ec, int signal) {
+    if (ec) return;
+    impl_->shared.log(fmt::format("signal {}: stopping", signal));
+    impl_->stop();
+  });
+}
+
+ServerStats PolicyServer::stats() const {
+  return {impl_->shared.connections, impl_->shared.requests, impl_->shared.errors};
+}
+
+}  // namespace tandem::serve

@@ -1,0 +1,87 @@
+#include "tandem/serve/served_policy.hpp"
+
+#include <fmt/format.h>
+
+#include "tandem/core/error.hpp"
+
+namespace tandem::serve {
+
+void ServeOptions::validate(int t_pred) const {
+  if (t_exec && (*t_exec < 1 || *t_exec > t_pred)) {
+    throw ConfigError(
+        fmt::format("serve: --t-exec (T_a) must be in 1..T_p = 1..{}, got {}", t_pred, *t_exec));
+  }
+  if (max_truncation < 1) {
+    throw ConfigError(
+        fmt::format("serve: max_truncation (k) must be >= 1, got {}", max_truncation));
+  }
+  if (!(speed > 0.0) || !std::isfinite(speed))
+    throw ConfigError(fmt::format("serve: --speed must be positive, got {}", speed));
+  limits.validate();
+}
+
+ServedPolicy::ServedPolicy(Policy policy, std::optional<FkSteering> steering, ServeOptions options)
+    : policy_(std::move(policy)),
+      steering_(std::move(steering)),
+      options_(std::move(options)),
+      schema_(ObservationSchema::from_policy(policy_)) {
+  options_.validate(policy_.config().window.t_pred);
+  const ActionMask& mask = policy_.mask();
+  const auto& keys = schema_.state_keys();
+  const bool has_position = std::find(keys.begin(), keys.end(), "eef_pos") != keys.end();
+  if ((mask.position_is_delta() || steering_) && !has_position) {
+    throw ConfigError(
+        "serve: the policy's state_keys have no eef_pos, which delta actions and steering need "
+        "as the robot's position");
+  }
+  for (int i = 3; i < 7; ++i) {
+    if (mask.is_delta(i) && !schema_.has_orientation())
+      throw ConfigError("serve: delta orientation actions need eef_quat in the state_keys");
+  }
+  if (mask.is_delta(7) && !schema_.has_gripper())
+    throw ConfigError("serve: delta gripper actions need gripper in the state_keys");
+}
+
+int ServedPolicy::reply_rows() const {
+  return options_.t_exec ? *options_.t_exec : policy_.config().window.t_pred;
+}
+
+nlohmann::json ServedPolicy::metadata() const {
+  const PolicyConfig& c = policy_.config();
+  nlohmann::json steering = {{"steer", false}, {"pull", false}};
+  if (steering_) {
+    const SteeringConfig& s = steering_->config();
+    steering = {{"steer", s.steer},
+                {"pull", s.pull},
+                {"particles", s.particles},
+                {"lambda", s.lambda},
+                {"k", s.reward.k},
+                {"s", s.reward.s},
+                {"p", s.p},
+                {"basins", steering_->reward().basins().size()}};
+  }
+  nlohmann::json execution = {{"mode", options_.t_exec ? "executor" : "chunk"},
+                              {"speed", options_.speed},
+                              {"max_truncation", options_.max_truncation}};
+  if (options_.t_exec) execution["t_exec"] = *options_.t_exec;
+  nlohmann::json m = schema_.to_json();
+  m.update({{"server", "tandem"},
+            {"tandem_version", TANDEM_VERSION},
+            {"policy",
+             {{"name", policy_.meta().config.name},
+              {"type", c.model.type == PolicyType::kDit ? "dit" : "flow"},
+              {"step", policy_.meta().step}}},
+            {"action_horizon", reply_rows()},
+            {"action_dim", kStateDim},
+            {"action_names", {"x", "y", "z", "qx", "qy", "qz", "qw", "g"}},
+            {"action_dtype", "<f8"},
+            {"actions", "absolute"},
+            {"t_pred", c.window.t_pred},
+            {"policy_rate_hz", c.window.policy_rate_hz},
+            {"control_rate_hz", options_.speed * c.window.policy_rate_hz},
+            {"execution", execution},
+            {"steering", steering}});
+  return m;
+}
+
+}  // namespace tandem::serve

@@ -1,0 +1,72 @@
+#include "tandem/serve/session.hpp"
+
+#include <chrono>
+#include <cmath>
+
+#include "tandem/control/aligner.hpp"
+#include "tandem/study/local_policy.hpp"
+
+namespace tandem::serve {
+
+Session::Session(const ServedPolicy& served)
+    : served_(served), rng_(served.options().seed), filter_(served.options().limits) {}
+
+SessionReply Session::infer(const WireMessage& observation) {
+  const PolicyObservation obs = served_.schema().decode(observation);
+  const auto start = std::chrono::steady_clock::now();
+  const auto sampler = served_.policy().bind(obs);
+  const ChunkDecision d = sample_decision(*sampler, served_.steering(), obs.reference, rng_);
+  SessionReply reply;
+  reply.policy_ms =
+      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+  const ActionMask& mask = served_.policy().mask();
+  const ActionChunk absolute = to_absolute(d.chunk, mask, obs.reference);
+  // a state without eef_quat or gripper: the robot is taken to be where the chunk starts
+  StateVector current = obs.reference.vector();
+  for (int i = 3; i < kStateDim; ++i) {
+    if (std::isnan(current(i))) current(i) = absolute(0, i);
+  }
+  const ServeOptions& o = served_.options();
+  const int t_pred = static_cast<int>(absolute.rows());
+  reply.actions.resize(served_.reply_rows(), kStateDim);
+  if (!o.t_exec || !started_) filter_.reset(RobotState::from_vector(current));
+  if (o.t_exec && started_) {
+    reply.aligned_start = align_chunk(absolute.topRows(*o.t_exec), filter_.last_command().head<3>(),
+                                      o.max_truncation);
+  }
+  for (int i = 0; i < served_.reply_rows(); ++i) {
+    const int h = std::min(reply.aligned_start + i, t_pred);
+    const FilteredCommand c = filter_.filter(absolute.row(h - 1).transpose());
+    reply.actions.row(i) = c.command.transpose();
+    reply.safety_events += static_cast<int>(c.events.size());
+  }
+  started_ = true;
+  reply.request = ++requests_;
+  reply.reward = d.reward;
+  reply.active_basin = d.active_basin;
+  reply.pull_weight = d.pull_weight;
+  return reply;
+}
+
+std::string Session::encode(const SessionReply& reply, double server_ms) {
+  MessageWriter w;
+  w.map(4);
+  w.key("actions");
+  w.array(NdArray::from_doubles(
+      std::span<const double>(reply.actions.data(), static_cast<std::size_t>(reply.actions.size())),
+      {reply.actions.rows(), kStateDim}));
+  w.key("policy_timing");
+  w.json({{"infer_ms", reply.policy_ms}});
+  w.key("server_timing");
+  w.json({{"infer_ms", server_ms}});
+  w.key("tandem");
+  w.json({{"request", reply.request},
+          {"aligned_start", reply.aligned_start},
+          {"reward", reply.reward},
+          {"active_basin", reply.active_basin},
+          {"pull_weight", reply.pull_weight},
+          {"safety_events", reply.safety_events}});
+  return w.bytes();
+}
+
+}  // namespace tandem::serve

@@ -1,0 +1,169 @@
+// The msgpack-numpy codec against what openpi's packer writes and reads (python3-msgpack).
+
+#include "tandem/serve/msgpack_numpy.hpp"
+
+#include <fmt/format.h>
+#include <gtest/gtest.h>
+
+#include "serve/client_runner.hpp"
+#include "tandem/core/error.hpp"
+#include "tandem/core/random.hpp"
+
+namespace tandem::serve {
+namespace {
+
+std::vector<std::uint8_t> from_hex(const std::string& hex) {
+  std::vector<std::uint8_t> bytes;
+  for (std::size_t i = 0; i + 1 < hex.size(); i += 2)
+    bytes.push_back(static_cast<std::uint8_t>(std::stoi(hex.substr(i, 2), nullptr, 16)));
+  return bytes;
+}
+
+std::string to_hex(const std::string& bytes) {
+  std::string hex;
+  for (unsigned char c : bytes) hex += fmt::format("{:02x}", c);
+  return hex;
+}
+
+std::string error_of(const std::vector<std::uint8_t>& frame) {
+  try {
+    (void)decode_message(frame);
+  } catch (const ProtocolError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(MsgpackNumpy, DecodesWhatOpenpiClientsPack) {
+  const auto frame = from_hex(test::run_client("pack", {})["hex"].get<std::string>());
+  const WireMessage m = decode_message(frame);
+  const auto& state = std::get<NdArray>(m.at("observation/state"));
+  EXPECT_EQ(state.dtype, "<f4");
+  EXPECT_EQ(state.shape, (std::vector<std::int64_t>{2, 3}));
+  const std::vector<double> v = state.to_doubles("observation/state");
+  for (int i = 0; i < 6; ++i) EXPECT_DOUBLE_EQ(v[i], i / 4.0);
+  const auto& image = std::get<NdArray>(m.at("observation/image"));
+  EXPECT_EQ(image.dtype, "|u1");
+  EXPECT_EQ(image.shape, (std::vector<std::int64_t>{2, 3, 4, 3}));
+  ASSERT_EQ(image.data.size(), 72U);
+  EXPECT_EQ(image.data[71], 71);
+  EXPECT_EQ(std::get<std::string>(m.at("prompt")), "pick up the leg");
+  // nested maps flatten with "/"; numpy scalars arrive as plain numbers
+  EXPECT_DOUBLE_EQ(std::get<double>(m.at("nested/gain")), 0.5);
+  EXPECT_EQ(std::get<std::int64_t>(m.at("nested/count")), 7);
+  EXPECT_TRUE(std::get<bool>(m.at("nested/flag")));
+  const auto& f64 = std::get<NdArray>(m.at("nested/f64"));
+  EXPECT_EQ(f64.to_doubles("f64"), (std::vector<double>{1.5, -2.25}));
+  const auto& empty = std::get<NdArray>(m.at("empty"));
+  EXPECT_EQ(empty.shape, (std::vector<std::int64_t>{0, 8}));
+  EXPECT_EQ(empty.elements(), 0);
+  EXPECT_THROW((void)image.to_doubles("observation/image"), ProtocolError);
+}
+
+TEST(MsgpackNumpy, WritesWhatOpenpiClientsUnpack) {
+  const std::vector<double> values{0.1, -0.2, 0.3, 0, 0, 0, 1, 0.5, 1e-9, 2, 3, 4, 5, 6, 7, 8};
+  MessageWriter w;
+  w.map(3);
+  w.key("actions");
+  w.array(NdArray::from_doubles(values, {2, 8}));
+  w.key("server_timing");
+  w.json({{"infer_ms", 1.25}, {"ok", true}});
+  w.key("note");
+  w.string("two rows");
+  const nlohmann::json r = test::run_client("unpack", {{"hex", to_hex(w.bytes())}});
+  EXPECT_EQ(r["actions"]["dtype"], "<f8");
+  EXPECT_EQ(r["actions"]["shape"], nlohmann::json::array({2, 8}));
+  EXPECT_EQ(r["actions"]["values"].get<std::vector<double>>(), values);
+  EXPECT_DOUBLE_EQ(r["server_timing"]["infer_ms"].get<double>(), 1.25);
+  EXPECT_EQ(r["server_timing"]["ok"], true);
+  EXPECT_EQ(r["note"], "two rows");
+}
+
+TEST(MsgpackNumpy, RejectsMalformedFramesWithAClearMessage) {
+  const auto good = from_hex(test::run_client("pack", {})["hex"].get<std::string>());
+  auto truncated = good;
+  truncated.pop_back();
+  EXPECT_NE(error_of(truncated).find("truncated"), std::string::npos) << error_of(truncated);
+  auto extra = good;
+  extra.push_back(0xc0);
+  EXPECT_NE(error_of(extra).find("1 bytes after the end"), std::string::npos) << error_of(extra);
+  EXPECT_NE(error_of({0x93, 1, 2, 3}).find("must be a msgpack map"), std::string::npos);
+  // a map whose array claims 2^32 - 1 elements in a 7-byte frame: refused, nothing allocated
+  EXPECT_NE(error_of({0x81, 0xa1, 'a', 0xdd, 0xff, 0xff, 0xff}).find("malformed"),
+            std::string::npos);
+  std::vector<std::uint8_t> deep(200, 0x91);  // 200 nested one-element arrays
+  deep.insert(deep.begin(), {0x81, 0xa1, 'a'});
+  deep.push_back(0x01);
+  EXPECT_NE(error_of(deep).find("nested deeper than 16"), std::string::npos) << error_of(deep);
+
+  // an array whose bytes do not match its dtype and shape names the key and both sizes
+  const auto array_frame = [](const NdArray& a) {
+    MessageWriter w;
+    w.map(1);
+    w.key("observation/state");
+    w.array(a);
+    const std::string b = w.bytes();
+    return std::vector<std::uint8_t>(b.begin(), b.end());
+  };
+  NdArray a{"<f4", {2, 13}, std::vector<std::uint8_t>(24)};
+  EXPECT_NE(error_of(array_frame(a))
+                .find("\"observation/state\": 24 bytes of data for shape [2, 13] and dtype <f4 "
+                      "(104 bytes expected)"),
+            std::string::npos)
+      << error_of(array_frame(a));
+  a = {"<c16", {1}, std::vector<std::uint8_t>(16)};
+  EXPECT_NE(error_of(array_frame(a)).find("complex"), std::string::npos);
+  a = {"float32", {1}, std::vector<std::uint8_t>(4)};
+  EXPECT_NE(error_of(array_frame(a)).find("not a numpy dtype string"), std::string::npos);
+  a = {"<f4", {1 << 30, 1 << 30, 1 << 30}, std::vector<std::uint8_t>(4)};
+  EXPECT_NE(error_of(array_frame(a)).find("too large"), std::string::npos)
+      << error_of(array_frame(a));
+}
+
+// 100k seeded random mutations of a real frame: every outcome is a message or a ProtocolError
+TEST(MsgpackNumpy, SurvivesAHundredThousandRandomMutations) {
+  const auto good = from_hex(test::run_client("pack", {})["hex"].get<std::string>());
+  Rng rng(2026);
+  int accepted = 0, rejected = 0;
+  for (int trial = 0; trial < 100000; ++trial) {
+    std::vector<std::uint8_t> f = good;
+    const int edits = 1 + static_cast<int>(rng.below(4));
+    for (int e = 0; e < edits && !f.empty(); ++e) {
+      const std::size_t at = rng.below(f.size());
+      switch (rng.below(5)) {
+        case 0:
+          f[at] = static_cast<std::uint8_t>(rng.below(256));
+          break;
+        case 1:
+          f[at] ^= static_cast<std::uint8_t>(1u << rng.below(8));
+          break;
+        case 2:
+          f.insert(f.begin() + static_cast<std::ptrdiff_t>(at),
+                   static_cast<std::uint8_t>(rng.below(256)));
+          break;
+        case 3:
+          f.erase(f.begin() + static_cast<std::ptrdiff_t>(at));
+          break;
+        default:
+          f.resize(at);
+      }
+    }
+    try {
+      const WireMessage m = decode_message(f);
+      for (const auto& [key, value] : m) {
+        if (const auto* a = std::get_if<NdArray>(&value)) {
+          ASSERT_EQ(a->data.size(),
+                    static_cast<std::size_t>(a->elements()) * dtype_size(a->dtype, key));
+        }
+      }
+      ++accepted;
+    } catch (const ProtocolError&) {
+      ++rejected;
+    }
+  }
+  EXPECT_GT(accepted, 1000);
+  EXPECT_GT(rejected, 1000);
+}
+
+}  // namespace
+}  // namespace tandem::serve

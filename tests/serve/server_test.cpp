@@ -1,0 +1,452 @@
+// tandem serve: sessions, the openpi wire protocol with a Python client, failure behaviour,
+// concurrent load, the CLI's signal handling, and RemotePolicy against LocalPolicy.
+
+#include <fmt/format.h>
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/wait.h>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <thread>
+
+#include "oracle.hpp"
+#include "policy/synthetic_data.hpp"
+#include "serve/client_runner.hpp"
+#include "tandem/control/aligner.hpp"
+#include "tandem/control/safety_filter.hpp"
+#include "tandem/core/error.hpp"
+#include "tandem/policy/trainer.hpp"
+#include "tandem/serve/policy_server.hpp"
+#include "tandem/serve/remote_policy.hpp"
+#include "tandem/serve/session.hpp"
+#include "tandem/study/local_policy.hpp"
+
+extern char** environ;
+
+namespace tandem::serve {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct Trained {
+  fs::path file;  // the synthetic dataset
+  fs::path run;   // a tiny DiT trained on it
+};
+
+// tiny DiTs, trained once per test program: state eef_pos, gripper, hand_pos (7 values), or the
+// keys the simulator also has (eef_pos, gripper) for closed-loop rollouts
+const Trained& trained(bool simulator_keys = false) {
+  const auto train = [](bool sim_keys) {
+    const fs::path dir = test::temp_dir();
+    Trained t{test::write_dataset(dir, 3, 40), dir / "run"};
+    RunConfig c = test::tiny_config(PolicyType::kDit);
+    c.train.steps = 60;
+    if (sim_keys) c.policy.window.state_keys = {"eef_pos", "gripper"};
+    TrainingData data = load_training_data(t.file, c.policy);
+    Trainer(c, data.train, data.valid, data.dataset).run(t.run);
+    return t;
+  };
+  static const Trained synthetic = train(false);
+  static const Trained sim = train(true);
+  return simulator_keys ? sim : synthetic;
+}
+
+// the observation of dataset window `index`
+PolicyObservation window(const Policy& policy, const fs::path& file, int index) {
+  const Dataset dataset(file);
+  const WindowSet w = make_windows(dataset, dataset.demos(), policy.config().window, file.string());
+  return window_observation(w, index, {});
+}
+
+WireMessage message(const PolicyObservation& obs, std::int64_t frames, std::int64_t dim) {
+  WireMessage m;
+  m["observation/state"] = NdArray::from_floats(
+      std::span<const float>(obs.states.data(), static_cast<std::size_t>(obs.states.size())),
+      {frames, dim});
+  m["prompt"] = std::string("hand over");
+  return m;
+}
+
+nlohmann::json state_rows(const PolicyObservation& obs, int frames) {
+  nlohmann::json rows = nlohmann::json::array();
+  const auto dim = obs.states.size() / frames;
+  for (int h = 0; h < frames; ++h) {
+    std::vector<float> row(obs.states.data() + h * dim, obs.states.data() + (h + 1) * dim);
+    rows.push_back(row);
+  }
+  return rows;
+}
+
+// what the server's safety filter makes of an absolute chunk for a robot at `from`
+ActionChunk filtered(const ActionChunk& absolute, const RobotState& from) {
+  SafetyFilter filter(ServeOptions{}.limits);
+  filter.reset(from);
+  ActionChunk out = absolute;
+  for (Eigen::Index h = 0; h < absolute.rows(); ++h)
+    out.row(h) = filter.filter(absolute.row(h).transpose()).command.transpose();
+  return out;
+}
+
+// a server on a free port, served by a background thread for the test's lifetime
+class RunningServer {
+ public:
+  RunningServer(std::shared_ptr<const ServedPolicy> served, ServerConfig config = {}) {
+    config.port = 0;
+    server_ = std::make_unique<PolicyServer>(std::move(served), std::move(config));
+    thread_ = std::thread([this] { server_->run(); });
+  }
+  ~RunningServer() {
+    server_->stop();
+    thread_.join();
+  }
+  PolicyServer& operator*() { return *server_; }
+  PolicyServer* operator->() { return server_.get(); }
+
+ private:
+  std::unique_ptr<PolicyServer> server_;
+  std::thread thread_;
+};
+
+std::shared_ptr<const ServedPolicy> served(const fs::path& run, ServeOptions options = {}) {
+  return std::make_shared<const ServedPolicy>(Policy::load(run), std::nullopt, options);
+}
+
+TEST(Session, ChunkRepliesAreTheAbsoluteSampleOfTheSameSeed) {
+  const Trained& t = trained();
+  const Policy policy = Policy::load(t.run);
+  const PolicyObservation obs = window(policy, t.file, 5);
+  ServeOptions options;
+  options.seed = 5;
+  const ServedPolicy s(Policy::load(t.run), std::nullopt, options);
+  Session session(s);
+  const SessionReply r = session.infer(message(obs, 2, 7));
+  Rng rng(5);
+  const ActionChunk expected =
+      filtered(to_absolute(sample_base(*policy.bind(obs), rng), policy.mask(), obs.reference),
+               obs.reference);
+  ASSERT_EQ(r.actions.rows(), 8);
+  EXPECT_LT((r.actions - expected).cwiseAbs().maxCoeff(), 1e-9) << r.actions << "\n" << expected;
+  EXPECT_EQ(r.request, 1);
+  EXPECT_EQ(r.aligned_start, 1);
+  EXPECT_EQ(r.reward, -1.0);
+
+  const nlohmann::json m = s.metadata();
+  EXPECT_EQ(m["action_horizon"], 8);
+  EXPECT_EQ(m["action_dim"], 8);
+  EXPECT_EQ(m["tandem_version"], TANDEM_VERSION);
+  EXPECT_EQ(m["execution"]["mode"], "chunk");
+  EXPECT_EQ(m["steering"]["steer"], false);
+  EXPECT_EQ(m["observation_shapes"]["observation/state"],
+            (nlohmann::json{{"shape", {2, 7}}, {"dtype", "<f4"}}));
+  EXPECT_EQ(m["observation_shapes"]["prompt"]["dtype"], "str");
+  EXPECT_EQ(m["state_widths"], (nlohmann::json{{"eef_pos", 3}, {"gripper", 1}, {"hand_pos", 3}}));
+}
+
+TEST(Session, ServeKeysFromTheCheckpointMapWireKeysToStateAndCameras) {
+  const fs::path dir = test::temp_dir();
+  const fs::path file = test::write_dataset(dir, 2, 30, kStateDim, 12);
+  RunConfig c = test::tiny_config(PolicyType::kFlow);
+  c.train.steps = 20;
+  c.policy.window.image_keys = {"scene_image"};
+  c.policy.serve_keys = {{"robot/state", "state"}, {"robot/camera", "scene_image"}};
+  TrainingData data = load_training_data(file, c.policy);
+  Trainer(c, data.train, data.valid, data.dataset).run(dir / "run");
+  const Policy policy = Policy::load(dir / "run");
+  ServeOptions options;
+  options.seed = 2;
+  const ServedPolicy s(Policy::load(dir / "run"), std::nullopt, options);
+  const nlohmann::json shapes = s.metadata()["observation_shapes"];
+  EXPECT_EQ(shapes,
+            (nlohmann::json{{"robot/state", {{"shape", {2, 7}}, {"dtype", "<f4"}}},
+                            {"robot/camera", {{"shape", {2, 12, 12, 3}}, {"dtype", "|u1"}}}}))
+      << shapes;
+  const Dataset dataset(file);
+  const WindowSet w = make_windows(dataset, dataset.demos(), policy.config().window, file.string());
+  const PolicyObservation obs = window_observation(w, 4, {"scene_image"});
+  WireMessage m;
+  m["robot/state"] = NdArray::from_floats(
+      std::span<const float>(obs.states.data(), static_cast<std::size_t>(obs.states.size())),
+      {2, 7});
+  m["robot/camera"] = NdArray{"|u1", {2, 12, 12, 3}, obs.images[0].pixels};
+  Session session(s);
+  const SessionReply r = session.infer(m);
+  Rng rng(2);
+  const ActionChunk expected =
+      filtered(to_absolute(sample_base(*policy.bind(obs), rng), policy.mask(), obs.reference),
+               obs.reference);
+  EXPECT_LT((r.actions - expected).cwiseAbs().maxCoeff(), 1e-9);
+  m.erase("robot/camera");
+  EXPECT_THROW((void)session.infer(m), ProtocolError);
+}
+
+TEST(Session, ExecutorRepliesStartAtTheAlignedStepAfterThePreviousCommand) {
+  const Trained& t = trained();
+  const Policy policy = Policy::load(t.run);
+  const PolicyObservation obs = window(policy, t.file, 9);
+  ServeOptions options;
+  options.seed = 11;
+  options.t_exec = 4;
+  const ServedPolicy s(Policy::load(t.run), std::nullopt, options);
+  EXPECT_EQ(s.metadata()["action_horizon"], 4);
+  EXPECT_EQ(s.metadata()["execution"]["mode"], "executor");
+  Session session(s);
+  const SessionReply first = session.infer(message(obs, 2, 7));
+  const SessionReply second = session.infer(message(obs, 2, 7));
+  Rng rng(11);
+  const ActionChunk a1 =
+      to_absolute(sample_base(*policy.bind(obs), rng), policy.mask(), obs.reference);
+  const ActionChunk a2 =
+      to_absolute(sample_base(*policy.bind(obs), rng), policy.mask(), obs.reference);
+  EXPECT_EQ(first.aligned_start, 1);
+  EXPECT_LT((first.actions.leftCols(3) - a1.topRows(4).leftCols(3)).cwiseAbs().maxCoeff(), 1e-9);
+  const int t_s = align_chunk(a2.topRows(4), first.actions.row(3).head<3>().transpose(), 3);
+  EXPECT_EQ(second.aligned_start, t_s);
+  ASSERT_EQ(second.actions.rows(), 4);
+  for (int i = 0; i < 4; ++i) {
+    const int h = std::min(t_s + i, 8);
+    EXPECT_LT((second.actions.row(i).head<3>() - a2.row(h - 1).head<3>()).cwiseAbs().maxCoeff(),
+              1e-9)
+        << "row " << i;
+  }
+  EXPECT_EQ(second.request, 2);
+  options.t_exec = 9;
+  EXPECT_THROW(ServedPolicy(Policy::load(t.run), std::nullopt, options), ConfigError);
+}
+
+TEST(Session, ObservationsThatDoNotFitNameTheKeyAndTheExpectedShape) {
+  const Trained& t = trained();
+  const ServedPolicy s(Policy::load(t.run), std::nullopt, {});
+  const PolicyObservation obs = window(s.policy(), t.file, 3);
+  const auto error = [&](const WireMessage& m) {
+    try {
+      Session session(s);
+      (void)session.infer(m);
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  EXPECT_NE(error({{"prompt", std::string("x")}})
+                .find("observation has no \"observation/state\" (expected <f4 with shape [2, 7]); "
+                      "its keys: prompt"),
+            std::string::npos);
+  EXPECT_NE(error(message(obs, 1, 14)).find("has shape [1, 14], expected [2, 7]"),
+            std::string::npos);
+  WireMessage m = message(obs, 2, 7);
+  std::get<NdArray>(m["observation/state"]).dtype = "<i4";
+  EXPECT_NE(error(m).find("has dtype <i4, expected <f4 or <f8"), std::string::npos);
+  PolicyObservation bad = obs;
+  bad.states(0, 9) = std::numeric_limits<float>::quiet_NaN();
+  EXPECT_NE(error(message(bad, 2, 7)).find("non-finite value (nan) in frame 1, entry 2"),
+            std::string::npos)
+      << error(message(bad, 2, 7));
+  PolicyObservation far = obs;
+  far.states(0, 7) = 5.0F;  // the newest eef_pos x, 4 m outside the workspace box
+  EXPECT_NE(error(message(far, 2, 7)).find("workspace"), std::string::npos)
+      << error(message(far, 2, 7));
+}
+
+TEST(Server, AnOpenpiClientGetsTheSameActionsAsTandemSample) {
+  const Trained& t = trained();
+  ServeOptions options;
+  options.seed = 4;
+  RunningServer server(served(t.run, options));
+  const Policy policy = Policy::load(t.run);
+  const PolicyObservation obs = window(policy, t.file, 5);
+  const nlohmann::json r =
+      test::run_client("roundtrip", {{"port", server->port()}, {"state", state_rows(obs, 2)}});
+  EXPECT_EQ(r["dtype"], "<f8");
+  EXPECT_EQ(r["shape"], nlohmann::json::array({8, 8}));
+  EXPECT_EQ(r["keys"],
+            nlohmann::json::array({"actions", "policy_timing", "server_timing", "tandem"}));
+  EXPECT_GT(r["server_infer_ms"].get<double>(), 0.0);
+  EXPECT_GE(r["server_infer_ms"].get<double>(), r["policy_infer_ms"].get<double>());
+  EXPECT_EQ(r["metadata"]["action_horizon"], 8);
+  EXPECT_EQ(r["metadata"]["observation_shapes"]["observation/state"]["shape"],
+            nlohmann::json::array({2, 7}));
+
+  const test::CliResult sample = test::run_cli("sample --policy " + t.run.string() + " --dataset " +
+                                               t.file.string() + " --index 5 --seed 4");
+  ASSERT_EQ(sample.exit_code, 0) << sample.output;
+  // the CSV's absolute positions with its orientation and gripper, through the same filter
+  std::istringstream csv(sample.output);
+  std::string line;
+  std::getline(csv, line);
+  ASSERT_EQ(line, "dx,dy,dz,qx,qy,qz,qw,g,x,y,z");
+  ActionChunk sampled(8, kStateDim);
+  for (int h = 0; h < 8; ++h) {
+    ASSERT_TRUE(std::getline(csv, line));
+    std::vector<double> v;
+    std::stringstream cells(line);
+    for (std::string cell; std::getline(cells, cell, ',');) v.push_back(std::stod(cell));
+    ASSERT_EQ(v.size(), 11U) << line;
+    sampled.row(h) << v[8], v[9], v[10], v[3], v[4], v[5], v[6], v[7];
+  }
+  const ActionChunk expected = filtered(sampled, obs.reference);
+  for (int h = 0; h < 8; ++h) {
+    for (int c = 0; c < kStateDim; ++c)
+      EXPECT_NEAR(r["actions"][h][c].get<double>(), expected(h, c), 1e-6) << h << ", " << c;
+  }
+}
+
+TEST(Server, EachBadRequestGetsAnErrorFrameAndCode1011AndOthersKeepBeingServed) {
+  const Trained& t = trained();
+  ServerConfig config;
+  config.max_frame_bytes = 1 << 20;
+  config.request_timeout_s = 1.0;
+  RunningServer server(served(t.run), config);
+  const Policy policy = Policy::load(t.run);
+  const nlohmann::json r =
+      test::run_client("failures", {{"port", server->port()},
+                                    {"state", state_rows(window(policy, t.file, 2), 2)},
+                                    {"too_large_bytes", 2 << 20}});
+  const std::map<std::string, std::string> expected{
+      {"malformed", "malformed msgpack"},
+      {"wrong_dtype", "\"observation/state\" has dtype <i8, expected <f4 or <f8"},
+      {"wrong_shape", "\"observation/state\" has shape [1, 7], expected [2, 7]"},
+      {"missing_key", "observation has no \"observation/state\""},
+      {"nan", "non-finite value (nan) in frame 1, entry 0"},
+      {"too_large", "frame too large: more than the limit of 1048576 bytes"},
+      {"text_frame", "expects binary msgpack frames"},
+      {"not_a_map", "must be a msgpack map"},
+      {"stall", "request stalled"},
+  };
+  for (const auto& [name, text] : expected) {
+    const nlohmann::json& c = r[name];
+    ASSERT_TRUE(c["text"].is_string()) << name << ": " << c.dump();
+    EXPECT_NE(c["text"].get<std::string>().find(text), std::string::npos)
+        << name << ": " << c["text"];
+    EXPECT_EQ(c["code"], 1011) << name;
+    EXPECT_EQ(c["after"], nlohmann::json::array({8, 8})) << name;
+  }
+  EXPECT_EQ(r["disconnect"]["after"], nlohmann::json::array({8, 8}));
+  EXPECT_EQ(server->stats().errors, expected.size());
+  EXPECT_EQ(server->stats().requests, expected.size() + 1);  // the good request after each case
+}
+
+TEST(Server, FourConcurrentClientsGet500RepliesEachInOrder) {
+  const Trained& t = trained();
+  RunningServer server(served(t.run));
+  const Policy policy = Policy::load(t.run);
+  const nlohmann::json r =
+      test::run_client("load", {{"port", server->port()},
+                                {"state", state_rows(window(policy, t.file, 2), 2)},
+                                {"clients", 4},
+                                {"requests", 500}});
+  for (const auto& c : r["clients"]) {
+    EXPECT_EQ(c["failures"], 0) << c.dump();
+    EXPECT_TRUE(c["ordered"].get<bool>()) << c.dump();
+    EXPECT_TRUE(c["own"].get<bool>()) << c.dump();
+  }
+  EXPECT_EQ(server->stats().requests, 2000U);
+  EXPECT_EQ(server->stats().connections, 4U);
+  EXPECT_EQ(server->stats().errors, 0U);
+  std::cout << "load: " << r["requests_per_s"].get<double>() << " requests/s\n";
+}
+
+TEST(Server, TheCliAnswersHealthChecksAndStopsCleanlyOnSigtermAndSigint) {
+  const Trained& t = trained();
+  for (const int signal : {SIGTERM, SIGINT}) {
+    const fs::path log = fs::path(test::temp_dir()) / "serve.log";
+    const std::string command = std::string(TANDEM_CLI) + " serve --policy " + t.run.string() +
+                                " --port 0 > " + log.string() + " 2>&1";
+    // through exec, so that SIGTERM reaches tandem itself rather than a shell
+    const std::string script = "exec " + command;
+    const char* argv[] = {"/bin/sh", "-c", script.c_str(), nullptr};
+    pid_t pid = 0;
+    ASSERT_EQ(posix_spawn(&pid, "/bin/sh", nullptr, nullptr, const_cast<char**>(argv), environ), 0);
+    int port = 0;
+    for (int i = 0; i < 600 && port == 0; ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+      std::ifstream in(log);
+      const std::string text((std::istreambuf_iterator<char>(in)),
+                             std::istreambuf_iterator<char>());
+      const auto at = text.find("listening on ws://127.0.0.1:");
+      if (at != std::string::npos) port = std::stoi(text.substr(at + 28));
+    }
+    ASSERT_GT(port, 0) << "tandem serve did not start";
+    const Policy policy = Policy::load(t.run);
+    const nlohmann::json r = test::run_client(
+        "health", {{"port", port}, {"state", state_rows(window(policy, t.file, 2), 2)}});
+    EXPECT_EQ(r["status"], 200);
+    EXPECT_EQ(r["body"], "OK\n");
+    EXPECT_EQ(r["shape"], nlohmann::json::array({8, 8}));
+    EXPECT_EQ(r["version"], TANDEM_VERSION);
+    ASSERT_EQ(::kill(pid, signal), 0);
+    int status = 0;
+    ASSERT_EQ(::waitpid(pid, &status, 0), pid);
+    std::ifstream in(log);
+    const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    EXPECT_TRUE(WIFEXITED(status)) << text;
+    EXPECT_EQ(WEXITSTATUS(status), 0) << text;
+    EXPECT_NE(text.find("stopped: 1 connections, 1 replies, 0 errors"), std::string::npos) << text;
+  }
+}
+
+TEST(RemotePolicy, MatchesTheLocalPolicyAndReportsServerErrors) {
+  const Trained& t = trained();
+  ServeOptions options;
+  options.seed = 9;
+  RunningServer server(served(t.run, options));
+  RemotePolicy remote(fmt::format("ws://127.0.0.1:{}", server->port()));
+  EXPECT_EQ(remote.horizon(), 8);
+  EXPECT_EQ(remote.mask(), ActionMask());
+  EXPECT_TRUE(remote.cameras().empty());
+
+  Policy policy = Policy::load(t.run);
+  const PolicyObservation obs = window(policy, t.file, 6);
+  std::deque<ObservationFrame> history;
+  for (int h = 0; h < 2; ++h) {
+    ObservationFrame f;
+    f.time = 0.1 * h;
+    const float* s = obs.states.data() + 7 * h;
+    f.features["eef_pos"] = Eigen::Map<const Eigen::VectorXf>(s, 3);
+    f.features["gripper"] = Eigen::Map<const Eigen::VectorXf>(s + 3, 1);
+    f.features["hand_pos"] = Eigen::Map<const Eigen::VectorXf>(s + 4, 3);
+    f.robot = obs.reference;
+    history.push_back(f);
+  }
+  Rng unused(0), rng(9);
+  const ChunkDecision r = remote.decide(history, unused);
+  LocalPolicy local(std::move(policy), std::nullopt);
+  const ChunkDecision l = local.decide(history, rng);
+  const ActionChunk expected = to_absolute(l.chunk, local.mask(), obs.reference);
+  EXPECT_LT((r.chunk.leftCols(3) - expected.leftCols(3)).cwiseAbs().maxCoeff(), 1e-6);
+  EXPECT_GE(remote.last_infer_ms(), 0.0);
+
+  history.back().features["hand_pos"](1) = std::numeric_limits<float>::infinity();
+  try {
+    (void)remote.decide(history, unused);
+    FAIL() << "the server accepted a non-finite state";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("server error: \"observation/state\" has a non-finite"),
+              std::string::npos)
+        << e.what();
+  }
+  EXPECT_THROW(RemotePolicy("http://127.0.0.1:1"), ConfigError);
+  EXPECT_THROW(RemotePolicy("ws://127.0.0.1:1", 2.0), Error);  // nothing listens on port 1
+}
+
+TEST(RemotePolicy, TandemRolloutRunsTheSimulatorOverAServer) {
+  const Trained& t = trained(true);
+  RunningServer server(served(t.run));
+  const test::CliResult r = test::run_cli(fmt::format(
+      "rollout --remote ws://127.0.0.1:{} --task mini-chair --profile train-1 --episodes 1 "
+      "--t-exec 4 --time-limit 3",
+      server->port()));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("of 1 episodes completed"), std::string::npos) << r.output;
+  EXPECT_GT(server->stats().requests, 5U);  // 3 s at 10 Hz, 4 actions a chunk
+  const test::CliResult both =
+      test::run_cli(fmt::format("rollout --remote ws://127.0.0.1:{} --policy {} --episodes 1",
+                                server->port(), t.run.string()));
+  EXPECT_EQ(both.exit_code, 1);
+  EXPECT_NE(both.output.find("either --policy"), std::string::npos) << both.output;
+}
+
+}  // namespace
+}  // namespace tandem::serve
