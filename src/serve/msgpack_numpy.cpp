@@ -52,7 +52,7 @@ NdArray parse_ndarray(const msgpack::object& map, const std::string& key) {
   NdArray a;
   a.dtype = std::string(raw_text(*dtype));
   const std::size_t item = dtype_size(a.dtype, key);
-  // bounded by the frame's size, so the product below cannot overflow
+  // at most 2^32 elements (far beyond any frame), so the product cannot overflow
   std::uint64_t elements = 1;
   for (std::uint32_t i = 0; i < shape->via.array.size; ++i) {
     const msgpack::object& d = shape->via.array.ptr[i];
@@ -62,7 +62,6 @@ NdArray parse_ndarray(const msgpack::object& map, const std::string& key) {
           fmt::format("{}: shape entries must be non-negative integers", where(key)));
     }
     a.shape.push_back(static_cast<std::int64_t>(d.via.u64));
-    elements = d.via.u64 == 0 ? 0 : elements;
     if (elements != 0 && d.via.u64 > std::numeric_limits<std::uint32_t>::max() / elements) {
       throw ProtocolError(fmt::format("{}: shape {} is too large", where(key), a.shape_text()));
     }
@@ -182,6 +181,17 @@ void pack_json(msgpack::packer<msgpack::sbuffer>& pk, const nlohmann::json& j) {
   }
 }
 
+template <typename T>
+NdArray array_of(const char* dtype, std::span<const T> values, std::vector<std::int64_t> shape) {
+  NdArray a{dtype, std::move(shape), {}};
+  if (a.elements() != static_cast<std::int64_t>(values.size()))
+    throw ProtocolError(
+        fmt::format("array of {} values for shape {}", values.size(), a.shape_text()));
+  a.data.resize(values.size() * sizeof(T));
+  std::memcpy(a.data.data(), values.data(), a.data.size());
+  return a;
+}
+
 }  // namespace
 
 std::int64_t NdArray::elements() const {
@@ -213,23 +223,11 @@ std::vector<double> NdArray::to_doubles(std::string_view key) const {
 }
 
 NdArray NdArray::from_doubles(std::span<const double> values, std::vector<std::int64_t> shape) {
-  NdArray a{"<f8", std::move(shape), {}};
-  if (a.elements() != static_cast<std::int64_t>(values.size()))
-    throw ProtocolError(
-        fmt::format("array of {} values for shape {}", values.size(), a.shape_text()));
-  a.data.resize(values.size() * 8);
-  std::memcpy(a.data.data(), values.data(), a.data.size());
-  return a;
+  return array_of("<f8", values, std::move(shape));
 }
 
 NdArray NdArray::from_floats(std::span<const float> values, std::vector<std::int64_t> shape) {
-  NdArray a{"<f4", std::move(shape), {}};
-  if (a.elements() != static_cast<std::int64_t>(values.size()))
-    throw ProtocolError(
-        fmt::format("array of {} values for shape {}", values.size(), a.shape_text()));
-  a.data.resize(values.size() * 4);
-  std::memcpy(a.data.data(), values.data(), a.data.size());
-  return a;
+  return array_of("<f4", values, std::move(shape));
 }
 
 std::size_t dtype_size(std::string_view dtype, std::string_view key) {

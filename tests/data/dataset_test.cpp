@@ -149,5 +149,26 @@ TEST(Leakage, HandWorkedWindows) {
   EXPECT_EQ(both.leaking_windows, 1);  // only the window at 6 reaches frame 8
 }
 
+TEST(Leakage, SplitByTheTransitionThatEndsEachWaitingStretch) {
+  // home (0) x4 -> fetch (5) x2 -> wait (3) x4 -> hand-over (4) x2 -> wait x3 to the end;
+  // windows every 2 frames with T_p = 2 cover i and i + 2
+  const std::vector<std::int32_t> phase = {0, 0, 0, 0, 5, 5, 3, 3, 3, 3, 4, 4, 3, 3, 3};
+  const auto by = action_leakage_by_transition(phase, {0, 3}, 2, 2);
+  ASSERT_EQ(by.size(), 3U);
+  const LeakageCount home = by.at({0, 5});  // windows at 0 (stays) and 2 (reaches frame 4)
+  EXPECT_EQ(home.waiting_windows, 2);
+  EXPECT_EQ(home.leaking_windows, 1);
+  const LeakageCount wait = by.at({3, 4});  // windows at 6 (stays) and 8 (reaches frame 10)
+  EXPECT_EQ(wait.waiting_windows, 2);
+  EXPECT_EQ(wait.leaking_windows, 1);
+  const LeakageCount end = by.at({3, kEpisodeEnd});  // windows at 12 and 14: never leak
+  EXPECT_EQ(end.waiting_windows, 2);
+  EXPECT_EQ(end.leaking_windows, 0);
+  // the totals are action_leakage's
+  const LeakageCount total = action_leakage(phase, {0, 3}, 2, 2);
+  EXPECT_EQ(total.waiting_windows, 6);
+  EXPECT_EQ(total.leaking_windows, 2);
+}
+
 }  // namespace
 }  // namespace tandem

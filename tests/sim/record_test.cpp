@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <regex>
 
 #include "oracle.hpp"
 #include "tandem/data/dataset.hpp"
@@ -38,6 +39,19 @@ TEST(Record, WritesADatasetThatH5pyReadsAndInfoSummarises) {
       << info.output;
   EXPECT_NE(info.output.find("successful: 3 of 3"), std::string::npos);
   EXPECT_NE(info.output.find("action leakage (T_p = 16 at 10 Hz)"), std::string::npos);
+
+  // the split by transition adds up to the info figure; Mini-Chair's robot waits at the
+  // pre-hand-over pose until the person reaches out
+  const test::CliResult split = test::run_cli("dataset leakage " + out + " --t-pred 16");
+  ASSERT_EQ(split.exit_code, 0) << split.output;
+  std::smatch m;
+  ASSERT_TRUE(std::regex_search(info.output, m, std::regex(R"((\d+) of (\d+) waiting windows)")));
+  std::smatch all;
+  ASSERT_TRUE(std::regex_search(split.output, all, std::regex(R"(\nall\s+(\d+)\s+(\d+))")))
+      << split.output;
+  EXPECT_EQ(all[1].str(), m[2].str()) << split.output;  // waiting windows
+  EXPECT_EQ(all[2].str(), m[1].str()) << split.output;  // leaking windows
+  EXPECT_NE(split.output.find("wait -> "), std::string::npos) << split.output;
 }
 
 TEST(Record, CamerasAreRenderedIntoTheFile) {

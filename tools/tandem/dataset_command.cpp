@@ -26,10 +26,59 @@ std::string name_of(const std::map<std::string, int>& codes, int code) {
   return fmt::format("code {}", code);
 }
 
+// dataset frames per policy step (2: 20 Hz recordings at 10 Hz)
+int window_stride(const DatasetInfo& info, double policy_hz) {
+  return std::max(1, static_cast<int>(std::lround(info.fps / policy_hz)));
+}
+
+// the robot waits at home (for intent, or the person's step) and at the pre-hand-over pose
+std::vector<std::int32_t> waiting_codes(const DatasetInfo& info) {
+  std::vector<std::int32_t> waiting;
+  for (const char* name : {"home", "wait"}) {
+    const auto it = info.robot_phase_codes.find(name);
+    if (it != info.robot_phase_codes.end()) waiting.push_back(it->second);
+  }
+  return waiting;
+}
+
+void run_leakage(const InfoOptions& o) {
+  const Dataset dataset(o.file);
+  const DatasetInfo& info = dataset.info();
+  const std::vector<std::int32_t> waiting = waiting_codes(info);
+  if (waiting.empty()) {
+    throw DataError(fmt::format(
+        "{}: the file's robot phase codes name no 'home' or 'wait' phase, so no frame waits",
+        o.file));
+  }
+  std::map<PhaseTransition, LeakageCount> by;
+  for (const std::string& demo : dataset.demos()) {
+    const EpisodeRecord e = dataset.read(demo);
+    for (const auto& [t, count] : action_leakage_by_transition(
+             e.robot_phase, waiting, window_stride(info, o.policy_hz), o.t_pred))
+      by[t] += count;
+  }
+  fmt::print(
+      "{}: action leakage at T_p = {}, {} Hz: waiting windows (the robot at home or at the "
+      "pre-hand-over pose) whose chunk crosses the transition that ends the wait\n",
+      o.file, o.t_pred, o.policy_hz);
+  fmt::print("{:<28} {:>8} {:>8} {:>8}\n", "transition", "waiting", "leaking", "share");
+  LeakageCount total;
+  for (const auto& [t, count] : by) {
+    const std::string to =
+        t.second == kEpisodeEnd ? "episode end" : name_of(info.robot_phase_codes, t.second);
+    fmt::print("{:<28} {:>8} {:>8} {:>7.1f}%\n",
+               name_of(info.robot_phase_codes, t.first) + " -> " + to, count.waiting_windows,
+               count.leaking_windows, 100.0 * count.fraction());
+    total += count;
+  }
+  fmt::print("{:<28} {:>8} {:>8} {:>7.1f}%\n", "all", total.waiting_windows, total.leaking_windows,
+             100.0 * total.fraction());
+}
+
 void run_info(const InfoOptions& o) {
   const Dataset dataset(o.file);
   const DatasetInfo& info = dataset.info();
-  const int stride = std::max(1, static_cast<int>(std::lround(info.fps / o.policy_hz)));
+  const int stride = window_stride(info, o.policy_hz);
   fmt::print("{}: task {}, {} episodes at {} Hz\n", o.file, info.task, dataset.demos().size(),
              info.fps);
   try {
@@ -46,12 +95,7 @@ void run_info(const InfoOptions& o) {
   std::map<int, int> robot_frames;
   std::map<std::string, int> events;
   LeakageCount leakage;
-  // the robot waits at home (for intent, or the person's step) and at the pre-hand-over pose
-  std::vector<std::int32_t> waiting;
-  for (const char* name : {"home", "wait"}) {
-    const auto it = info.robot_phase_codes.find(name);
-    if (it != info.robot_phase_codes.end()) waiting.push_back(it->second);
-  }
+  const std::vector<std::int32_t> waiting = waiting_codes(info);
   std::size_t frames = 0;
   for (const std::string& demo : dataset.demos()) {
     const EpisodeRecord e = dataset.read(demo);
@@ -109,6 +153,17 @@ void add_dataset_command(CLI::App& app) {
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
   info->callback([options] { run_info(*options); });
+  auto leak = std::make_shared<InfoOptions>();
+  CLI::App* leakage = cmd->add_subcommand(
+      "leakage", "Share of waiting windows whose chunk crosses the next transition, by type");
+  leakage->add_option("file", leak->file, "dataset (.h5)")->required();
+  leakage->add_option("--t-pred", leak->t_pred, "chunk length T_p")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  leakage->add_option("--policy-hz", leak->policy_hz, "rate of the training windows")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  leakage->callback([leak] { run_leakage(*leak); });
 }
 
 }  // namespace tandem::cli

@@ -3,6 +3,8 @@
 // waiting while their action chunk already contains the motion that followed the person's signal.
 
 #include <cstdint>
+#include <map>
+#include <utility>
 #include <vector>
 
 namespace tandem {
@@ -25,5 +27,18 @@ struct LeakageCount {
 [[nodiscard]] LeakageCount action_leakage(const std::vector<std::int32_t>& robot_phase,
                                           const std::vector<std::int32_t>& waiting_codes,
                                           int stride, int t_pred);
+
+/// A waiting phase and the phase that ends it: (from, to), `to` = kEpisodeEnd when the episode
+/// ends while waiting.
+using PhaseTransition = std::pair<std::int32_t, std::int32_t>;
+
+/// `to` of a waiting stretch that the episode's end cuts off.
+inline constexpr std::int32_t kEpisodeEnd = -1;
+
+/// action_leakage split by transition: each waiting window counts under the transition that ends
+/// its waiting stretch (the first non-waiting phase after it), whether or not its chunk reaches it.
+[[nodiscard]] std::map<PhaseTransition, LeakageCount> action_leakage_by_transition(
+    const std::vector<std::int32_t>& robot_phase, const std::vector<std::int32_t>& waiting_codes,
+    int stride, int t_pred);
 
 }  // namespace tandem
