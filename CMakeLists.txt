@@ -116,7 +116,12 @@ if(TANDEM_WITH_TORCH AND TANDEM_WITH_HDF5)
 endif()
 
 if(TARGET tandem::policy AND TARGET tandem::sim)
-  add_library(tandem_study src/study/local_policy.cpp src/study/rollout.cpp)
+  add_library(tandem_study
+    src/study/false_commitment_study.cpp
+    src/study/local_policy.cpp
+    src/study/rollout.cpp
+    src/study/svg_plot.cpp
+  )
   add_library(tandem::study ALIAS tandem_study)
   target_link_libraries(tandem_study PUBLIC tandem::policy tandem::sim)
 endif()

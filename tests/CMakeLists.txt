@@ -57,7 +57,11 @@ if(TARGET tandem::policy)
 endif()
 
 if(TARGET tandem::study)
-  tandem_test(tandem_study_tests LIBRARIES tandem::study SOURCES study/rollout_test.cpp)
+  tandem_test(tandem_study_tests LIBRARIES tandem::study SOURCES
+    study/false_commitment_test.cpp
+    study/rollout_test.cpp
+    policy/synthetic_data.cpp
+  )
 endif()
 
 if(TARGET tandem::serve)

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <vector>
 
 #include "tandem/core/error.hpp"
@@ -14,7 +15,66 @@ namespace {
 void require_values(std::span<const double> values, const char* what) {
   if (values.empty()) throw DataError(fmt::format("{}: expected at least one value", what));
 }
+// the continued fraction of the regularised incomplete beta function (modified Lentz)
+double beta_fraction(double a, double b, double x) {
+  constexpr double kTiny = 1e-300;
+  double c = 1.0;
+  double d = 1.0 - (a + b) * x / (a + 1.0);
+  d = 1.0 / (std::abs(d) < kTiny ? kTiny : d);
+  double h = d;
+  for (int m = 1; m <= 1000; ++m) {
+    const double m2 = 2.0 * m;
+    for (const double coefficient : {m * (b - m) * x / ((a + m2 - 1.0) * (a + m2)),
+                                     -(a + m) * (a + b + m) * x / ((a + m2) * (a + m2 + 1.0))}) {
+      d = 1.0 + coefficient * d;
+      d = 1.0 / (std::abs(d) < kTiny ? kTiny : d);
+      c = 1.0 + coefficient / c;
+      if (std::abs(c) < kTiny) c = kTiny;
+      h *= d * c;
+    }
+    if (std::abs(d * c - 1.0) < 1e-16) break;
+  }
+  return h;
+}
+
+// I_x(a, b)
+double regularized_beta(double a, double b, double x) {
+  if (x <= 0.0) return 0.0;
+  if (x >= 1.0) return 1.0;
+  const double log_front =
+      std::lgamma(a + b) - std::lgamma(a) - std::lgamma(b) + a * std::log(x) + b * std::log1p(-x);
+  // the fraction converges fast below the mean; use the symmetry above it
+  if (x < (a + 1.0) / (a + b + 2.0)) return std::exp(log_front) * beta_fraction(a, b, x) / a;
+  return 1.0 - std::exp(log_front) * beta_fraction(b, a, 1.0 - x) / b;
+}
+
 }  // namespace
+
+double student_t_two_sided_p(double t, double df) {
+  if (std::isnan(t) || !(df > 0.0)) return std::numeric_limits<double>::quiet_NaN();
+  if (std::isinf(t)) return 0.0;
+  return regularized_beta(df / 2.0, 0.5, df / (df + t * t));
+}
+
+PairedTTest paired_t_test(std::span<const double> a, std::span<const double> b) {
+  if (a.size() != b.size()) {
+    throw DataError(
+        fmt::format("paired t-test: the samples have {} and {} values; pairs need "
+                    "equal lengths",
+                    a.size(), b.size()));
+  }
+  if (a.size() < 2)
+    throw DataError(fmt::format("paired t-test: expected at least 2 pairs, got {}", a.size()));
+  std::vector<double> d(a.size());
+  for (std::size_t i = 0; i < a.size(); ++i) d[i] = a[i] - b[i];
+  PairedTTest r;
+  r.df = static_cast<int>(d.size()) - 1;
+  const double m = mean(d);
+  const double se = standard_deviation(d, 1) / std::sqrt(static_cast<double>(d.size()));
+  r.t = m / se;  // 0 / 0 = NaN and m / 0 = +-Inf, as numpy's division gives scipy
+  r.p = student_t_two_sided_p(r.t, r.df);
+  return r;
+}
 
 double mean(std::span<const double> values) {
   require_values(values, "mean");

@@ -35,6 +35,48 @@ TEST(Statistics, MatchesNumpy) {
   EXPECT_NEAR(standard_deviation(v, 1), answer["std1"].get<double>(), 1e-12);
 }
 
+TEST(Statistics, PairedTTestMatchesScipyTtestRel) {
+  // hand-worked: differences 1, 2, 3 -> mean 2, sd 1, t = 2 / (1 / sqrt 3) = 2 sqrt 3, df 2
+  const std::vector<double> x = {2, 4, 6}, y = {1, 2, 3};
+  const PairedTTest h = paired_t_test(x, y);
+  EXPECT_DOUBLE_EQ(h.t, 2.0 * std::sqrt(3.0));
+  EXPECT_EQ(h.df, 2);
+  // for df = 2 the two-sided p has a closed form: 1 - t / sqrt(2 + t^2)
+  EXPECT_NEAR(h.p, 1.0 - h.t / std::sqrt(2.0 + h.t * h.t), 1e-14);
+
+  // fixed data (a simulated user study's times on task) and seeded draws of several sizes
+  nlohmann::json pairs = nlohmann::json::array();
+  pairs.push_back({{412.0, 388.5, 455.2, 401.1, 398.7, 430.0, 377.3, 420.9},
+                   {398.2, 380.1, 431.0, 405.3, 371.2, 419.4, 372.8, 400.6}});
+  Rng rng(11);
+  for (int n : {2, 3, 5, 16, 40, 200}) {
+    std::vector<double> a, b;
+    for (int i = 0; i < n; ++i) {
+      a.push_back(rng.normal());
+      b.push_back(a.back() + 0.3 + 0.5 * rng.normal());
+    }
+    pairs.push_back({a, b});
+  }
+  pairs.push_back({{1.0, 2.0, 3.0}, {1.0, 2.0, 3.0 - 1e-9}});  // tiny differences, p near 0.42
+  const nlohmann::json answer = test::run_oracle({{"op", "ttest_rel"}, {"pairs", pairs}});
+  for (std::size_t i = 0; i < pairs.size(); ++i) {
+    const auto a = pairs[i][0].get<std::vector<double>>();
+    const auto b = pairs[i][1].get<std::vector<double>>();
+    const PairedTTest r = paired_t_test(a, b);
+    const nlohmann::json& s = answer["results"][i];
+    EXPECT_NEAR(r.t, s["t"].get<double>(), 1e-9 * std::max(1.0, std::abs(r.t))) << i;
+    EXPECT_EQ(r.df, s["df"].get<int>()) << i;
+    EXPECT_NEAR(r.p, s["p"].get<double>(), 1e-12) << i;
+  }
+  // every difference equal: t is infinite and p 0; every difference 0: both NaN (scipy's)
+  const std::vector<double> shifted = {2, 3, 4};
+  EXPECT_TRUE(std::isinf(paired_t_test(shifted, y).t));
+  EXPECT_EQ(paired_t_test(shifted, y).p, 0.0);
+  EXPECT_TRUE(std::isnan(paired_t_test(y, y).p));
+  EXPECT_THROW((void)paired_t_test(x, std::vector<double>{1, 2}), DataError);
+  EXPECT_THROW((void)paired_t_test(std::vector<double>{1}, std::vector<double>{2}), DataError);
+}
+
 TEST(Rng, SameSeedSameNumbersAndSaneMoments) {
   Rng a(42);
   Rng b(42);

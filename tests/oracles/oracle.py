@@ -64,6 +64,14 @@ def statistics(req):
             "std1": float(np.std(v, ddof=1))}
 
 
+def ttest_rel(req):
+    out = []
+    for a, b in req["pairs"]:
+        r = scipy.stats.ttest_rel(np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64))
+        out.append({"t": float(r.statistic), "p": float(r.pvalue), "df": len(a) - 1})
+    return {"results": out}
+
+
 def h5_layout(req):
     import h5py
     out = {"groups": {}, "datasets": {}, "attrs": {}}
@@ -111,7 +119,7 @@ def normalizer(req):
 
 
 OPS = {"diffusion_schedule": diffusion_schedule, "normalizer": normalizer, "h5_layout": h5_layout, "meanshift": meanshift, "bin_seeds": bin_seeds, "jerk": jerk, "kde": kde,
-       "statistics": statistics}
+       "statistics": statistics, "ttest_rel": ttest_rel}
 
 if __name__ == "__main__":
     with open(sys.argv[1]) as f:

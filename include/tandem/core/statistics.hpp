@@ -16,4 +16,18 @@ namespace tandem {
 /// numpy.median.
 [[nodiscard]] double median(std::span<const double> values);
 
+/// The result of a paired t-test.
+struct PairedTTest {
+  double t = 0.0;  ///< mean difference / its standard error (+-Inf when every difference is equal)
+  int df = 0;      ///< pairs - 1
+  double p = 1.0;  ///< two-sided p-value (NaN when every difference is 0, as scipy)
+};
+
+/// scipy.stats.ttest_rel(a, b): a two-sided t-test of the differences a_i - b_i. Throws
+/// DataError when the samples differ in length or hold fewer than two pairs.
+[[nodiscard]] PairedTTest paired_t_test(std::span<const double> a, std::span<const double> b);
+
+/// P(|T| >= |t|) for Student's t with `df` degrees of freedom (the two-sided p-value).
+[[nodiscard]] double student_t_two_sided_p(double t, double df);
+
 }  // namespace tandem

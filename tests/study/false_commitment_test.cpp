@@ -1,0 +1,175 @@
+// The false-commitment study at a tiny size: every file, the tables' numbers, determinism across
+// jobs and shards, and bad input.
+
+#include <fmt/format.h>
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <regex>
+
+#include "oracle.hpp"
+#include "policy/synthetic_data.hpp"
+#include "tandem/core/error.hpp"
+#include "tandem/policy/trainer.hpp"
+#include "tandem/steering/basins.hpp"
+#include "tandem/study/false_commitment_study.hpp"
+#include "tandem/study/svg_plot.hpp"
+
+namespace tandem {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string read(const fs::path& file) {
+  std::ifstream in(file);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+// a tiny DiT that reads the keys the simulator has, and one basin at Mini-Chair's wait pose
+FalseCommitmentConfig tiny_study() {
+  static const fs::path dir = [] {
+    const fs::path d = test::temp_dir();
+    RunConfig c = test::tiny_config(PolicyType::kDit);
+    c.train.steps = 40;
+    c.policy.window.state_keys = {"eef_pos", "gripper"};
+    TrainingData data = load_training_data(test::write_dataset(d, 3, 40), c.policy);
+    Trainer(c, data.train, data.valid, data.dataset).run(d / "run");
+    Basins(0.05, {Basin{Eigen::Vector3d(0.0, -0.04, 0.2), 0.05, 100}}).save(d / "basins.json");
+    return d;
+  }();
+  FalseCommitmentConfig c;
+  c.policy = dir / "run";
+  c.basins = dir / "basins.json";
+  c.t_exec = {4, 8};
+  c.conditions = {"speed", "speed+steer+pull"};
+  c.trials = 2;
+  c.duration_s = 3.0;
+  c.particles = 4;
+  c.jobs = 2;
+  return c;
+}
+
+TEST(FalseCommitmentStudy, WritesEveryFileWithTablesThatMatchTheTrials) {
+  const FalseCommitmentConfig c = tiny_study();
+  int calls = 0;
+  const auto trials = run_false_commitment_study(c, [&](int done, int total) {
+    ++calls;
+    EXPECT_EQ(total, 8);
+    EXPECT_LE(done, total);
+  });
+  ASSERT_EQ(trials.size(), 8U);
+  EXPECT_EQ(calls, 8);
+  const fs::path out = test::temp_dir();
+  write_false_commitment_report(out, trials);
+  for (const char* f :
+       {"trials.csv", "summary.md", "drift.svg", "false_commitments.svg", "index.html"})
+    EXPECT_TRUE(fs::exists(out / f)) << f;
+
+  // trials.csv reads back exactly, in the grid's order with paired seeds
+  const auto back = read_trials_csv(out / "trials.csv");
+  ASSERT_EQ(back.size(), 8U);
+  EXPECT_EQ(read(out / "trials.csv").substr(0, read(out / "trials.csv").find('\n')),
+            "condition,t_exec,trial,seed,drift_m,false_commitments,false_starts");
+  EXPECT_EQ(back[0].condition, "speed");
+  EXPECT_EQ(back[7].condition, "speed+steer+pull");
+  EXPECT_EQ(back[3].t_exec, 8);
+  EXPECT_EQ(back[3].seed, 1U);
+  for (const auto& r : back) EXPECT_GT(r.drift_m, 0.0);  // the robot moves in every trial
+
+  // the Markdown drift table holds mean (SD) of each cell's rows
+  const std::string md = read(out / "summary.md");
+  EXPECT_NE(md.find("| T_a | speed | speed+steer+pull |"), std::string::npos) << md;
+  std::smatch m;
+  ASSERT_TRUE(std::regex_search(md, m, std::regex(R"(\| 8 \| ([0-9.]+) \(([0-9.]+)\) \|)"))) << md;
+  const double a = back[2].drift_m, b = back[3].drift_m;  // speed, T_a 8, trials 0 and 1
+  EXPECT_NEAR(std::stod(m[1].str()), (a + b) / 2, 5e-4);
+  EXPECT_NEAR(std::stod(m[2].str()), std::abs(a - b) / std::sqrt(2.0), 5e-4);
+  EXPECT_NE(md.find("## False commitments"), std::string::npos);
+
+  const std::string html = read(out / "index.html");
+  for (const char* id : {"plot-drift", "plot-false-commitments", "<table>", "trials.csv"})
+    EXPECT_NE(html.find(id), std::string::npos) << id;
+  const std::string svg = read(out / "drift.svg");
+  EXPECT_EQ(std::count(svg.begin(), svg.end(), '\n') > 10, true);
+  std::ptrdiff_t bars = 0;
+  for (std::size_t at = svg.find("class=\"bar\""); at != std::string::npos;
+       at = svg.find("class=\"bar\"", at + 1))
+    ++bars;
+  EXPECT_EQ(bars, 4);  // 2 T_a x 2 conditions
+}
+
+TEST(FalseCommitmentStudy, ShardsMergeIntoTheSameFilesAsOneRun) {
+  FalseCommitmentConfig c = tiny_study();
+  c.conditions = {"speed", "speed+pull"};
+  c.t_exec = {4};
+  const fs::path whole = test::temp_dir();
+  write_false_commitment_report(whole, run_false_commitment_study(c));
+  c.jobs = 1;
+  c.shard_count = 3;
+  std::vector<IdleTrialResult> merged;
+  for (int i = 0; i < 3; ++i) {
+    c.shard_index = i;
+    const auto part = run_false_commitment_study(c);
+    merged.insert(merged.begin(), part.begin(), part.end());  // out of order on purpose
+  }
+  const fs::path out = test::temp_dir();
+  write_false_commitment_report(out, merged);
+  for (const char* f : {"trials.csv", "summary.md", "drift.svg", "index.html"})
+    EXPECT_EQ(read(out / f), read(whole / f)) << f;
+}
+
+TEST(FalseCommitmentStudy, TheCliRunsShardsAndMergesThem) {
+  const FalseCommitmentConfig c = tiny_study();
+  const std::string common = "study false-commitments --policy " + c.policy.string() +
+                             " --basins " + c.basins.string() +
+                             " --trials 1 --duration 2 --t-exec 4,8 --conditions speed,speed+pull";
+  const fs::path dir = test::temp_dir();
+  const auto whole = test::run_cli(common + " --out " + (dir / "whole").string());
+  ASSERT_EQ(whole.exit_code, 0) << whole.output;
+  EXPECT_NE(whole.output.find("| T_a | speed | speed+pull |"), std::string::npos) << whole.output;
+  EXPECT_NE(whole.output.find("report: " + (dir / "whole" / "index.html").string()),
+            std::string::npos);
+  for (int i = 0; i < 2; ++i) {
+    const auto part = test::run_cli(common + fmt::format(" --shard {}/2 --out ", i) +
+                                    (dir / fmt::format("s{}", i)).string());
+    ASSERT_EQ(part.exit_code, 0) << part.output;
+  }
+  const auto merged = test::run_cli("study merge --out " + (dir / "merged").string() + " " +
+                                    (dir / "s0").string() + " " + (dir / "s1").string());
+  ASSERT_EQ(merged.exit_code, 0) << merged.output;
+  EXPECT_EQ(read(dir / "merged" / "trials.csv"), read(dir / "whole" / "trials.csv"));
+  const auto bad = test::run_cli(common + " --shard 2/2 --out " + (dir / "x").string());
+  EXPECT_EQ(bad.exit_code, 1);
+  EXPECT_NE(bad.output.find("--shard 2/2"), std::string::npos) << bad.output;
+}
+
+TEST(FalseCommitmentStudy, BadInputIsRefusedWithTheFieldOrLine) {
+  FalseCommitmentConfig c = tiny_study();
+  c.conditions = {"speed", "steer"};
+  EXPECT_THROW(c.validate(), ConfigError);
+  c = tiny_study();
+  c.shard_index = 2;
+  c.shard_count = 2;
+  EXPECT_THROW(c.validate(), ConfigError);
+  const fs::path dir = test::temp_dir();
+  std::ofstream(dir / "trials.csv") << trials_csv_header() << "\nspeed,4,0,0,0.5,0,0\nspeed,4,x\n";
+  try {
+    (void)read_trials_csv(dir / "trials.csv");
+    FAIL() << "a malformed line was read";
+  } catch (const DataError& e) {
+    EXPECT_NE(std::string(e.what()).find("trials.csv:3"), std::string::npos) << e.what();
+  }
+}
+
+TEST(SvgPlot, BarHeightsAreProportionalOnARoundAxis) {
+  // the axis tops at 0.5 (the next 1-2-5 number above 0.3 + 0.1); bar heights in a 262 px plot
+  const std::string svg =
+      grouped_bar_svg("p", "t", "y", {"a", "b"}, {{"s", {0.3, 0.1}, {0.1, 0.0}}});
+  EXPECT_NE(svg.find(R"(>0.5</text>)"), std::string::npos) << svg;
+  EXPECT_NE(svg.find(R"(height="157.2")"), std::string::npos) << svg;  // 262 * 0.3 / 0.5
+  EXPECT_NE(svg.find(R"(height="52.4")"), std::string::npos) << svg;   // 262 * 0.1 / 0.5
+  EXPECT_THROW((void)grouped_bar_svg("p", "t", "y", {"a"}, {{"s", {1.0, 2.0}, {}}}), ConfigError);
+}
+
+}  // namespace
+}  // namespace tandem
