@@ -20,7 +20,7 @@ test: build
 	ctest --preset $(PRESET) -j $(JOBS)
 
 demo: build
-	$(BUILD)/tools/tandem/tandem demo --out reports/demo
+	scripts/demo $(BUILD) reports/demo
 
 bench: build
 	$(BUILD)/bench/tandem_bench
