@@ -31,22 +31,25 @@ CliResult run_shell(const std::string& command) {
 }
 }  // namespace
 
-nlohmann::json run_oracle(const nlohmann::json& request) {
+nlohmann::json run_python_json(const std::string& script, const nlohmann::json& request,
+                               const std::string& hint) {
   const std::filesystem::path dir = temp_dir();
   const auto in = dir / "request.json";
   const auto out = dir / "answer.json";
   std::ofstream(in) << request.dump();
-  const CliResult r = run_shell(std::string(TANDEM_PYTHON) + " " + TANDEM_ORACLE_DIR +
-                                "/oracle.py " + in.string() + " " + out.string());
-  if (r.exit_code != 0) {
-    throw std::runtime_error(
-        "oracle failed (is " + std::string(TANDEM_PYTHON) +
-        " with numpy, scipy and sklearn installed? run scripts/install-deps):\n" + r.output);
-  }
+  const CliResult r =
+      run_shell(std::string(TANDEM_PYTHON) + " " + script + " " + in.string() + " " + out.string());
+  if (r.exit_code != 0) throw std::runtime_error(script + " failed (" + hint + "):\n" + r.output);
   std::ifstream answer(out);
   nlohmann::json result = nlohmann::json::parse(answer);
   std::filesystem::remove_all(dir);
   return result;
+}
+
+nlohmann::json run_oracle(const nlohmann::json& request) {
+  return run_python_json(std::string(TANDEM_ORACLE_DIR) + "/oracle.py", request,
+                         "is " + std::string(TANDEM_PYTHON) +
+                             " with numpy, scipy and sklearn installed? run scripts/install-deps");
 }
 
 nlohmann::json to_json_rows(const Eigen::MatrixXd& m) {

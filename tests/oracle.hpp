@@ -11,6 +11,11 @@ namespace tandem::test {
 /// fails the test, it never skips it.
 nlohmann::json run_oracle(const nlohmann::json& request);
 
+/// Runs `script` (a Python file and leading arguments) under Debian's /usr/bin/python3 with two
+/// more arguments, a request file holding `request` and the answer file it writes, and returns
+/// the answer. Throws std::runtime_error with `hint` and the script's output when it fails.
+nlohmann::json run_python_json(const std::string& script, const nlohmann::json& request,
+                               const std::string& hint);
 /// Rows of a matrix as a JSON list of lists.
 nlohmann::json to_json_rows(const Eigen::MatrixXd& m);
 

@@ -109,7 +109,9 @@ struct Shared {
 };
 
 // One TCP connection: an HTTP request (a websocket upgrade or GET /healthz), then the openpi
-// request/reply loop. Every handler runs on the connection's strand.
+// request/reply loop. Every handler runs on the connection's strand, reached through stream_'s
+// executor: after the upgrade moves stream_ into ws_, Beast leaves the moved-from stream with
+// the same executor.
 class Connection : public std::enable_shared_from_this<Connection> {
  public:
   Connection(tcp::socket socket, Shared& shared)
@@ -282,7 +284,7 @@ class Connection : public std::enable_shared_from_this<Connection> {
       } catch (const std::exception& e) {
         error = fmt::format("internal error: {}", e.what());
       }
-      net::post(self->stream_executor(),
+      net::post(self->stream_.get_executor(),
                 [self, reply = std::move(reply), error = std::move(error)]() mutable {
                   self->on_inferred(std::move(reply), error);
                 });
@@ -322,10 +324,6 @@ class Connection : public std::enable_shared_from_this<Connection> {
                                       "Internal server error. Error included in previous frame."),
               [self](beast::error_code) {});
         });
-  }
-
-  net::any_io_executor stream_executor() {
-    return ws_ ? ws_->get_executor() : stream_.get_executor();
   }
 
   Shared& shared_;

@@ -27,9 +27,7 @@ ServedPolicy::ServedPolicy(Policy policy, std::optional<FkSteering> steering, Se
       schema_(ObservationSchema::from_policy(policy_)) {
   options_.validate(policy_.config().window.t_pred);
   const ActionMask& mask = policy_.mask();
-  const auto& keys = schema_.state_keys();
-  const bool has_position = std::find(keys.begin(), keys.end(), "eef_pos") != keys.end();
-  if ((mask.position_is_delta() || steering_) && !has_position) {
+  if ((mask.position_is_delta() || steering_) && !schema_.has_position()) {
     throw ConfigError(
         "serve: the policy's state_keys have no eef_pos, which delta actions and steering need "
         "as the robot's position");

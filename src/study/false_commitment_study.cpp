@@ -105,19 +105,24 @@ void FalseCommitmentConfig::validate() const {
   }
 }
 
-std::vector<IdleTrialResult> run_false_commitment_study(
-    const FalseCommitmentConfig& c, const std::function<void(int, int)>& progress) {
+std::vector<IdleTrialResult> false_commitment_trials(const FalseCommitmentConfig& c) {
   c.validate();
-  std::vector<IdleTrialResult> todo;
+  std::vector<IdleTrialResult> trials;
   int k = 0;
   for (const std::string& condition : c.conditions) {
     for (int t : c.t_exec) {
       for (int trial = 0; trial < c.trials; ++trial, ++k) {
         if (k % c.shard_count != c.shard_index) continue;
-        todo.push_back({condition, t, trial, c.seed + static_cast<std::uint64_t>(trial)});
+        trials.push_back({condition, t, trial, c.seed + static_cast<std::uint64_t>(trial)});
       }
     }
   }
+  return trials;
+}
+
+std::vector<IdleTrialResult> run_false_commitment_study(
+    const FalseCommitmentConfig& c, const std::function<void(int, int)>& progress) {
+  const std::vector<IdleTrialResult> todo = false_commitment_trials(c);
   std::optional<Basins> basins;
   const bool needs_basins = std::any_of(c.conditions.begin(), c.conditions.end(),
                                         [](const auto& n) { return n != "speed"; });

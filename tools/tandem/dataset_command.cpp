@@ -50,11 +50,12 @@ void run_leakage(const InfoOptions& o) {
         "{}: the file's robot phase codes name no 'home' or 'wait' phase, so no frame waits",
         o.file));
   }
+  const int stride = window_stride(info, o.policy_hz);
   std::map<PhaseTransition, LeakageCount> by;
   for (const std::string& demo : dataset.demos()) {
     const EpisodeRecord e = dataset.read(demo);
-    for (const auto& [t, count] : action_leakage_by_transition(
-             e.robot_phase, waiting, window_stride(info, o.policy_hz), o.t_pred))
+    for (const auto& [t, count] :
+         action_leakage_by_transition(e.robot_phase, waiting, stride, o.t_pred))
       by[t] += count;
   }
   fmt::print(
@@ -143,27 +144,22 @@ void run_info(const InfoOptions& o) {
 void add_dataset_command(CLI::App& app) {
   CLI::App* cmd = app.add_subcommand("dataset", "Inspect a dataset file");
   cmd->require_subcommand(1);
-  auto options = std::make_shared<InfoOptions>();
-  CLI::App* info = cmd->add_subcommand("info", "Episodes, durations, phases and action leakage");
-  info->add_option("file", options->file, "dataset (.h5)")->required();
-  info->add_option("--t-pred", options->t_pred, "chunk length T_p for the leakage figure")
-      ->check(CLI::PositiveNumber)
-      ->capture_default_str();
-  info->add_option("--policy-hz", options->policy_hz, "rate of the training windows")
-      ->check(CLI::PositiveNumber)
-      ->capture_default_str();
-  info->callback([options] { run_info(*options); });
-  auto leak = std::make_shared<InfoOptions>();
-  CLI::App* leakage = cmd->add_subcommand(
-      "leakage", "Share of waiting windows whose chunk crosses the next transition, by type");
-  leakage->add_option("file", leak->file, "dataset (.h5)")->required();
-  leakage->add_option("--t-pred", leak->t_pred, "chunk length T_p")
-      ->check(CLI::PositiveNumber)
-      ->capture_default_str();
-  leakage->add_option("--policy-hz", leak->policy_hz, "rate of the training windows")
-      ->check(CLI::PositiveNumber)
-      ->capture_default_str();
-  leakage->callback([leak] { run_leakage(*leak); });
+  // both subcommands read a file and cut it into training windows
+  const auto add = [cmd](const char* name, const char* help, void (*run)(const InfoOptions&)) {
+    auto options = std::make_shared<InfoOptions>();
+    CLI::App* sub = cmd->add_subcommand(name, help);
+    sub->add_option("file", options->file, "dataset (.h5)")->required();
+    sub->add_option("--t-pred", options->t_pred, "chunk length T_p for the leakage figure")
+        ->check(CLI::PositiveNumber)
+        ->capture_default_str();
+    sub->add_option("--policy-hz", options->policy_hz, "rate of the training windows")
+        ->check(CLI::PositiveNumber)
+        ->capture_default_str();
+    sub->callback([options, run] { run(*options); });
+  };
+  add("info", "Episodes, durations, phases and action leakage", run_info);
+  add("leakage", "Share of waiting windows whose chunk crosses the next transition, by type",
+      run_leakage);
 }
 
 }  // namespace tandem::cli

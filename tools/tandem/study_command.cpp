@@ -39,10 +39,7 @@ void print_summary(const std::filesystem::path& dir) {
 void run_false_commitments(StudyOptions& o) {
   parse_shard(o.shard, o.study);
   set_compute_threads(1);  // one torch thread per trial; trials run in parallel instead
-  const FalseCommitmentConfig& c = o.study;
-  const int grid = static_cast<int>(c.conditions.size() * c.t_exec.size()) * c.trials;
-  const int mine = std::max(0, (grid - c.shard_index + c.shard_count - 1) / c.shard_count);
-  Progress progress("false-commitments", mine);
+  Progress progress("false-commitments", static_cast<int>(false_commitment_trials(o.study).size()));
   fmt::print("false-commitments: T_a {}, {}, {} trials of {} s, speed {}, shard {}\n",
              fmt::join(o.study.t_exec, ","), fmt::join(o.study.conditions, ","), o.study.trials,
              o.study.duration_s, o.study.speed, o.shard);

@@ -53,6 +53,8 @@ class ObservationSchema {
   /// Writes `observation` as a message (client side); `prompt` is sent when the schema has one.
   void encode(const PolicyObservation& observation, const std::string& prompt,
               MessageWriter& writer) const;
+  /// True when the state carries eef_pos.
+  [[nodiscard]] bool has_position() const { return offset("eef_pos") >= 0; }
   /// True when the state carries eef_quat.
   [[nodiscard]] bool has_orientation() const { return offset("eef_quat") >= 0; }
   /// True when the state carries the gripper.

@@ -45,6 +45,10 @@ struct IdleTrialResult {
   int false_starts = 0;
 };
 
+/// This shard's trials in the grid's order (condition, T_a, trial), seeded and not yet run.
+[[nodiscard]] std::vector<IdleTrialResult> false_commitment_trials(
+    const FalseCommitmentConfig& config);
+
 /// Runs this shard's trials on config.jobs threads, in the grid's order (condition, T_a, trial);
 /// `progress` (optional) sees (done, total) after each trial. Throws what a trial throws.
 [[nodiscard]] std::vector<IdleTrialResult> run_false_commitment_study(
