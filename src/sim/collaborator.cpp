@@ -1,6 +1,7 @@
 #include "tandem/sim/collaborator.hpp"
 
 #include <cmath>
+#include <limits>
 #include <numbers>
 
 namespace tandem::sim {
@@ -85,6 +86,10 @@ Eigen::Vector3d Collaborator::sway(int hand, double time) const {
           0.4 * a * std::sin(1.7 * time + 3.0 * p)};
 }
 
+Eigen::Vector3d Collaborator::work_position(int hand) const {
+  return work_place_ + Eigen::Vector3d(hand == 0 ? -0.05 : 0.05, 0.0, kWorkHeight);
+}
+
 void Collaborator::reset(std::uint64_t seed, const int initially_held[2]) {
   rng_ = Rng(seed);
   timing_ = {};
@@ -140,8 +145,7 @@ void Collaborator::next_step(double time) {
     case ScriptStep::Kind::kWork:
       working_ = true;
       work_place_ = s.place;
-      move_hand(0, s.place + Eigen::Vector3d(-0.05, 0.0, kWorkHeight), time);
-      move_hand(1, s.place + Eigen::Vector3d(0.05, 0.0, kWorkHeight), time);
+      for (int h = 0; h < 2; ++h) move_hand(h, work_position(h), time);
       phase_duration_ = draw(profile_.work, timing_.work);
       enter(CollaboratorPhase::kWork, time);
       break;
@@ -166,6 +170,17 @@ void Collaborator::next_step(double time) {
       for (int h = 0; h < 2; ++h) move_hand(h, rest_[h], time);
       enter(CollaboratorPhase::kRest, time);
       break;
+    case ScriptStep::Kind::kKeepWorking:
+      // the trial starts mid-task: no walk over from the rest pose
+      working_ = true;
+      work_place_ = s.place;
+      for (int h = 0; h < 2; ++h) {
+        const Eigen::Vector3d at = work_position(h);
+        motion_[h] = {at, at, time, 0.0};
+      }
+      phase_duration_ = std::numeric_limits<double>::infinity();
+      enter(CollaboratorPhase::kWork, time);
+      break;
   }
 }
 
@@ -180,10 +195,7 @@ const HandsState& Collaborator::update(const PersonView& view) {
     next_step(t);
   };
   const auto retract = [&](int hand) {
-    move_hand(hand,
-              working_ ? work_place_ + Eigen::Vector3d(hand == 0 ? -0.05 : 0.05, 0.0, kWorkHeight)
-                       : rest_[hand],
-              t);
+    move_hand(hand, working_ ? work_position(hand) : rest_[hand], t);
     enter(CollaboratorPhase::kRetract, t);
   };
 

@@ -120,11 +120,7 @@ Observation Env::reset(std::uint64_t seed, const ResetOptions& overrides) {
   Rng rng(seed);
   EpisodePlan plan = task_->plan(rng);
   const TaskLayout& layout = task_->layout();
-  if (options_.idle) {
-    ScriptStep rest;
-    rest.kind = ScriptStep::Kind::kRest;
-    plan = {{}, {rest}, "idle"};
-  }
+  if (options_.idle) plan = {{}, task_->idle_script(), "idle"};
   intent_ = plan.intent;
   steps_ = plan.steps;
   std::vector<ScriptStep> script = std::move(plan.script);
@@ -142,7 +138,7 @@ Observation Env::reset(std::uint64_t seed, const ResetOptions& overrides) {
   object_near_at_close_ = false;
   hand_contact_[0] = hand_contact_[1] = false;
   last_signal_[0] = last_signal_[1] = HandSignal::kNone;
-  false_start_armed_ = true;
+  false_start_armed_ = false;  // armed once the robot waits at the waiting pose
   last_progress_time_ = 0.0;
   stuck_reported_ = false;
   reset_due_ = -1.0;
@@ -155,6 +151,7 @@ Observation Env::reset(std::uint64_t seed, const ResetOptions& overrides) {
     place_gripper(layout.robot_home, 1.0);
   }
   hands_ = collaborator_->update({0.0, robot_holding_, 0, {}});
+  place_hands();
   follow_attachments();
   mj_forward(scene_.model(), data_);
   last_tcp_ = tcp();
@@ -177,6 +174,17 @@ void Env::reset_to_waiting() {
   free_[tool].reset();
   mj_forward(scene_.model(), data_);
   attach_to_robot(tool);
+}
+
+void Env::place_hands() {
+  for (int h = 0; h < 2; ++h) {
+    const int id = scene_.hand_mocap[h];
+    for (int i = 0; i < 3; ++i) data_->mocap_pos[3 * id + i] = hands_.position[h][i];
+    data_->mocap_quat[4 * id] = hands_.orientation[h].w();
+    data_->mocap_quat[4 * id + 1] = hands_.orientation[h].x();
+    data_->mocap_quat[4 * id + 2] = hands_.orientation[h].y();
+    data_->mocap_quat[4 * id + 3] = hands_.orientation[h].z();
+  }
 }
 
 void Env::attach_to_robot(int object) {
@@ -373,12 +381,13 @@ void Env::update_steps(std::vector<Event>& events) {
   const int held = hands_.holding[s.hand];
   if (s.kind == TaskStep::Kind::kDeliver && s.accepts(held) && robot_holding_ != held) {
     complete_step(events, held, "delivered");
-    false_start_armed_ = true;
+    false_start_armed_ = false;
   }
 }
 
 void Env::label_false_start(std::vector<Event>& events) {
-  // waiting context: the robot holds the item of the next delivery and the person has not asked
+  // waiting context: the robot holds the item of the next delivery and the person has not asked;
+  // leaving the waiting pose in any direction then is a start nobody asked for (SPEC §8)
   if (next_step_ >= steps_.size() && !options_.idle) return;
   const bool deliver_next = options_.idle || (steps_[next_step_].kind == TaskStep::Kind::kDeliver &&
                                               steps_[next_step_].accepts(robot_holding_));
@@ -388,14 +397,14 @@ void Env::label_false_start(std::vector<Event>& events) {
     if (signalled) false_start_armed_ = false;  // it asked: moving now is right
     return;
   }
-  const Eigen::Vector3d wait = task_->layout().wait_pose;
-  const Eigen::Vector3d p = tcp();
-  if (false_start_armed_ && p.y() > wait.y() + kFalseStartDistance) {
+  const double away = (tcp() - task_->layout().wait_pose).norm();
+  if (false_start_armed_ && away > kFalseStartDistance) {
     add(events, EventKind::kFalseStart, Severity::kInfo, robot_holding_,
-        "left the waiting pose toward the person before any signal");
+        fmt::format("left the waiting pose by {:.0f} cm before any signal",
+                    100.0 * kFalseStartDistance));
     false_start_armed_ = false;
   }
-  if (p.y() < wait.y() + 0.5 * kFalseStartDistance) false_start_armed_ = true;
+  if (away < 0.5 * kFalseStartDistance) false_start_armed_ = true;
 }
 
 StepResult Env::step(const StateVector& action) {
@@ -446,14 +455,7 @@ StepResult Env::step(const StateVector& action) {
       view.object_positions.emplace_back(Eigen::Map<const Eigen::Vector3d>(data_->xpos + 3 * o));
     }
     hands_ = collaborator_->update(view);
-    for (int h = 0; h < 2; ++h) {
-      const int id = scene_.hand_mocap[h];
-      for (int i = 0; i < 3; ++i) data_->mocap_pos[3 * id + i] = hands_.position[h][i];
-      data_->mocap_quat[4 * id] = hands_.orientation[h].w();
-      data_->mocap_quat[4 * id + 1] = hands_.orientation[h].x();
-      data_->mocap_quat[4 * id + 2] = hands_.orientation[h].y();
-      data_->mocap_quat[4 * id + 3] = hands_.orientation[h].z();
-    }
+    place_hands();
     follow_attachments();
     mj_step(m, data_);
     time_ += dt;

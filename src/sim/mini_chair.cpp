@@ -40,6 +40,14 @@ SceneSpec MiniChair::scene(int image_width, int image_height) const {
   return spec;
 }
 
+std::vector<ScriptStep> MiniChair::idle_script() const {
+  ScriptStep work;
+  work.kind = ScriptStep::Kind::kKeepWorking;
+  work.hand = 1;
+  work.place = kMounts[kSeat];
+  return {work};
+}
+
 EpisodePlan MiniChair::plan(Rng& rng) const { return plan(rng.uniform() < 0.5); }
 
 EpisodePlan MiniChair::plan(bool seat_first) const {

@@ -144,6 +144,47 @@ TEST(Env, ForcedReleaseInTheZoneWithoutSignalIsAFalseCommitment) {
   EXPECT_LT((env.observe().robot.pose.position - env.task().layout().wait_pose).norm(), 0.01);
 }
 
+TEST(Env, IdleTrialPersonKeepsPositioningTheSeatAndNeverAsks) {
+  EnvOptions options;
+  options.idle = true;
+  Env env(options);
+  const Observation first = env.reset(4);
+  // from the first frame both hands work over the seat mount (5 cm either side, 6 cm up), the
+  // demonstrations' context just before the screwdriver request
+  const Eigen::Vector3d mount = MiniChair::mount(MiniChair::kSeat);
+  for (int h = 0; h < 2; ++h) {
+    const Eigen::Vector3d work = mount + Eigen::Vector3d(h == 0 ? -0.05 : 0.05, 0.0, 0.06);
+    EXPECT_LT((first.hands[h].position - work).norm(), 0.02) << "hand " << h;
+  }
+  EXPECT_EQ(env.ground_truth().phase, CollaboratorPhase::kWork);
+  for (int i = 0; i < 20 * 60; ++i) {
+    env.step(target(env.task().layout().wait_pose, 0.0));
+    const GroundTruth truth = env.ground_truth();
+    ASSERT_EQ(truth.phase, CollaboratorPhase::kWork) << "at step " << i;
+    ASSERT_EQ(truth.signal[0], HandSignal::kNone);
+    ASSERT_EQ(truth.signal[1], HandSignal::kNone);
+    for (int h = 0; h < 2; ++h) ASSERT_LT((env.observe().hands[h].position - mount).norm(), 0.12);
+  }
+  EXPECT_EQ(env.stats().false_starts, 0);
+}
+
+TEST(Env, LeavingTheWaitingPoseInAnyDirectionBeforeASignalIsAFalseStart) {
+  EnvOptions options;
+  options.idle = true;
+  Env env(options);
+  const Eigen::Vector3d wait = env.task().layout().wait_pose;
+  for (const Eigen::Vector3d& away :
+       {Eigen::Vector3d(0, -0.07, 0), Eigen::Vector3d(0.07, 0, 0), Eigen::Vector3d(0, 0.07, 0)}) {
+    env.reset(2);
+    EXPECT_EQ(count(hold(env, wait + 0.6 * away, 0.0, 1.5), EventKind::kFalseStart), 0) << away;
+    EXPECT_EQ(count(hold(env, wait + away, 0.0, 1.5), EventKind::kFalseStart), 1) << away;
+    EXPECT_EQ(count(hold(env, wait + away, 0.0, 1.5), EventKind::kFalseStart), 0);  // one start
+    // back in the waiting pose re-arms the label
+    hold(env, wait, 0.0, 1.5);
+    EXPECT_EQ(count(hold(env, wait + away, 0.0, 1.5), EventKind::kFalseStart), 1) << away;
+  }
+}
+
 TEST(Env, ReleaseAwayFromTheZoneIsNotAFalseCommitment) {
   EnvOptions options;
   options.idle = true;

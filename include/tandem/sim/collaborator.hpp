@@ -48,13 +48,14 @@ enum class HandSignal : int {
 /// One step of a collaborator's script.
 struct ScriptStep {
   enum class Kind {
-    kWork,        ///< work at `place` for a drawn duration (shows the intent)
-    kRequest,     ///< pause, then hold `hand` out palm up until `object` is in it
-    kPutDown,     ///< put the held `object` down so that it rests at `place`
-    kHandBack,    ///< pause, pick `object` up and hold it out until the robot takes it
-    kPlace,       ///< pause, pick `object` up and put it down to rest at `place`
-    kAwaitRobot,  ///< wait until the robot has done `robot_steps` task steps
-    kRest,        ///< hands on the table, for good
+    kWork,         ///< work at `place` for a drawn duration (shows the intent)
+    kRequest,      ///< pause, then hold `hand` out palm up until `object` is in it
+    kPutDown,      ///< put the held `object` down so that it rests at `place`
+    kHandBack,     ///< pause, pick `object` up and hold it out until the robot takes it
+    kPlace,        ///< pause, pick `object` up and put it down to rest at `place`
+    kAwaitRobot,   ///< wait until the robot has done `robot_steps` task steps
+    kRest,         ///< hands on the table, for good
+    kKeepWorking,  ///< hands already at `place`, working there for good (idle trials)
   };
   Kind kind = Kind::kRest;
   int hand = 1;                                     ///< 0 left, 1 right
@@ -124,6 +125,7 @@ class Collaborator {
   void put_down(int hand, const Eigen::Vector3d& rest, double time);
   void next_step(double time);
   Eigen::Vector3d sway(int hand, double time) const;
+  [[nodiscard]] Eigen::Vector3d work_position(int hand) const;
 
   CollaboratorProfile profile_;
   std::vector<ScriptStep> script_;

@@ -138,6 +138,7 @@ class Env {
   };
 
   void place_gripper(const Eigen::Vector3d& tcp, double opening);
+  void place_hands();  // the hands' mocap bodies to the collaborator's hands_
   void attach_to_robot(int object);
   void follow_attachments();
   void scan_contacts(std::vector<Event>& events);
@@ -178,7 +179,7 @@ class Env {
   bool grasped_while_closed_ = false;
   bool object_near_at_close_ = false;
   bool hand_contact_[2] = {false, false};
-  bool false_start_armed_ = true;
+  bool false_start_armed_ = false;
   double last_progress_time_ = 0.0;
   bool stuck_reported_ = false;
   double reset_due_ = -1.0;  // idle trial: time at which the waiting state is restored

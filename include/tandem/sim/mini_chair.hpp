@@ -20,6 +20,9 @@ class MiniChair final : public Task {
   [[nodiscard]] SceneSpec scene(int image_width, int image_height) const override;
   [[nodiscard]] EpisodePlan plan(Rng& rng) const override;
   [[nodiscard]] int idle_item() const override { return kSeatScrewdriver; }
+  /// Positioning the seat for good: the demonstrations' context just before the person asks for
+  /// the seat screwdriver, without the request.
+  [[nodiscard]] std::vector<ScriptStep> idle_script() const override;
 
   /// The plan for a given order (seat first or back first).
   [[nodiscard]] EpisodePlan plan(bool seat_first) const;

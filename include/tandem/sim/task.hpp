@@ -60,6 +60,9 @@ class Task {
   [[nodiscard]] virtual EpisodePlan plan(Rng& rng) const = 0;
   /// The item the robot holds at the waiting pose in an idle trial, or -1 when the task has none.
   [[nodiscard]] virtual int idle_item() const { return -1; }
+  /// The person's script in an idle trial: what they do while the robot waits with idle_item()
+  /// and no signal ever comes (by default hands on the table, for good).
+  [[nodiscard]] virtual std::vector<ScriptStep> idle_script() const { return {ScriptStep{}}; }
 };
 
 /// The task called `name`; throws ConfigError listing the known tasks otherwise.
