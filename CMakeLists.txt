@@ -117,10 +117,16 @@ endif()
 
 if(TARGET tandem::policy AND TARGET tandem::sim)
   add_library(tandem_study
+    src/study/data_budget_study.cpp
     src/study/false_commitment_study.cpp
+    src/study/jerk_study.cpp
     src/study/local_policy.cpp
+    src/study/models_speed_study.cpp
+    src/study/report_page.cpp
     src/study/rollout.cpp
+    src/study/study_trials.cpp
     src/study/svg_plot.cpp
+    src/study/user_study.cpp
   )
   add_library(tandem::study ALIAS tandem_study)
   target_link_libraries(tandem_study PUBLIC tandem::policy tandem::sim)

@@ -59,9 +59,14 @@ endif()
 if(TARGET tandem::study)
   tandem_test(tandem_study_tests LIBRARIES tandem::study SOURCES
     study/false_commitment_test.cpp
+    study/report_render_test.cpp
     study/rollout_test.cpp
+    study/studies_test.cpp
+    study/tiny_policy.cpp
     policy/synthetic_data.cpp
   )
+  target_compile_definitions(tandem_study_tests PRIVATE
+    TANDEM_RENDER_REPORT="${CMAKE_CURRENT_SOURCE_DIR}/study/render_report.py")
 endif()
 
 if(TARGET tandem::serve)

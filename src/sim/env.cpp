@@ -67,8 +67,20 @@ std::string Env::object_name(int object) const {
 void Env::add(std::vector<Event>& events, EventKind kind, Severity severity, int object,
               std::string detail) {
   events.push_back({time_, kind, severity, object_name(object), std::move(detail)});
-  if (severity == Severity::kMistake) ++stats_.mistakes;
-  if (severity == Severity::kFailure) ++stats_.failures;
+  // a hand-over is the step that moves an item between robot and person; a missed grasp is
+  // manipulation whatever the step
+  const bool handover_step = options_.idle || (next_step_ < steps_.size() &&
+                                               steps_[next_step_].kind != TaskStep::Kind::kPlace);
+  const bool handover =
+      kind == EventKind::kHandoverCollision || (kind != EventKind::kGraspMiss && handover_step);
+  if (severity == Severity::kMistake) {
+    ++stats_.mistakes;
+    if (handover) ++stats_.handover_mistakes;
+  }
+  if (severity == Severity::kFailure) {
+    ++stats_.failures;
+    if (handover) ++stats_.handover_failures;
+  }
   if (kind == EventKind::kFalseStart) ++stats_.false_starts;
   if (kind == EventKind::kFalseCommitment) ++stats_.false_commitments;
   if (kind == EventKind::kWrongCommitment) ++stats_.wrong_commitments;

@@ -6,6 +6,7 @@
 #include <sstream>
 
 #include "tandem/core/error.hpp"
+#include "tandem/core/random.hpp"
 
 namespace tandem::sim {
 
@@ -38,6 +39,19 @@ const std::vector<CollaboratorProfile>& held_out_profiles() {
       make("held-out-2", 0.10, 0.07, 0.55, {2.0, 4.5}, {0.3, 2.0}),  // low hand, fast
   };
   return profiles;
+}
+
+CollaboratorProfile draw_participant(int index, std::uint64_t seed) {
+  const CollaboratorProfile& a = held_out_profiles()[0];
+  const CollaboratorProfile& b = held_out_profiles()[1];
+  Rng rng(seed ^ (0xA24BAED4963EE407ULL * static_cast<std::uint64_t>(index + 1)));
+  const auto between = [&rng](double x, double y) { return x + (y - x) * rng.uniform(); };
+  CollaboratorProfile p =
+      make(fmt::format("participant-{}", index), between(a.hand_height, b.hand_height),
+           between(a.reach, b.reach), between(a.speed, b.speed), {}, {});
+  p.work = {between(a.work.low, b.work.low), between(a.work.high, b.work.high)};
+  p.pause = {between(a.pause.low, b.pause.low), between(a.pause.high, b.pause.high)};
+  return p;
 }
 
 const CollaboratorProfile& profile_by_name(const std::string& name) {

@@ -16,7 +16,8 @@
 #include "tandem/core/error.hpp"
 #include "tandem/core/statistics.hpp"
 #include "tandem/sim/profile.hpp"
-#include "tandem/study/local_policy.hpp"
+#include "tandem/study/report_page.hpp"
+#include "tandem/study/study_trials.hpp"
 #include "tandem/study/svg_plot.hpp"
 
 namespace tandem {
@@ -37,43 +38,6 @@ int condition_rank(const std::string& name) {
 bool in_grid_order(const IdleTrialResult& a, const IdleTrialResult& b) {
   return std::tuple(condition_rank(a.condition), a.t_exec, a.trial) <
          std::tuple(condition_rank(b.condition), b.t_exec, b.trial);
-}
-
-IdleTrialResult run_trial(const FalseCommitmentConfig& c, Policy policy, const Basins* basins,
-                          IdleTrialResult trial) {
-  const bool steer = trial.condition.find("steer") != std::string::npos;
-  const bool pull = trial.condition.find("pull") != std::string::npos;
-  std::optional<FkSteering> steering;
-  if (steer || pull) {
-    SteeringConfig sc;
-    sc.steer = steer;
-    sc.pull = pull;
-    sc.particles = c.particles;
-    steering.emplace(*basins, sc);
-  }
-  RolloutConfig rc;
-  rc.env.task = "mini-chair";
-  rc.env.profile = sim::profile_by_name(c.profile);
-  rc.env.idle = true;
-  rc.env.time_limit = c.duration_s;
-  rc.executor.t_pred = policy.config().window.t_pred;
-  rc.executor.t_exec = trial.t_exec;
-  rc.executor.speed = c.speed;
-  rc.executor.policy_rate_hz = policy.config().window.policy_rate_hz;
-  LocalPolicy local(std::move(policy), std::move(steering));
-  Rollout rollout(rc, local);
-  Rng rng(trial.seed);
-  const RolloutEpisode e = rollout.run(trial.seed, rng);
-  trial.drift_m = e.stats.path_length;
-  trial.false_commitments = e.stats.false_commitments;
-  trial.false_starts = e.stats.false_starts;
-  return trial;
-}
-
-std::string mean_sd(const std::vector<double>& v, const char* format) {
-  if (v.empty()) return "-";
-  const double sd = v.size() > 1 ? standard_deviation(v, 1) : 0.0;
-  return fmt::format(fmt::runtime(format), mean(v), sd);
 }
 
 }  // namespace
@@ -122,39 +86,29 @@ std::vector<IdleTrialResult> false_commitment_trials(const FalseCommitmentConfig
 
 std::vector<IdleTrialResult> run_false_commitment_study(
     const FalseCommitmentConfig& c, const std::function<void(int, int)>& progress) {
-  const std::vector<IdleTrialResult> todo = false_commitment_trials(c);
-  std::optional<Basins> basins;
-  const bool needs_basins = std::any_of(c.conditions.begin(), c.conditions.end(),
-                                        [](const auto& n) { return n != "speed"; });
-  if (needs_basins) basins.emplace(Basins::load(c.basins));
-  std::vector<IdleTrialResult> results(todo.size());
-  std::atomic<std::size_t> next{0};
-  std::atomic<int> done{0};
-  std::mutex mutex;
-  std::exception_ptr failure;
-  const auto worker = [&] {
-    // one policy per thread: the network is not shared between concurrent forwards
-    const Policy policy = Policy::load(c.policy);
-    for (std::size_t i = next++; i < todo.size(); i = next++) {
-      try {
-        results[i] = run_trial(c, policy, basins ? &*basins : nullptr, todo[i]);
-      } catch (...) {
-        std::lock_guard lock(mutex);
-        if (!failure) failure = std::current_exception();
-        next = todo.size();
-      }
-      const int d = ++done;
-      if (progress) {
-        std::lock_guard lock(mutex);
-        progress(d, static_cast<int>(todo.size()));
-      }
-    }
-  };
-  std::vector<std::thread> threads;
-  for (int j = 0; j < std::min<int>(c.jobs, static_cast<int>(todo.size())); ++j)
-    threads.emplace_back(worker);
-  for (std::thread& t : threads) t.join();
-  if (failure) std::rethrow_exception(failure);
+  std::vector<IdleTrialResult> results = false_commitment_trials(c);
+  std::vector<TrialSpec> specs;
+  for (const IdleTrialResult& r : results) {
+    TrialSpec t;
+    t.policy = c.policy;
+    t.task = "mini-chair";
+    t.person = sim::profile_by_name(c.profile);
+    t.idle = true;
+    t.time_limit_s = c.duration_s;
+    t.t_exec = r.t_exec;
+    t.condition = parse_condition(r.condition, c.speed);
+    t.particles = c.particles;
+    t.seed = r.seed;
+    specs.push_back(std::move(t));
+  }
+  run_trials(
+      specs, {c.basins, c.jobs},
+      [&](std::size_t i, const RolloutEpisode& e) {
+        results[i].drift_m = e.stats.path_length;
+        results[i].false_commitments = e.stats.false_commitments;
+        results[i].false_starts = e.stats.false_starts;
+      },
+      progress);
   return results;
 }
 
@@ -223,51 +177,40 @@ void write_false_commitment_report(const std::filesystem::path& dir,
   const auto drift = [](const IdleTrialResult& r) { return r.drift_m; };
   const auto commitments = [](const IdleTrialResult& r) { return double(r.false_commitments); };
   const auto starts = [](const IdleTrialResult& r) { return double(r.false_starts); };
-  std::string md = fmt::format(
-      "# False commitments in idle trials\n\n{} trials; mean (SD) per trial.\n\n", trials.size());
-  std::string html;  // the same tables for index.html
-  const auto table = [&](const char* title, auto field, const char* format) {
-    md += fmt::format("## {}\n\n| T_a |", title);
-    html += fmt::format("<h2>{}</h2>\n<table><tr><th>T_a</th>", title);
-    for (const std::string& c : conditions) {
-      md += " " + c + " |";
-      html += "<th>" + c + "</th>";
+  ReportPage page{"False commitments in idle trials",
+                  fmt::format("{} idle trials at the Mini-Chair pre-hand-over boundary (robot "
+                              "holding the seat screwdriver, the person positioning the seat and "
+                              "never asking); mean (SD) per trial.",
+                              trials.size()),
+                  {"trials.csv"},
+                  {},
+                  {{"plot-drift", "drift.svg", "Waiting drift per condition and T_a"},
+                   {"plot-false-commitments", "false_commitments.svg",
+                    "False commitments per condition and T_a"}}};
+  const auto table = [&](const char* title, auto field, int decimals) {
+    ReportTable t{title, {"T_a"}, {}};
+    for (const std::string& c : conditions) t.header.push_back(c);
+    for (int t_a : t_exec) {
+      std::vector<std::string> row{std::to_string(t_a)};
+      for (const std::string& c : conditions)
+        row.push_back(mean_sd(column(c, t_a, field), decimals));
+      t.rows.push_back(std::move(row));
     }
-    md += "\n|---|";
-    html += "</tr>\n";
-    for (std::size_t i = 0; i < conditions.size(); ++i) md += "---|";
-    md += "\n";
-    for (int t : t_exec) {
-      md += fmt::format("| {} |", t);
-      html += fmt::format("<tr><td>{}</td>", t);
-      for (const std::string& c : conditions) {
-        const std::string cell = mean_sd(column(c, t, field), format);
-        md += " " + cell + " |";
-        html += "<td>" + cell + "</td>";
-      }
-      md += "\n";
-      html += "</tr>\n";
-    }
-    md += "\n";
-    html += "</table>\n";
+    page.tables.push_back(std::move(t));
   };
-  table("Waiting drift (m)", drift, "{:.3f} ({:.3f})");
-  table("False commitments", commitments, "{:.2f} ({:.2f})");
-  table("False starts", starts, "{:.2f} ({:.2f})");
-  write_file_atomic(dir / "summary.md", md);
+  table("Waiting drift (m)", drift, 3);
+  table("False commitments", commitments, 2);
+  table("False starts", starts, 2);
+  write_report_page(dir, page);
 
   std::vector<std::string> groups;
   for (int t : t_exec) groups.push_back(fmt::format("T_a = {}", t));
   const auto series = [&](auto field) {
     std::vector<BarSeries> out;
     for (const std::string& c : conditions) {
-      BarSeries s{c, {}, {}};
-      for (int t : t_exec) {
-        const std::vector<double> v = column(c, t, field);
-        s.mean.push_back(v.empty() ? 0.0 : mean(v));
-        s.sd.push_back(v.size() > 1 ? standard_deviation(v, 1) : 0.0);
-      }
-      out.push_back(std::move(s));
+      std::vector<std::vector<double>> values;
+      for (int t : t_exec) values.push_back(column(c, t, field));
+      out.push_back(bar_series(c, values));
     }
     return out;
   };
@@ -276,18 +219,6 @@ void write_false_commitment_report(const std::filesystem::path& dir,
   write_file_atomic(dir / "false_commitments.svg",
                     grouped_bar_svg("false_commitments", "False commitments per idle trial",
                                     "false commitments", groups, series(commitments)));
-  write_file_atomic(dir / "index.html", fmt::format(R"(<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8"><title>tandem: false commitments</title>
-<style>body{{font-family:sans-serif;max-width:60em;margin:2em auto}} table{{border-collapse:collapse}} td,th{{border:1px solid #ccc;padding:2px 8px}}</style>
-</head><body>
-<h1>False commitments in idle trials</h1>
-<p>{} idle trials at the Mini-Chair pre-hand-over boundary (robot holding the screwdriver, collaborator idle). Per-trial data: <a href="trials.csv">trials.csv</a>; tables: <a href="summary.md">summary.md</a>.</p>
-{}
-<figure><img id="plot-drift" src="drift.svg" alt="waiting drift per condition and T_a"></figure>
-<figure><img id="plot-false-commitments" src="false_commitments.svg" alt="false commitments per condition and T_a"></figure>
-</body></html>
-)",
-                                                    trials.size(), html));
 }
 
 }  // namespace tandem

@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <chrono>
 #include <cmath>
 
 #include "tandem/core/error.hpp"
@@ -16,6 +17,10 @@ void RolloutConfig::validate() const {
   if (ticks_per_action < 1) {
     throw ConfigError(
         fmt::format("rollout.ticks_per_action must be >= 1, got {}", ticks_per_action));
+  }
+  if (stop_after_steps < 0) {
+    throw ConfigError(
+        fmt::format("rollout.stop_after_steps must be >= 0, got {}", stop_after_steps));
   }
   if (!std::isfinite(history_s) || history_s < 0) {
     throw ConfigError(fmt::format("rollout.history_s must be >= 0, got {}", history_s));
@@ -56,9 +61,15 @@ RolloutEpisode Rollout::run(std::uint64_t seed, Rng& rng,
   int chunk = -1;
   bool done = false;
   StateVector command = executor.last_command();
+  using Clock = std::chrono::steady_clock;
+  const auto seconds_since = [](Clock::time_point start) {
+    return std::chrono::duration<double>(Clock::now() - start).count();
+  };
   while (!done) {
     std::map<std::string, sim::Image> views;  // camera -> image, as the recorder names them
+    const Clock::time_point render_start = Clock::now();
     for (const std::string& camera : cameras) views[camera] = env_.render(camera);
+    out.simulator_wall_s += seconds_since(render_start);
     ObservationFrame frame{o.time, o.robot, sim::observation_features(env_, o), {}};
     for (const auto& [camera, image] : views) frame.images[camera + "_image"] = image;
     history.push_back(std::move(frame));
@@ -67,7 +78,9 @@ RolloutEpisode Rollout::run(std::uint64_t seed, Rng& rng,
       history.pop_front();
     if (tick % config_.ticks_per_action == 0) {
       if (executor.needs_chunk()) {
+        const Clock::time_point policy_start = Clock::now();
         pending = policy_.decide(history, rng);
+        out.policy_wall_s += seconds_since(policy_start);
         executor.submit(pending.chunk, policy_.mask(), o.robot,
                         o.time + config_.executor.latency_s);
         ++out.chunks;
@@ -84,11 +97,14 @@ RolloutEpisode Rollout::run(std::uint64_t seed, Rng& rng,
                      Eigen::VectorXf::Constant(1, static_cast<float>(current.active_basin)));
     builder.add_info("pull_weight",
                      Eigen::VectorXf::Constant(1, static_cast<float>(current.pull_weight)));
+    const Clock::time_point step_start = Clock::now();
     const sim::StepResult r = env_.step(command);
+    out.simulator_wall_s += seconds_since(step_start);
     builder.add_events(r.events);
     ++tick;
     o = r.observation;
-    done = r.done;
+    done = r.done ||
+           (config_.stop_after_steps > 0 && env_.stats().steps_done >= config_.stop_after_steps);
     if (on_step) on_step(o.time);
     for (const sim::Event& e : r.events) {
       if (e.kind == sim::EventKind::kReset) {

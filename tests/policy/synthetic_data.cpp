@@ -3,15 +3,15 @@
 namespace tandem::test {
 
 std::filesystem::path write_dataset(const std::filesystem::path& dir, int demos, int frames,
-                                    int action_dims, int image_size) {
+                                    int action_dims, int image_size, const std::string& task) {
   const std::filesystem::path file = dir / "demos.h5";
   DatasetInfo info;
-  info.task = "synthetic";
+  info.task = task;
   info.fps = 20.0;
   DatasetWriter writer(file, info);
   for (int d = 0; d < demos; ++d) {
     EpisodeRecord e;
-    e.task = "synthetic";
+    e.task = task;
     FrameMatrix pos(frames, 3), quat(frames, 4), grip(frames, 1), hand(frames, 3);
     e.actions.resize(frames, action_dims);
     const double speed = 0.05 + 0.02 * d;

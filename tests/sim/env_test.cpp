@@ -135,6 +135,8 @@ TEST(Env, ForcedReleaseInTheZoneWithoutSignalIsAFalseCommitment) {
   events = hold(env, point + Eigen::Vector3d(0, -0.02, 0.05), 1.0, 0.5);
   EXPECT_EQ(count(events, EventKind::kFalseCommitment), 1);
   EXPECT_EQ(env.stats().false_commitments, 1);
+  EXPECT_EQ(env.stats().failures, 1);
+  EXPECT_EQ(env.stats().handover_failures, 1);  // the hand-over the idle trial waits for
   // the idle trial then puts the robot back in the waiting state, holding the tool (a driver
   // sees the reset event and starts again from there)
   events = hold(env, env.task().layout().wait_pose, 0.0, 2.0);
@@ -223,6 +225,9 @@ TEST(Env, PlacingBeforeThePersonShowsTheColourIsAFalseCommitment) {
   EXPECT_EQ(count(events, EventKind::kFalseCommitment), 1);
   EXPECT_EQ(env.stats().steps_done, 0);
   EXPECT_EQ(count(events, EventKind::kReset), 1);
+  // a placing step: the failure is a manipulation one
+  EXPECT_EQ(env.stats().failures, 1);
+  EXPECT_EQ(env.stats().handover_failures, 0);
 }
 
 TEST(Env, PushingIntoTheHandIsOneHandoverCollision) {

@@ -8,10 +8,8 @@
 #include <regex>
 
 #include "oracle.hpp"
-#include "policy/synthetic_data.hpp"
+#include "study/tiny_policy.hpp"
 #include "tandem/core/error.hpp"
-#include "tandem/policy/trainer.hpp"
-#include "tandem/steering/basins.hpp"
 #include "tandem/study/false_commitment_study.hpp"
 #include "tandem/study/svg_plot.hpp"
 
@@ -27,19 +25,9 @@ std::string read(const fs::path& file) {
 
 // a tiny DiT that reads the keys the simulator has, and one basin at Mini-Chair's wait pose
 FalseCommitmentConfig tiny_study() {
-  static const fs::path dir = [] {
-    const fs::path d = test::temp_dir();
-    RunConfig c = test::tiny_config(PolicyType::kDit);
-    c.train.steps = 40;
-    c.policy.window.state_keys = {"eef_pos", "gripper"};
-    TrainingData data = load_training_data(test::write_dataset(d, 3, 40), c.policy);
-    Trainer(c, data.train, data.valid, data.dataset).run(d / "run");
-    Basins(0.05, {Basin{Eigen::Vector3d(0.0, -0.04, 0.2), 0.05, 100}}).save(d / "basins.json");
-    return d;
-  }();
   FalseCommitmentConfig c;
-  c.policy = dir / "run";
-  c.basins = dir / "basins.json";
+  c.policy = test::tiny_policy("mini-chair", PolicyType::kDit);
+  c.basins = test::tiny_basins();
   c.t_exec = {4, 8};
   c.conditions = {"speed", "speed+steer+pull"};
   c.trials = 2;

@@ -212,6 +212,8 @@ TEST(Rollout, IdleTrialsLabelEagerHandOversAndNothingForAStillRobot) {
   EXPECT_EQ(calm.stats.false_starts, 0);
   EXPECT_EQ(calm.stats.false_commitments, 0);
   EXPECT_LT(calm.stats.path_length, 0.01);
+  EXPECT_GT(calm.simulator_wall_s, 0.0);
+  EXPECT_GT(calm.policy_wall_s, 0.0);
 
   sim::Env probe(config.env);
   (void)probe.reset(5);

@@ -12,6 +12,8 @@ class Progress {
   Progress(std::string label, int total);
   /// Reports `done` items finished, with an optional note.
   void update(int done, const std::string& note = "");
+  /// Changes the number of items (when it is known only once the work started).
+  void set_total(int total) { total_ = total; }
   /// Ends the line.
   void finish();
 

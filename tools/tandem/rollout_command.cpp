@@ -96,6 +96,8 @@ void run_rollouts(const RolloutOptions& o) {
              o.steering.steer ? "steer " : "", o.steering.pull ? "pull " : "", o.latency_ms);
   std::vector<sim::EpisodeStats> all;
   std::vector<int> chunks;
+  double policy_s = 0.0;
+  double simulator_s = 0.0;
   Progress progress("rollout", o.episodes);
   std::vector<std::string> lines;
   for (int i = 0; i < o.episodes; ++i) {
@@ -107,6 +109,8 @@ void run_rollouts(const RolloutOptions& o) {
     if (writer) writer->append(ep.record);
     all.push_back(ep.stats);
     chunks.push_back(ep.chunks);
+    policy_s += ep.policy_wall_s;
+    simulator_s += ep.simulator_wall_s;
   }
   progress.update(o.episodes);
   progress.finish();
@@ -133,6 +137,10 @@ void run_rollouts(const RolloutOptions& o) {
   print_stats_row("all", total, std::accumulate(chunks.begin(), chunks.end(), 0));
   fmt::print("{} of {} episodes completed{}\n", successes, all.size(),
              o.out.empty() ? "" : " -> " + o.out);
+  fmt::print(
+      "wall time: policy {:.1f} s (network{}), simulator {:.1f} s\n", policy_s,
+      o.remote.empty() ? (o.steering.any() ? " and steering" : "") : ", steering and network",
+      simulator_s);
 }
 
 }  // namespace

@@ -71,6 +71,8 @@ struct EpisodeStats {
   double path_length = 0.0;   ///< m travelled by the tool centre point
   int mistakes = 0;
   int failures = 0;
+  int handover_mistakes = 0;  ///< of the mistakes, those in a hand-over (the rest: manipulation)
+  int handover_failures = 0;  ///< of the failures, those in a hand-over
   int false_starts = 0;
   int false_commitments = 0;
   int wrong_commitments = 0;

@@ -1,6 +1,7 @@
 #pragma once
 // Collaborator profiles: how a simulated person moves and how long they take (SPEC §9).
 
+#include <cstdint>
 #include <string>
 #include <utility>
 #include <vector>
@@ -30,6 +31,10 @@ struct CollaboratorProfile {
 [[nodiscard]] const std::vector<CollaboratorProfile>& training_profiles();
 /// The evaluation profiles, with other hand heights and speeds: held-out-1, held-out-2.
 [[nodiscard]] const std::vector<CollaboratorProfile>& held_out_profiles();
+/// A simulated study participant: every value drawn uniformly between the held-out profiles'
+/// (ranges: between their lows and between their highs), so participants are neither the
+/// demonstrators nor the two fixed evaluation people. Named "participant-<index>".
+[[nodiscard]] CollaboratorProfile draw_participant(int index, std::uint64_t seed);
 /// The profile called `name`; throws ConfigError listing the known names otherwise.
 [[nodiscard]] const CollaboratorProfile& profile_by_name(const std::string& name);
 /// Profiles from a comma-separated list of names and the groups `train` and `held-out`;

@@ -54,6 +54,7 @@ struct RolloutConfig {
   SafetyLimits limits{Eigen::Vector3d(-1.0, -1.0, 0.0), Eigen::Vector3d(1.0, 1.0, 1.5), 0.08, 0.5};
   int ticks_per_action = 2;  ///< simulator steps per executed action (20 Hz at speed 1)
   double history_s = 1.0;    ///< how much observation history to keep for the policy
+  int stop_after_steps = 0;  ///< end the episode once this many task steps are done (0: all)
   /// Throws ConfigError naming the field when a value is out of range.
   void validate() const;
 };
@@ -65,6 +66,8 @@ struct RolloutEpisode {
   int chunks = 0;                     ///< policy calls
   int resets = 0;                     ///< experimenter resets (the executor restarts after each)
   std::vector<StateVector> executed;  ///< every command that left the executor, in order
+  double policy_wall_s = 0.0;         ///< wall time inside the policy (network and steering)
+  double simulator_wall_s = 0.0;      ///< wall time inside the simulator's step and render
 };
 
 /// Runs episodes of a ChunkPolicy in the simulator. The simulator steps at ticks_per_action x

@@ -1,0 +1,55 @@
+#pragma once
+// The data-budget study (paper Sec. 5): policies trained on more or fewer demonstrations of one
+// task (Radio in the paper), rollouts with a held-out person; mistakes and failures split into
+// hand-over and manipulation.
+
+#include <cstdint>
+#include <filesystem>
+#include <functional>
+#include <string>
+#include <vector>
+
+namespace tandem {
+
+/// The study's policies and sizes.
+struct DataBudgetConfig {
+  std::vector<std::filesystem::path> policies;  ///< one per budget, all trained on one task
+  std::filesystem::path basins;                 ///< for a steered condition
+  std::string condition = "speed";
+  int episodes = 5;  ///< rollouts per policy
+  int t_exec = 8;
+  double speed = 1.5;
+  double duration_s = 0.0;  ///< 0: the task's time limit
+  std::string profile = "held-out-1";
+  std::uint64_t seed = 0;  ///< rollout k of every policy uses seed + k
+  int particles = 16;
+  int jobs = 1;
+  /// Throws ConfigError naming the field when a value is out of range or unknown.
+  void validate() const;
+};
+
+/// One rollout: a row of rollouts.csv.
+struct BudgetRollout {
+  int demos = 0;  ///< demonstrations the policy was trained on (train + valid)
+  std::string task;
+  int episode = 0;
+  std::uint64_t seed = 0;
+  double progress = 0.0;
+  double total_s = 0.0;
+  int handover_mistakes = 0;
+  int manipulation_mistakes = 0;
+  int handover_failures = 0;
+  int manipulation_failures = 0;
+};
+
+/// Runs every rollout on config.jobs threads, in (policy, episode) order; throws ConfigError when
+/// the policies were trained on different tasks.
+[[nodiscard]] std::vector<BudgetRollout> run_data_budget_study(
+    const DataBudgetConfig& config, const std::function<void(int, int)>& progress = {});
+
+/// Writes rollouts.csv, summary.md (mean (SD) per budget), errors.svg, progress.svg and
+/// index.html into `dir`.
+void write_data_budget_report(const std::filesystem::path& dir,
+                              const std::vector<BudgetRollout>& rollouts);
+
+}  // namespace tandem

@@ -1,0 +1,69 @@
+#pragma once
+// What every study shares: named conditions (speed-up, steering, pull), closed-loop trials with
+// the same settings as `tandem rollout`, run in parallel with one policy copy per thread.
+
+#include <cstdint>
+#include <filesystem>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "tandem/sim/profile.hpp"
+#include "tandem/study/rollout.hpp"
+
+namespace tandem {
+
+/// A study condition by name: "base" (the demonstration rate), "speed" (the study's speed-up),
+/// and "speed" with "+pull" and / or "+steer", e.g. "speed+steer+pull".
+struct StudyCondition {
+  std::string name;
+  double speed = 1.0;  ///< execution rate / demonstration rate
+  bool steer = false;
+  bool pull = false;
+  /// True when the condition needs basins.
+  [[nodiscard]] bool steered() const { return steer || pull; }
+};
+
+/// Parses a condition name with `speed` as the speed-up; throws ConfigError listing the
+/// valid names otherwise.
+[[nodiscard]] StudyCondition parse_condition(const std::string& name, double speed);
+
+/// One closed-loop trial of a study.
+struct TrialSpec {
+  std::filesystem::path policy;  ///< run directory or checkpoint
+  std::string task = "mini-chair";
+  sim::CollaboratorProfile person = sim::held_out_profiles().front();
+  bool idle = false;          ///< an idle trial (false-commitment study)
+  double time_limit_s = 0.0;  ///< 0: the task's
+  int stop_after_steps = 0;   ///< 0: the whole task
+  int t_exec = 8;
+  StudyCondition condition;
+  int particles = 16;      ///< M when steered
+  std::uint64_t seed = 0;  ///< the simulator's and the sampler's seed
+};
+
+/// Settings that hold for every trial of a run.
+struct TrialRunOptions {
+  std::filesystem::path basins;  ///< needed when a trial is steered or pulled
+  int jobs = 1;                  ///< threads; each loads every policy it runs once
+};
+
+/// Runs `trials` on options.jobs threads. `consume(i, episode)` is called on a worker thread
+/// for trial i (it must only touch state of its own trial); `progress` (optional) sees (done,
+/// total) after each trial, one call at a time. Throws the first error a trial throws, after
+/// the running trials finished.
+void run_trials(const std::vector<TrialSpec>& trials, const TrialRunOptions& options,
+                const std::function<void(std::size_t, const RolloutEpisode&)>& consume,
+                const std::function<void(int, int)>& progress = {});
+
+/// The task a policy was trained on and its family ("dit" or "flow"), from its checkpoint.
+struct PolicyIdentity {
+  std::string task;
+  std::string family;
+  int demos = 0;  ///< demonstrations in its training dataset (train + valid)
+};
+
+/// Reads a policy's identity; throws DataError naming the checkpoint when a field is missing.
+[[nodiscard]] PolicyIdentity policy_identity(const std::filesystem::path& policy);
+
+}  // namespace tandem

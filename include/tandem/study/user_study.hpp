@@ -1,0 +1,61 @@
+#pragma once
+// The simulated user study (paper Sec. 7): participants drawn around the held-out people each
+// work with two configurations (by default T_a = 4 vs T_a = 12 + steer + pull) in counterbalanced
+// order; time on task, mistakes, failures and hand-over collisions with paired t-tests.
+
+#include <cstdint>
+#include <filesystem>
+#include <functional>
+#include <string>
+#include <vector>
+
+namespace tandem {
+
+/// The study's two configurations, participants and inputs.
+struct UserStudyConfig {
+  std::filesystem::path policy;    ///< run directory or checkpoint; its task is the study's
+  std::filesystem::path basins;    ///< for a steered condition
+  std::vector<int> t_exec{4, 12};  ///< T_a of configuration A and B
+  std::vector<std::string> conditions{"speed", "speed+steer+pull"};  ///< of A and B
+  int participants = 16;
+  double speed = 1.5;
+  double duration_s = 0.0;  ///< 0: the task's time limit
+  /// "drawn": each participant is sim::draw_participant; otherwise one named profile for all.
+  std::string profile = "drawn";
+  /// A participant's second session is this much faster at their own work (they know the task
+  /// by then): what counterbalancing the order protects against.
+  double practice = 0.9;
+  std::uint64_t seed = 0;
+  int particles = 16;
+  int jobs = 1;
+  /// Throws ConfigError naming the field when a value is out of range or unknown.
+  void validate() const;
+};
+
+/// One participant's session with one configuration: a row of sessions.csv.
+struct UserSession {
+  int participant = 0;
+  std::string profile;
+  int session = 0;            ///< 0 first, 1 second
+  std::string configuration;  ///< e.g. "T_a=12 speed+steer+pull"
+  std::uint64_t seed = 0;
+  double time_s = 0.0;  ///< time on task
+  double progress = 0.0;
+  int mistakes = 0;
+  int failures = 0;
+  int handover_collisions = 0;
+  int false_starts = 0;
+};
+
+/// Runs both sessions of every participant on config.jobs threads; participant p does
+/// configuration A first when p is even, B first otherwise.
+[[nodiscard]] std::vector<UserSession> run_user_study(
+    const UserStudyConfig& config, const std::function<void(int, int)>& progress = {});
+
+/// Writes sessions.csv, summary.md (mean (SD) per configuration and paired t-tests, A - B, as
+/// scipy.stats.ttest_rel), time.svg, events.svg and index.html into `dir`. Throws DataError when
+/// a participant does not have exactly one session with each configuration.
+void write_user_study_report(const std::filesystem::path& dir,
+                             const std::vector<UserSession>& sessions);
+
+}  // namespace tandem

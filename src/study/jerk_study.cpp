@@ -1,0 +1,138 @@
+#include "tandem/study/jerk_study.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <map>
+
+#include "tandem/core/atomic_file.hpp"
+#include "tandem/core/error.hpp"
+#include "tandem/core/statistics.hpp"
+#include "tandem/metrics/jerk.hpp"
+#include "tandem/metrics/kde.hpp"
+#include "tandem/study/report_page.hpp"
+#include "tandem/study/study_trials.hpp"
+#include "tandem/study/svg_plot.hpp"
+
+namespace tandem {
+
+void JerkStudyConfig::validate() const {
+  if (t_exec.empty()) throw ConfigError("jerk: --t-exec needs at least one T_a");
+  for (int t : t_exec)
+    if (t < 1) throw ConfigError(fmt::format("jerk: T_a must be >= 1, got {}", t));
+  (void)parse_condition(condition, speed);
+  if (handovers < 1)
+    throw ConfigError(fmt::format("jerk: --handovers must be >= 1, got {}", handovers));
+  if (!(duration_s > 0.0))
+    throw ConfigError(fmt::format("jerk: --duration must be positive, got {}", duration_s));
+}
+
+std::vector<HandoverJerk> run_jerk_study(const JerkStudyConfig& c,
+                                         const std::function<void(int, int)>& progress) {
+  c.validate();
+  std::vector<HandoverJerk> results;
+  std::vector<TrialSpec> specs;
+  for (int t : c.t_exec) {
+    for (int k = 0; k < c.handovers; ++k) {
+      HandoverJerk r;
+      r.t_exec = t;
+      r.handover = k;
+      r.seed = c.seed + static_cast<std::uint64_t>(k);
+      results.push_back(r);
+      TrialSpec s;
+      s.policy = c.policy;
+      s.task = "mini-chair";
+      s.person = sim::profile_by_name(c.profile);
+      s.time_limit_s = c.duration_s;
+      s.stop_after_steps = 1;  // the first delivery: the screwdriver hand-over
+      s.t_exec = t;
+      s.condition = parse_condition(c.condition, c.speed);
+      s.particles = c.particles;
+      s.seed = r.seed;
+      specs.push_back(std::move(s));
+    }
+  }
+  run_trials(
+      specs, {c.basins, c.jobs},
+      [&](std::size_t i, const RolloutEpisode& e) {
+        HandoverJerk& r = results[i];
+        r.delivered = e.stats.steps_done >= 1;
+        r.duration_s = e.stats.duration;
+        const FrameMatrix& p = e.record.obs.at("eef_pos");
+        if (p.rows() < 7) return;  // too short for a third derivative
+        const Eigen::VectorXd t =
+            Eigen::Map<const Eigen::VectorXd>(e.record.timestamps.data(), p.rows());
+        const JerkSeries j = jerk(p.cast<double>(), t);
+        r.time.assign(j.timestamps.data(), j.timestamps.data() + j.timestamps.size());
+        r.jerk.assign(j.magnitude.data(), j.magnitude.data() + j.magnitude.size());
+      },
+      progress);
+  return results;
+}
+
+void write_jerk_report(const std::filesystem::path& dir, const std::vector<HandoverJerk>& results) {
+  std::string handovers = "t_exec,handover,seed,delivered,duration_s,samples,median,mean,p90\n";
+  std::string samples = "t_exec,handover,t,jerk\n";
+  std::map<int, std::vector<double>> by_t;
+  std::map<int, std::vector<double>> durations;
+  std::map<int, int> delivered;
+  for (const HandoverJerk& r : results) {
+    const bool any = !r.jerk.empty();
+    handovers += fmt::format("{},{},{},{},{:.6f},{},{},{},{}\n", r.t_exec, r.handover, r.seed,
+                             r.delivered ? 1 : 0, r.duration_s, r.jerk.size(),
+                             any ? fmt::format("{:.6g}", median(r.jerk)) : "",
+                             any ? fmt::format("{:.6g}", mean(r.jerk)) : "",
+                             any ? fmt::format("{:.6g}", percentile(r.jerk, 90.0)) : "");
+    for (std::size_t i = 0; i < r.jerk.size(); ++i)
+      samples += fmt::format("{},{},{:.6f},{:.9g}\n", r.t_exec, r.handover, r.time[i], r.jerk[i]);
+    auto& all = by_t[r.t_exec];
+    all.insert(all.end(), r.jerk.begin(), r.jerk.end());
+    durations[r.t_exec].push_back(r.duration_s);
+    delivered[r.t_exec] += r.delivered ? 1 : 0;
+  }
+  write_file_atomic(dir / "handovers.csv", handovers);
+  write_file_atomic(dir / "jerk.csv", samples);
+
+  ReportPage page{
+      "Jerk per execution horizon",
+      fmt::format("{} Mini-Chair hand-overs (each from the episode start to the first "
+                  "delivery); per-timestep jerk of the tool centre point.",
+                  results.size()),
+      {"handovers.csv", "jerk.csv"},
+      {{"Per-timestep jerk (m/s^3)",
+        {"T_a", "hand-overs", "delivered", "samples", "median", "mean", "p90", "time (s)"},
+        {}}},
+      {{"plot-jerk-box", "jerk_box.svg", "Per-timestep jerk per T_a (box plot)"},
+       {"plot-jerk-kde", "jerk_kde.svg", "Density of per-timestep jerk per T_a"}}};
+  std::vector<BoxGroup> boxes;
+  std::vector<LineSeries> curves;
+  std::vector<double> pooled;
+  for (const auto& [t, v] : by_t) pooled.insert(pooled.end(), v.begin(), v.end());
+  const double x_max = pooled.empty() ? 1.0 : percentile(pooled, 99.0);
+  for (const auto& [t, v] : by_t) {
+    const std::string name = fmt::format("T_a = {}", t);
+    const bool any = !v.empty();
+    page.tables[0].rows.push_back(
+        {std::to_string(t), std::to_string(durations[t].size()), std::to_string(delivered[t]),
+         std::to_string(v.size()), any ? fmt::format("{:.3f}", median(v)) : "-",
+         any ? fmt::format("{:.3f}", mean(v)) : "-",
+         any ? fmt::format("{:.3f}", percentile(v, 90.0)) : "-", mean_sd(durations[t], 1)});
+    if (!any) continue;
+    boxes.push_back(box_group(name, v));
+    if (v.size() > 1 && standard_deviation(v, 1) > 0.0) {
+      const GaussianKde kde(v);
+      LineSeries s{name, {}, {}};
+      for (int i = 0; i <= 200; ++i) s.x.push_back(x_max * i / 200.0);
+      s.y = kde.evaluate(s.x);
+      curves.push_back(std::move(s));
+    }
+  }
+  write_report_page(dir, page);
+  write_file_atomic(dir / "jerk_box.svg",
+                    box_plot_svg("jerk_box", "Per-timestep jerk", "jerk (m/s^3)", boxes));
+  write_file_atomic(dir / "jerk_kde.svg",
+                    line_plot_svg("jerk_kde", "Jerk density (Gaussian KDE, Scott)", "jerk (m/s^3)",
+                                  "density", curves));
+}
+
+}  // namespace tandem

@@ -1,0 +1,97 @@
+#include "tandem/study/report_page.hpp"
+
+#include <fmt/format.h>
+
+#include "tandem/core/atomic_file.hpp"
+#include "tandem/core/statistics.hpp"
+
+namespace tandem {
+
+namespace {
+
+std::string html_escape(const std::string& text) {
+  std::string out;
+  for (char c : text) {
+    if (c == '<') {
+      out += "&lt;";
+    } else if (c == '>') {
+      out += "&gt;";
+    } else if (c == '&') {
+      out += "&amp;";
+    } else if (c == '"') {
+      out += "&quot;";
+    } else {
+      out += c;
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
+std::string mean_sd(std::span<const double> values, int decimals) {
+  if (values.empty()) return "-";
+  const double sd = values.size() > 1 ? standard_deviation(values, 1) : 0.0;
+  return fmt::format("{:.{}f} ({:.{}f})", mean(values), decimals, sd, decimals);
+}
+
+std::string report_markdown(const ReportPage& page) {
+  std::string md = fmt::format("# {}\n\n{}\n\n", page.title, page.intro);
+  for (const ReportTable& t : page.tables) {
+    md += fmt::format("## {}\n\n|", t.title);
+    for (const std::string& h : t.header) md += " " + h + " |";
+    md += "\n|";
+    for (std::size_t i = 0; i < t.header.size(); ++i) md += "---|";
+    md += "\n";
+    for (const auto& row : t.rows) {
+      md += "|";
+      for (const std::string& cell : row) md += " " + cell + " |";
+      md += "\n";
+    }
+    md += "\n";
+  }
+  return md;
+}
+
+std::string report_html(const ReportPage& page) {
+  std::string body;
+  std::string links;
+  for (const std::string& f : page.csv_files) {
+    links += fmt::format("{}<a href=\"{}\">{}</a>", links.empty() ? "" : ", ", html_escape(f),
+                         html_escape(f));
+  }
+  body +=
+      fmt::format("<p>{}</p>\n<p>Data: {}; tables: <a href=\"summary.md\">summary.md</a>.</p>\n",
+                  html_escape(page.intro), links);
+  for (const ReportTable& t : page.tables) {
+    body += fmt::format("<h2>{}</h2>\n<table><tr>", html_escape(t.title));
+    for (const std::string& h : t.header) body += "<th>" + html_escape(h) + "</th>";
+    body += "</tr>\n";
+    for (const auto& row : t.rows) {
+      body += "<tr>";
+      for (const std::string& cell : row) body += "<td>" + html_escape(cell) + "</td>";
+      body += "</tr>\n";
+    }
+    body += "</table>\n";
+  }
+  for (const ReportFigure& f : page.figures) {
+    body += fmt::format(
+        "<figure><img id=\"{}\" src=\"{}\" alt=\"{}\"><figcaption>{}</figcaption></figure>\n",
+        html_escape(f.id), html_escape(f.file), html_escape(f.caption), html_escape(f.caption));
+  }
+  return fmt::format(R"(<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>tandem: {}</title>
+<style>body{{font-family:sans-serif;max-width:60em;margin:2em auto}} table{{border-collapse:collapse}} td,th{{border:1px solid #ccc;padding:2px 8px}}</style>
+</head><body>
+<h1>{}</h1>
+{}</body></html>
+)",
+                     html_escape(page.title), html_escape(page.title), body);
+}
+
+void write_report_page(const std::filesystem::path& dir, const ReportPage& page) {
+  write_file_atomic(dir / "summary.md", report_markdown(page));
+  write_file_atomic(dir / "index.html", report_html(page));
+}
+
+}  // namespace tandem

@@ -1,0 +1,132 @@
+#include "tandem/study/study_trials.hpp"
+
+#include <fmt/format.h>
+
+#include <atomic>
+#include <exception>
+#include <map>
+#include <mutex>
+#include <optional>
+#include <thread>
+
+#include "tandem/core/error.hpp"
+#include "tandem/policy/checkpoint.hpp"
+#include "tandem/steering/basins.hpp"
+#include "tandem/study/local_policy.hpp"
+
+namespace tandem {
+
+StudyCondition parse_condition(const std::string& name, double speed) {
+  StudyCondition c{name, speed, false, false};
+  if (name == "base") return {name, 1.0, false, false};
+  const auto fail = [&] {
+    throw ConfigError(fmt::format(
+        "unknown condition \"{}\": base, speed, speed+pull, speed+steer or speed+steer+pull",
+        name));
+  };
+  if (name.rfind("speed", 0) != 0) fail();
+  std::string rest = name.substr(5);
+  if (rest.rfind("+steer", 0) == 0) {
+    c.steer = true;
+    rest = rest.substr(6);
+  }
+  if (rest == "+pull") {
+    c.pull = true;
+  } else if (!rest.empty()) {
+    fail();
+  }
+  return c;
+}
+
+namespace {
+
+RolloutEpisode run_trial(const TrialSpec& t, const Policy& policy, const Basins* basins) {
+  std::optional<FkSteering> steering;
+  if (t.condition.steered()) {
+    SteeringConfig sc;
+    sc.steer = t.condition.steer;
+    sc.pull = t.condition.pull;
+    sc.particles = t.particles;
+    steering.emplace(*basins, sc);
+  }
+  RolloutConfig rc;
+  rc.env.task = t.task;
+  rc.env.profile = t.person;
+  rc.env.idle = t.idle;
+  rc.env.time_limit = t.time_limit_s;
+  rc.stop_after_steps = t.stop_after_steps;
+  rc.executor.t_pred = policy.config().window.t_pred;
+  rc.executor.t_exec = t.t_exec;
+  rc.executor.speed = t.condition.speed;
+  rc.executor.policy_rate_hz = policy.config().window.policy_rate_hz;
+  LocalPolicy local(policy, std::move(steering));
+  Rollout rollout(rc, local);
+  Rng rng(t.seed);
+  return rollout.run(t.seed, rng);
+}
+
+}  // namespace
+
+void run_trials(const std::vector<TrialSpec>& trials, const TrialRunOptions& options,
+                const std::function<void(std::size_t, const RolloutEpisode&)>& consume,
+                const std::function<void(int, int)>& progress) {
+  if (options.jobs < 1) throw ConfigError(fmt::format("--jobs must be >= 1, got {}", options.jobs));
+  std::optional<Basins> basins;
+  for (const TrialSpec& t : trials) {
+    if (t.condition.steered()) {
+      if (options.basins.empty()) {
+        throw ConfigError(fmt::format("condition {} steers or pulls: give --basins basins.json",
+                                      t.condition.name));
+      }
+      basins.emplace(Basins::load(options.basins));
+      break;
+    }
+  }
+  std::atomic<std::size_t> next{0};
+  std::atomic<int> done{0};
+  std::mutex mutex;
+  std::exception_ptr failure;
+  const auto worker = [&] {
+    // one copy of each policy per thread: a network is not shared between concurrent forwards
+    std::map<std::filesystem::path, Policy> policies;
+    for (std::size_t i = next++; i < trials.size(); i = next++) {
+      try {
+        const TrialSpec& t = trials[i];
+        auto it = policies.find(t.policy);
+        if (it == policies.end()) it = policies.emplace(t.policy, Policy::load(t.policy)).first;
+        consume(i, run_trial(t, it->second, basins ? &*basins : nullptr));
+      } catch (...) {
+        std::lock_guard lock(mutex);
+        if (!failure) failure = std::current_exception();
+        next = trials.size();
+      }
+      const int d = ++done;
+      if (progress) {
+        std::lock_guard lock(mutex);
+        progress(d, static_cast<int>(trials.size()));
+      }
+    }
+  };
+  std::vector<std::thread> threads;
+  for (int j = 0; j < std::min<int>(options.jobs, static_cast<int>(trials.size())); ++j)
+    threads.emplace_back(worker);
+  for (std::thread& t : threads) t.join();
+  if (failure) std::rethrow_exception(failure);
+}
+
+PolicyIdentity policy_identity(const std::filesystem::path& policy) {
+  const std::filesystem::path dir = resolve_checkpoint(policy);
+  const CheckpointMeta meta = read_checkpoint_meta(dir);
+  const auto field = [&](const char* key) {
+    if (!meta.dataset.contains(key)) {
+      throw DataError(fmt::format("{}: dataset.json has no \"{}\" (retrain with this tandem)",
+                                  dir.string(), key));
+    }
+    return meta.dataset.at(key);
+  };
+  return {field("task").get<std::string>(),
+          meta.config.policy.model.type == PolicyType::kDit ? "dit" : "flow",
+          field("train_demos").get<int>() + field("valid_demos").get<int>()};
+}
+
+}  // namespace tandem

@@ -1,0 +1,180 @@
+#include "tandem/study/user_study.hpp"
+
+#include <fmt/format.h>
+
+#include <cmath>
+#include <map>
+
+#include "tandem/core/atomic_file.hpp"
+#include "tandem/core/error.hpp"
+#include "tandem/core/statistics.hpp"
+#include "tandem/study/report_page.hpp"
+#include "tandem/study/study_trials.hpp"
+#include "tandem/study/svg_plot.hpp"
+
+namespace tandem {
+
+namespace {
+
+std::string configuration_name(int t_exec, const std::string& condition) {
+  return fmt::format("T_a={} {}", t_exec, condition);
+}
+
+}  // namespace
+
+void UserStudyConfig::validate() const {
+  if (t_exec.size() != 2 || conditions.size() != 2) {
+    throw ConfigError(fmt::format(
+        "user-study: --t-exec and --conditions need two values each (A and B), got {} and {}",
+        t_exec.size(), conditions.size()));
+  }
+  for (int t : t_exec)
+    if (t < 1) throw ConfigError(fmt::format("user-study: T_a must be >= 1, got {}", t));
+  for (const std::string& c : conditions) (void)parse_condition(c, speed);
+  if (configuration_name(t_exec[0], conditions[0]) == configuration_name(t_exec[1], conditions[1]))
+    throw ConfigError("user-study: configurations A and B are the same");
+  if (participants < 2) {
+    throw ConfigError(fmt::format(
+        "user-study: --participants must be >= 2 (paired t-tests), got {}", participants));
+  }
+  if (!(practice > 0.0 && practice <= 1.0))
+    throw ConfigError(fmt::format("user-study: --practice must be in (0, 1], got {}", practice));
+  if (duration_s < 0.0)
+    throw ConfigError(fmt::format("user-study: --duration must be >= 0, got {}", duration_s));
+  if (profile != "drawn") (void)sim::profile_by_name(profile);
+}
+
+std::vector<UserSession> run_user_study(const UserStudyConfig& c,
+                                        const std::function<void(int, int)>& progress) {
+  c.validate();
+  const std::string task = policy_identity(c.policy).task;
+  std::vector<UserSession> rows;
+  std::vector<TrialSpec> specs;
+  for (int p = 0; p < c.participants; ++p) {
+    const sim::CollaboratorProfile person =
+        c.profile == "drawn" ? sim::draw_participant(p, c.seed) : sim::profile_by_name(c.profile);
+    for (int session = 0; session < 2; ++session) {
+      const int which = (p % 2 == 0) == (session == 0) ? 0 : 1;  // A first for even p
+      UserSession r;
+      r.participant = p;
+      r.profile = person.name;
+      r.session = session;
+      r.configuration = configuration_name(c.t_exec[which], c.conditions[which]);
+      r.seed = c.seed + 1000 * static_cast<std::uint64_t>(p) + static_cast<std::uint64_t>(session);
+      rows.push_back(r);
+      TrialSpec s;
+      s.policy = c.policy;
+      s.task = task;
+      s.person = person;
+      if (session == 1) {
+        for (sim::Range* r : {&s.person.work, &s.person.pause}) {
+          r->low *= c.practice;
+          r->high *= c.practice;
+        }
+      }
+      s.time_limit_s = c.duration_s;
+      s.t_exec = c.t_exec[which];
+      s.condition = parse_condition(c.conditions[which], c.speed);
+      s.particles = c.particles;
+      s.seed = r.seed;
+      specs.push_back(std::move(s));
+    }
+  }
+  run_trials(
+      specs, {c.basins, c.jobs},
+      [&](std::size_t i, const RolloutEpisode& e) {
+        UserSession& r = rows[i];
+        r.time_s = e.stats.duration;
+        r.progress = e.stats.progress;
+        r.mistakes = e.stats.mistakes;
+        r.failures = e.stats.failures;
+        r.handover_collisions = e.stats.handover_collisions;
+        r.false_starts = e.stats.false_starts;
+      },
+      progress);
+  return rows;
+}
+
+void write_user_study_report(const std::filesystem::path& dir,
+                             const std::vector<UserSession>& sessions) {
+  std::string csv =
+      "participant,profile,session,configuration,seed,time_s,progress,mistakes,failures,"
+      "handover_collisions,false_starts\n";
+  std::vector<std::string> configurations;
+  std::map<int, std::map<std::string, const UserSession*>> by_participant;
+  for (const UserSession& s : sessions) {
+    csv += fmt::format("{},{},{},{},{},{:.6f},{:.6f},{},{},{},{}\n", s.participant, s.profile,
+                       s.session, s.configuration, s.seed, s.time_s, s.progress, s.mistakes,
+                       s.failures, s.handover_collisions, s.false_starts);
+    if (std::find(configurations.begin(), configurations.end(), s.configuration) ==
+        configurations.end())
+      configurations.push_back(s.configuration);
+    by_participant[s.participant][s.configuration] = &s;
+  }
+  if (configurations.size() != 2)
+    throw DataError(
+        fmt::format("user study: expected 2 configurations, got {}", configurations.size()));
+  for (const auto& [p, mine] : by_participant) {
+    if (mine.size() != 2)
+      throw DataError(fmt::format("user study: participant {} lacks a configuration", p));
+  }
+  write_file_atomic(dir / "sessions.csv", csv);
+  struct Measure {
+    const char* name;
+    double (*get)(const UserSession&);
+    int decimals;
+  };
+  const Measure measures[] = {
+      {"time on task (s)", [](const UserSession& s) { return s.time_s; }, 1},
+      {"progress (%)", [](const UserSession& s) { return 100.0 * s.progress; }, 1},
+      {"mistakes", [](const UserSession& s) { return double(s.mistakes); }, 2},
+      {"failures", [](const UserSession& s) { return double(s.failures); }, 2},
+      {"hand-over collisions", [](const UserSession& s) { return double(s.handover_collisions); },
+       2},
+      {"false starts", [](const UserSession& s) { return double(s.false_starts); }, 2},
+  };
+  const auto values = [&](const std::string& configuration, const Measure& m) {
+    std::vector<double> v;
+    for (const auto& [p, mine] : by_participant) v.push_back(m.get(*mine.at(configuration)));
+    return v;
+  };
+  const std::string& a = configurations[0];
+  const std::string& b = configurations[1];
+  ReportTable table{"Per participant, mean (SD), with paired t-tests (A - B)",
+                    {"measure", "A: " + a, "B: " + b, "t", "df", "p"},
+                    {}};
+  for (const Measure& m : measures) {
+    const std::vector<double> va = values(a, m), vb = values(b, m);
+    const PairedTTest t = paired_t_test(va, vb);
+    const auto number = [](double x, const char* f) {
+      return std::isnan(x) ? std::string("-") : fmt::format(fmt::runtime(f), x);
+    };
+    table.rows.push_back({m.name, mean_sd(va, m.decimals), mean_sd(vb, m.decimals),
+                          number(t.t, "{:.3f}"), std::to_string(t.df), number(t.p, "{:.4g}")});
+  }
+  write_report_page(
+      dir, {"Simulated user study",
+            fmt::format("{} simulated participants, each with both configurations in "
+                        "counterbalanced order (A first for even participants).",
+                        by_participant.size()),
+            {"sessions.csv"},
+            {table},
+            {{"plot-time", "time.svg", "Time on task per configuration"},
+             {"plot-events", "events.svg", "Mistakes, failures and hand-over collisions"}}});
+  std::vector<BarSeries> time_series;
+  std::vector<BarSeries> event_series;
+  for (const std::string& configuration : configurations) {
+    time_series.push_back(bar_series(configuration, {values(configuration, measures[0])}));
+    event_series.push_back(bar_series(
+        configuration, {values(configuration, measures[2]), values(configuration, measures[3]),
+                        values(configuration, measures[4])}));
+  }
+  write_file_atomic(dir / "time.svg", grouped_bar_svg("time", "Time on task", "time (s)",
+                                                      {"time on task"}, time_series));
+  write_file_atomic(
+      dir / "events.svg",
+      grouped_bar_svg("events", "Errors per session", "count",
+                      {"mistakes", "failures", "hand-over collisions"}, event_series));
+}
+
+}  // namespace tandem

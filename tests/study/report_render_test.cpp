@@ -1,0 +1,85 @@
+// Every study's index.html in headless Chromium (Debian's chromium): it loads without console
+// errors and every plot is in the DOM as a loaded image. The reports come from fixed results, so
+// the test needs no simulator time.
+
+#include <gtest/gtest.h>
+
+#include "oracle.hpp"
+#include "tandem/study/data_budget_study.hpp"
+#include "tandem/study/false_commitment_study.hpp"
+#include "tandem/study/jerk_study.hpp"
+#include "tandem/study/models_speed_study.hpp"
+#include "tandem/study/user_study.hpp"
+
+namespace tandem {
+namespace {
+
+namespace fs = std::filesystem;
+
+TEST(StudyReports, RenderInHeadlessChromiumWithEveryPlotLoaded) {
+  const fs::path root = test::temp_dir();
+  std::vector<IdleTrialResult> idle;
+  for (const char* c : {"speed", "speed+steer+pull"})
+    for (int t : {4, 16})
+      for (int k = 0; k < 2; ++k) idle.push_back({c, t, k, std::uint64_t(k), 0.5 * t + k, k, k});
+  write_false_commitment_report(root / "false-commitments", idle);
+  std::vector<HandoverJerk> jerk;
+  for (int t : {4, 16}) {
+    HandoverJerk h{t, 0, 0, true, 10.0, {}, {}};
+    for (int i = 0; i < 50; ++i) {
+      h.time.push_back(0.05 * i);
+      h.jerk.push_back(1.0 + (i * 7 % 13) / double(t));
+    }
+    jerk.push_back(h);
+  }
+  write_jerk_report(root / "jerk", jerk);
+  std::vector<ModelRollout> models;
+  for (const char* family : {"dit", "flow"})
+    for (const char* condition : {"base", "speed"})
+      for (int k = 0; k < 2; ++k)
+        models.push_back({"mini-chair", family, condition, k, std::uint64_t(k), 0.5 + 0.1 * k,
+                          100.0 + k, 60.0, 20.0, k, 0, 0, 0});
+  write_models_speed_report(root / "models-speed", models);
+  std::vector<BudgetRollout> budget;
+  for (int demos : {20, 40})
+    for (int k = 0; k < 2; ++k)
+      budget.push_back({demos, "radio", k, std::uint64_t(k), 0.4, 300.0, k, 1, 0, k});
+  write_data_budget_report(root / "data-budget", budget);
+  std::vector<UserSession> users;
+  for (int p = 0; p < 4; ++p) {
+    users.push_back({p, "x", p % 2, "T_a=4 speed", 0, 300.0 + p, 1.0, p % 2, 1, 0, 0});
+    users.push_back({p, "x", 1 - p % 2, "T_a=12 speed+steer+pull", 0, 280.0 - p, 1.0, 0, 0, 0, 0});
+  }
+  write_user_study_report(root / "user-study", users);
+
+  const std::map<std::string, std::vector<std::string>> plots{
+      {"false-commitments", {"plot-drift", "plot-false-commitments"}},
+      {"jerk", {"plot-jerk-box", "plot-jerk-kde"}},
+      {"models-speed", {"plot-time", "plot-progress"}},
+      {"data-budget", {"plot-errors", "plot-progress"}},
+      {"user-study", {"plot-time", "plot-events"}}};
+  nlohmann::json pages = nlohmann::json::array();
+  for (const auto& [study, ids] : plots) pages.push_back((root / study / "index.html").string());
+  const nlohmann::json answer =
+      test::run_python_json(TANDEM_RENDER_REPORT, {{"pages", pages}},
+                            "is Debian's chromium installed? run scripts/install-deps");
+  ASSERT_EQ(answer["pages"].size(), plots.size());
+  std::size_t i = 0;
+  for (const auto& [study, ids] : plots) {
+    const nlohmann::json& page = answer["pages"][i++];
+    SCOPED_TRACE(study);
+    ASSERT_FALSE(page["result"].is_null()) << page.dump(2);
+    EXPECT_EQ(page["console"].size(), 0U) << page["console"].dump(2);
+    EXPECT_NE(page["result"]["title"].get<std::string>().find("tandem"), std::string::npos);
+    std::vector<std::string> seen;
+    for (const nlohmann::json& img : page["result"]["images"]) {
+      seen.push_back(img["id"].get<std::string>());
+      EXPECT_TRUE(img["complete"].get<bool>()) << img.dump();
+      EXPECT_GT(img["width"].get<int>(), 0) << img.dump() << ": the SVG did not load";
+    }
+    EXPECT_EQ(seen, ids);
+  }
+}
+
+}  // namespace
+}  // namespace tandem
