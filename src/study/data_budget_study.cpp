@@ -15,11 +15,9 @@ namespace tandem {
 void DataBudgetConfig::validate() const {
   if (policies.empty()) throw ConfigError("data-budget: --policy needs at least one run");
   (void)parse_condition(condition, speed);
-  if (episodes < 1)
-    throw ConfigError(fmt::format("data-budget: --episodes must be >= 1, got {}", episodes));
-  if (t_exec < 1) throw ConfigError(fmt::format("data-budget: T_a must be >= 1, got {}", t_exec));
-  if (duration_s < 0.0)
-    throw ConfigError(fmt::format("data-budget: --duration must be >= 0, got {}", duration_s));
+  require_at_least("data-budget", "episodes", episodes, 1);
+  require_at_least("data-budget", "t-exec", t_exec, 1);
+  require_at_least("data-budget", "duration", duration_s, 0);
 }
 
 std::vector<BudgetRollout> run_data_budget_study(const DataBudgetConfig& c,
@@ -42,30 +40,14 @@ std::vector<BudgetRollout> run_data_budget_study(const DataBudgetConfig& c,
       r.episode = k;
       r.seed = c.seed + static_cast<std::uint64_t>(k);
       rows.push_back(r);
-      TrialSpec s;
-      s.policy = policy;
-      s.task = id.task;
-      s.person = sim::profile_by_name(c.profile);
-      s.time_limit_s = c.duration_s;
-      s.t_exec = c.t_exec;
-      s.condition = parse_condition(c.condition, c.speed);
-      s.particles = c.particles;
-      s.seed = r.seed;
-      specs.push_back(std::move(s));
+      specs.push_back(task_trial(policy, id.task, sim::profile_by_name(c.profile), c.duration_s,
+                                 c.t_exec, parse_condition(c.condition, c.speed), c.particles,
+                                 r.seed));
     }
   }
   run_trials(
       specs, {c.basins, c.jobs},
-      [&](std::size_t i, const RolloutEpisode& e) {
-        BudgetRollout& r = rows[i];
-        r.progress = e.stats.progress;
-        r.total_s = e.stats.duration;
-        r.handover_mistakes = e.stats.handover_mistakes;
-        r.manipulation_mistakes = e.stats.mistakes - e.stats.handover_mistakes;
-        r.handover_failures = e.stats.handover_failures;
-        r.manipulation_failures = e.stats.failures - e.stats.handover_failures;
-      },
-      progress);
+      [&](std::size_t i, const RolloutEpisode& e) { rows[i].stats = e.stats; }, progress);
   return rows;
 }
 
@@ -76,22 +58,25 @@ void write_data_budget_report(const std::filesystem::path& dir,
       "handover_failures,manipulation_failures\n";
   std::map<int, std::vector<BudgetRollout>> cells;
   for (const BudgetRollout& r : rollouts) {
-    csv += fmt::format("{},{},{},{},{:.6f},{:.6f},{},{},{},{}\n", r.demos, r.task, r.episode,
-                       r.seed, r.progress, r.total_s, r.handover_mistakes, r.manipulation_mistakes,
-                       r.handover_failures, r.manipulation_failures);
+    const sim::EpisodeStats& s = r.stats;
+    csv +=
+        fmt::format("{},{},{},{},{:.6f},{:.6f},{},{},{},{}\n", r.demos, r.task, r.episode, r.seed,
+                    s.progress, s.duration, s.handover_mistakes, s.mistakes - s.handover_mistakes,
+                    s.handover_failures, s.failures - s.handover_failures);
     cells[r.demos].push_back(r);
   }
   write_file_atomic(dir / "rollouts.csv", csv);
   const auto column = [&](int demos, auto field) {
     std::vector<double> v;
-    for (const BudgetRollout& r : cells[demos]) v.push_back(field(r));
+    for (const BudgetRollout& r : cells[demos]) v.push_back(field(r.stats));
     return v;
   };
-  const auto ho_mistakes = [](const BudgetRollout& r) { return double(r.handover_mistakes); };
-  const auto mp_mistakes = [](const BudgetRollout& r) { return double(r.manipulation_mistakes); };
-  const auto ho_failures = [](const BudgetRollout& r) { return double(r.handover_failures); };
-  const auto mp_failures = [](const BudgetRollout& r) { return double(r.manipulation_failures); };
-  const auto progress = [](const BudgetRollout& r) { return 100.0 * r.progress; };
+  using S = const sim::EpisodeStats&;
+  const auto ho_mistakes = [](S s) { return double(s.handover_mistakes); };
+  const auto mp_mistakes = [](S s) { return double(s.mistakes - s.handover_mistakes); };
+  const auto ho_failures = [](S s) { return double(s.handover_failures); };
+  const auto mp_failures = [](S s) { return double(s.failures - s.handover_failures); };
+  const auto progress = [](S s) { return 100.0 * s.progress; };
   ReportTable table{"Per rollout, mean (SD)",
                     {"demos", "rollouts", "progress (%)", "hand-over mistakes",
                      "manipulation mistakes", "hand-over failures", "manipulation failures"},

@@ -89,16 +89,9 @@ std::vector<IdleTrialResult> run_false_commitment_study(
   std::vector<IdleTrialResult> results = false_commitment_trials(c);
   std::vector<TrialSpec> specs;
   for (const IdleTrialResult& r : results) {
-    TrialSpec t;
-    t.policy = c.policy;
-    t.task = "mini-chair";
-    t.person = sim::profile_by_name(c.profile);
+    TrialSpec t = task_trial(c.policy, "mini-chair", sim::profile_by_name(c.profile), c.duration_s,
+                             r.t_exec, parse_condition(r.condition, c.speed), c.particles, r.seed);
     t.idle = true;
-    t.time_limit_s = c.duration_s;
-    t.t_exec = r.t_exec;
-    t.condition = parse_condition(r.condition, c.speed);
-    t.particles = c.particles;
-    t.seed = r.seed;
     specs.push_back(std::move(t));
   }
   run_trials(

@@ -21,8 +21,7 @@ void JerkStudyConfig::validate() const {
   for (int t : t_exec)
     if (t < 1) throw ConfigError(fmt::format("jerk: T_a must be >= 1, got {}", t));
   (void)parse_condition(condition, speed);
-  if (handovers < 1)
-    throw ConfigError(fmt::format("jerk: --handovers must be >= 1, got {}", handovers));
+  require_at_least("jerk", "handovers", handovers, 1);
   if (!(duration_s > 0.0))
     throw ConfigError(fmt::format("jerk: --duration must be positive, got {}", duration_s));
 }
@@ -39,16 +38,10 @@ std::vector<HandoverJerk> run_jerk_study(const JerkStudyConfig& c,
       r.handover = k;
       r.seed = c.seed + static_cast<std::uint64_t>(k);
       results.push_back(r);
-      TrialSpec s;
-      s.policy = c.policy;
-      s.task = "mini-chair";
-      s.person = sim::profile_by_name(c.profile);
-      s.time_limit_s = c.duration_s;
+      TrialSpec s =
+          task_trial(c.policy, "mini-chair", sim::profile_by_name(c.profile), c.duration_s, t,
+                     parse_condition(c.condition, c.speed), c.particles, r.seed);
       s.stop_after_steps = 1;  // the first delivery: the screwdriver hand-over
-      s.t_exec = t;
-      s.condition = parse_condition(c.condition, c.speed);
-      s.particles = c.particles;
-      s.seed = r.seed;
       specs.push_back(std::move(s));
     }
   }

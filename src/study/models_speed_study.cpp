@@ -16,11 +16,9 @@ void ModelsSpeedConfig::validate() const {
   if (policies.empty()) throw ConfigError("models-speed: --policy needs at least one run");
   if (conditions.empty()) throw ConfigError("models-speed: --conditions is empty");
   for (const std::string& c : conditions) (void)parse_condition(c, speed);
-  if (episodes < 1)
-    throw ConfigError(fmt::format("models-speed: --episodes must be >= 1, got {}", episodes));
-  if (t_exec < 1) throw ConfigError(fmt::format("models-speed: T_a must be >= 1, got {}", t_exec));
-  if (duration_s < 0.0)
-    throw ConfigError(fmt::format("models-speed: --duration must be >= 0, got {}", duration_s));
+  require_at_least("models-speed", "episodes", episodes, 1);
+  require_at_least("models-speed", "t-exec", t_exec, 1);
+  require_at_least("models-speed", "duration", duration_s, 0);
 }
 
 std::vector<ModelRollout> run_models_speed_study(const ModelsSpeedConfig& c,
@@ -39,33 +37,15 @@ std::vector<ModelRollout> run_models_speed_study(const ModelsSpeedConfig& c,
         r.episode = k;
         r.seed = c.seed + static_cast<std::uint64_t>(k);
         rows.push_back(r);
-        TrialSpec s;
-        s.policy = policy;
-        s.task = id.task;
-        s.person = sim::profile_by_name(c.profile);
-        s.time_limit_s = c.duration_s;
-        s.t_exec = c.t_exec;
-        s.condition = parse_condition(condition, c.speed);
-        s.particles = c.particles;
-        s.seed = r.seed;
-        specs.push_back(std::move(s));
+        specs.push_back(task_trial(policy, id.task, sim::profile_by_name(c.profile), c.duration_s,
+                                   c.t_exec, parse_condition(condition, c.speed), c.particles,
+                                   r.seed));
       }
     }
   }
   run_trials(
       specs, {c.basins, c.jobs},
-      [&](std::size_t i, const RolloutEpisode& e) {
-        ModelRollout& r = rows[i];
-        r.progress = e.stats.progress;
-        r.total_s = e.stats.duration;
-        r.robot_s = e.stats.robot_active;
-        r.human_s = e.stats.human_wait;
-        r.mistakes = e.stats.mistakes;
-        r.failures = e.stats.failures;
-        r.wrong_commitments = e.stats.wrong_commitments;
-        r.false_starts = e.stats.false_starts;
-      },
-      progress);
+      [&](std::size_t i, const RolloutEpisode& e) { rows[i].stats = e.stats; }, progress);
   return rows;
 }
 
@@ -78,9 +58,10 @@ void write_models_speed_report(const std::filesystem::path& dir,
   std::vector<std::tuple<std::string, std::string, std::string>> keys;
   std::map<std::tuple<std::string, std::string, std::string>, std::vector<ModelRollout>> cells;
   for (const ModelRollout& r : rollouts) {
+    const sim::EpisodeStats& s = r.stats;
     csv += fmt::format("{},{},{},{},{},{:.6f},{:.6f},{:.6f},{:.6f},{},{},{},{}\n", r.task, r.family,
-                       r.condition, r.episode, r.seed, r.progress, r.total_s, r.robot_s, r.human_s,
-                       r.mistakes, r.failures, r.wrong_commitments, r.false_starts);
+                       r.condition, r.episode, r.seed, s.progress, s.duration, s.robot_active,
+                       s.human_wait, s.mistakes, s.failures, s.wrong_commitments, s.false_starts);
     const auto key = std::tuple(r.task, r.family, r.condition);
     if (!cells.count(key)) keys.push_back(key);
     cells[key].push_back(r);
@@ -88,9 +69,10 @@ void write_models_speed_report(const std::filesystem::path& dir,
   write_file_atomic(dir / "rollouts.csv", csv);
   const auto column = [&](const auto& key, auto field) {
     std::vector<double> v;
-    for (const ModelRollout& r : cells[key]) v.push_back(field(r));
+    for (const ModelRollout& r : cells[key]) v.push_back(field(r.stats));
     return v;
   };
+  using S = const sim::EpisodeStats&;
   ReportTable table{
       "Rollouts per task, model and condition (mean (SD) per rollout)",
       {"task", "model", "condition", "rollouts", "progress (%)", "total time (s)", "robot time (s)",
@@ -98,16 +80,15 @@ void write_models_speed_report(const std::filesystem::path& dir,
       {}};
   for (const auto& key : keys) {
     const auto& [task, family, condition] = key;
-    table.rows.push_back(
-        {task, family, condition, std::to_string(cells[key].size()),
-         mean_sd(column(key, [](const ModelRollout& r) { return 100.0 * r.progress; }), 1),
-         mean_sd(column(key, [](const ModelRollout& r) { return r.total_s; }), 1),
-         mean_sd(column(key, [](const ModelRollout& r) { return r.robot_s; }), 1),
-         mean_sd(column(key, [](const ModelRollout& r) { return r.human_s; }), 1),
-         mean_sd(column(key, [](const ModelRollout& r) { return double(r.mistakes); }), 2),
-         mean_sd(column(key, [](const ModelRollout& r) { return double(r.failures); }), 2),
-         mean_sd(column(key, [](const ModelRollout& r) { return double(r.wrong_commitments); }), 2),
-         mean_sd(column(key, [](const ModelRollout& r) { return double(r.false_starts); }), 2)});
+    table.rows.push_back({task, family, condition, std::to_string(cells[key].size()),
+                          mean_sd(column(key, [](S s) { return 100.0 * s.progress; }), 1),
+                          mean_sd(column(key, [](S s) { return s.duration; }), 1),
+                          mean_sd(column(key, [](S s) { return s.robot_active; }), 1),
+                          mean_sd(column(key, [](S s) { return s.human_wait; }), 1),
+                          mean_sd(column(key, [](S s) { return double(s.mistakes); }), 2),
+                          mean_sd(column(key, [](S s) { return double(s.failures); }), 2),
+                          mean_sd(column(key, [](S s) { return double(s.wrong_commitments); }), 2),
+                          mean_sd(column(key, [](S s) { return double(s.false_starts); }), 2)});
   }
   write_report_page(
       dir, {"Models and speed-up",
@@ -141,11 +122,10 @@ void write_models_speed_report(const std::filesystem::path& dir,
   };
   write_file_atomic(dir / "time.svg",
                     grouped_bar_svg("time", "Total time per rollout", "time (s)", groups,
-                                    series([](const ModelRollout& r) { return r.total_s; })));
-  write_file_atomic(
-      dir / "progress.svg",
-      grouped_bar_svg("progress", "Progress per rollout", "progress (%)", groups,
-                      series([](const ModelRollout& r) { return 100.0 * r.progress; })));
+                                    series([](S s) { return s.duration; })));
+  write_file_atomic(dir / "progress.svg",
+                    grouped_bar_svg("progress", "Progress per rollout", "progress (%)", groups,
+                                    series([](S s) { return 100.0 * s.progress; })));
 }
 
 }  // namespace tandem

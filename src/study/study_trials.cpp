@@ -38,6 +38,26 @@ StudyCondition parse_condition(const std::string& name, double speed) {
   return c;
 }
 
+TrialSpec task_trial(std::filesystem::path policy, std::string task,
+                     sim::CollaboratorProfile person, double time_limit_s, int t_exec,
+                     StudyCondition condition, int particles, std::uint64_t seed) {
+  TrialSpec t;
+  t.policy = std::move(policy);
+  t.task = std::move(task);
+  t.person = std::move(person);
+  t.time_limit_s = time_limit_s;
+  t.t_exec = t_exec;
+  t.condition = std::move(condition);
+  t.particles = particles;
+  t.seed = seed;
+  return t;
+}
+
+void require_at_least(const char* study, const char* option, double value, double least) {
+  if (!(value >= least))
+    throw ConfigError(fmt::format("{}: --{} must be >= {}, got {}", study, option, least, value));
+}
+
 namespace {
 
 RolloutEpisode run_trial(const TrialSpec& t, const Policy& policy, const Basins* basins) {

@@ -39,8 +39,7 @@ void UserStudyConfig::validate() const {
   }
   if (!(practice > 0.0 && practice <= 1.0))
     throw ConfigError(fmt::format("user-study: --practice must be in (0, 1], got {}", practice));
-  if (duration_s < 0.0)
-    throw ConfigError(fmt::format("user-study: --duration must be >= 0, got {}", duration_s));
+  require_at_least("user-study", "duration", duration_s, 0);
   if (profile != "drawn") (void)sim::profile_by_name(profile);
 }
 
@@ -62,36 +61,21 @@ std::vector<UserSession> run_user_study(const UserStudyConfig& c,
       r.configuration = configuration_name(c.t_exec[which], c.conditions[which]);
       r.seed = c.seed + 1000 * static_cast<std::uint64_t>(p) + static_cast<std::uint64_t>(session);
       rows.push_back(r);
-      TrialSpec s;
-      s.policy = c.policy;
-      s.task = task;
-      s.person = person;
+      sim::CollaboratorProfile practised = person;
       if (session == 1) {
-        for (sim::Range* r : {&s.person.work, &s.person.pause}) {
-          r->low *= c.practice;
-          r->high *= c.practice;
+        for (sim::Range* range : {&practised.work, &practised.pause}) {
+          range->low *= c.practice;
+          range->high *= c.practice;
         }
       }
-      s.time_limit_s = c.duration_s;
-      s.t_exec = c.t_exec[which];
-      s.condition = parse_condition(c.conditions[which], c.speed);
-      s.particles = c.particles;
-      s.seed = r.seed;
-      specs.push_back(std::move(s));
+      specs.push_back(task_trial(c.policy, task, practised, c.duration_s, c.t_exec[which],
+                                 parse_condition(c.conditions[which], c.speed), c.particles,
+                                 r.seed));
     }
   }
   run_trials(
       specs, {c.basins, c.jobs},
-      [&](std::size_t i, const RolloutEpisode& e) {
-        UserSession& r = rows[i];
-        r.time_s = e.stats.duration;
-        r.progress = e.stats.progress;
-        r.mistakes = e.stats.mistakes;
-        r.failures = e.stats.failures;
-        r.handover_collisions = e.stats.handover_collisions;
-        r.false_starts = e.stats.false_starts;
-      },
-      progress);
+      [&](std::size_t i, const RolloutEpisode& e) { rows[i].stats = e.stats; }, progress);
   return rows;
 }
 
@@ -103,9 +87,10 @@ void write_user_study_report(const std::filesystem::path& dir,
   std::vector<std::string> configurations;
   std::map<int, std::map<std::string, const UserSession*>> by_participant;
   for (const UserSession& s : sessions) {
+    const sim::EpisodeStats& e = s.stats;
     csv += fmt::format("{},{},{},{},{},{:.6f},{:.6f},{},{},{},{}\n", s.participant, s.profile,
-                       s.session, s.configuration, s.seed, s.time_s, s.progress, s.mistakes,
-                       s.failures, s.handover_collisions, s.false_starts);
+                       s.session, s.configuration, s.seed, e.duration, e.progress, e.mistakes,
+                       e.failures, e.handover_collisions, e.false_starts);
     if (std::find(configurations.begin(), configurations.end(), s.configuration) ==
         configurations.end())
       configurations.push_back(s.configuration);
@@ -121,21 +106,21 @@ void write_user_study_report(const std::filesystem::path& dir,
   write_file_atomic(dir / "sessions.csv", csv);
   struct Measure {
     const char* name;
-    double (*get)(const UserSession&);
+    double (*get)(const sim::EpisodeStats&);
     int decimals;
   };
   const Measure measures[] = {
-      {"time on task (s)", [](const UserSession& s) { return s.time_s; }, 1},
-      {"progress (%)", [](const UserSession& s) { return 100.0 * s.progress; }, 1},
-      {"mistakes", [](const UserSession& s) { return double(s.mistakes); }, 2},
-      {"failures", [](const UserSession& s) { return double(s.failures); }, 2},
-      {"hand-over collisions", [](const UserSession& s) { return double(s.handover_collisions); },
-       2},
-      {"false starts", [](const UserSession& s) { return double(s.false_starts); }, 2},
+      {"time on task (s)", [](const sim::EpisodeStats& s) { return s.duration; }, 1},
+      {"progress (%)", [](const sim::EpisodeStats& s) { return 100.0 * s.progress; }, 1},
+      {"mistakes", [](const sim::EpisodeStats& s) { return double(s.mistakes); }, 2},
+      {"failures", [](const sim::EpisodeStats& s) { return double(s.failures); }, 2},
+      {"hand-over collisions",
+       [](const sim::EpisodeStats& s) { return double(s.handover_collisions); }, 2},
+      {"false starts", [](const sim::EpisodeStats& s) { return double(s.false_starts); }, 2},
   };
   const auto values = [&](const std::string& configuration, const Measure& m) {
     std::vector<double> v;
-    for (const auto& [p, mine] : by_participant) v.push_back(m.get(*mine.at(configuration)));
+    for (const auto& [p, mine] : by_participant) v.push_back(m.get(mine.at(configuration)->stats));
     return v;
   };
   const std::string& a = configurations[0];

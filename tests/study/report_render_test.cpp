@@ -33,22 +33,31 @@ TEST(StudyReports, RenderInHeadlessChromiumWithEveryPlotLoaded) {
     jerk.push_back(h);
   }
   write_jerk_report(root / "jerk", jerk);
+  const auto stats = [](double duration, int mistakes, int failures) {
+    sim::EpisodeStats s;
+    s.duration = duration;
+    s.progress = 0.5;
+    s.robot_active = 0.6 * duration;
+    s.mistakes = s.handover_mistakes = mistakes;
+    s.failures = failures;
+    return s;
+  };
   std::vector<ModelRollout> models;
   for (const char* family : {"dit", "flow"})
     for (const char* condition : {"base", "speed"})
       for (int k = 0; k < 2; ++k)
-        models.push_back({"mini-chair", family, condition, k, std::uint64_t(k), 0.5 + 0.1 * k,
-                          100.0 + k, 60.0, 20.0, k, 0, 0, 0});
+        models.push_back(
+            {"mini-chair", family, condition, k, std::uint64_t(k), stats(100 + k, k, 0)});
   write_models_speed_report(root / "models-speed", models);
   std::vector<BudgetRollout> budget;
   for (int demos : {20, 40})
     for (int k = 0; k < 2; ++k)
-      budget.push_back({demos, "radio", k, std::uint64_t(k), 0.4, 300.0, k, 1, 0, k});
+      budget.push_back({demos, "radio", k, std::uint64_t(k), stats(300, k + 1, k)});
   write_data_budget_report(root / "data-budget", budget);
   std::vector<UserSession> users;
   for (int p = 0; p < 4; ++p) {
-    users.push_back({p, "x", p % 2, "T_a=4 speed", 0, 300.0 + p, 1.0, p % 2, 1, 0, 0});
-    users.push_back({p, "x", 1 - p % 2, "T_a=12 speed+steer+pull", 0, 280.0 - p, 1.0, 0, 0, 0, 0});
+    users.push_back({p, "x", p % 2, "T_a=4 speed", 0, stats(300 + p, p % 2, 1)});
+    users.push_back({p, "x", 1 - p % 2, "T_a=12 speed+steer+pull", 0, stats(280 - p, 0, 0)});
   }
   write_user_study_report(root / "user-study", users);
 

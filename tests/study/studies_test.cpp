@@ -151,9 +151,9 @@ TEST(ModelsSpeedStudy, RunsEachPolicyOnItsOwnTaskAtBothRates) {
   EXPECT_EQ(rows[4].task, "abstract-assembly");
   EXPECT_EQ(rows[4].family, "flow");
   for (const ModelRollout& r : rows) {
-    EXPECT_NEAR(r.total_s, 2.0, 0.06);  // nothing completes a task in 2 s
-    EXPECT_EQ(r.progress, 0.0);
-    EXPECT_LE(r.robot_s, r.total_s + 1e-9);
+    EXPECT_NEAR(r.stats.duration, 2.0, 0.06);  // nothing completes a task in 2 s
+    EXPECT_EQ(r.stats.progress, 0.0);
+    EXPECT_LE(r.stats.robot_active, r.stats.duration + 1e-9);
   }
   const fs::path out = test::temp_dir();
   write_models_speed_report(out, rows);
@@ -165,8 +165,9 @@ TEST(ModelsSpeedStudy, RunsEachPolicyOnItsOwnTaskAtBothRates) {
   EXPECT_EQ(row[1], "flow");
   EXPECT_EQ(row[2], "base");
   const auto [robot_mean, robot_sd] = parse_mean_sd(row[6]);
-  EXPECT_NEAR(robot_mean, (rows[4].robot_s + rows[5].robot_s) / 2, 0.051);
-  EXPECT_NEAR(robot_sd, std::abs(rows[4].robot_s - rows[5].robot_s) / std::sqrt(2.0), 0.051);
+  const double r4 = rows[4].stats.robot_active, r5 = rows[5].stats.robot_active;
+  EXPECT_NEAR(robot_mean, (r4 + r5) / 2, 0.051);
+  EXPECT_NEAR(robot_sd, std::abs(r4 - r5) / std::sqrt(2.0), 0.051);
   ModelsSpeedConfig bad = c;
   bad.conditions = {"turbo"};
   EXPECT_THROW((void)run_models_speed_study(bad), ConfigError);
@@ -242,9 +243,15 @@ TEST(UserStudy, TTestsInTheTableMatchScipyOnFixedSessions) {
   const double a_time[] = {310, 295, 330, 301, 322}, b_time[] = {280, 290, 300, 285, 310};
   const int a_fail[] = {2, 1, 3, 0, 2}, b_fail[] = {0, 1, 1, 0, 0};
   std::vector<UserSession> sessions;
+  const auto session = [](int p, int s, const char* configuration, double time, int failures) {
+    UserSession u{p, "x", s, configuration, 0, {}};
+    u.stats.duration = time;
+    u.stats.failures = failures;
+    return u;
+  };
   for (int p = 0; p < 5; ++p) {
-    sessions.push_back({p, "x", 0, "A", 0, a_time[p], 1.0, 0, a_fail[p], 0, 0});
-    sessions.push_back({p, "x", 1, "B", 0, b_time[p], 1.0, 0, b_fail[p], 0, 0});
+    sessions.push_back(session(p, 0, "A", a_time[p], a_fail[p]));
+    sessions.push_back(session(p, 1, "B", b_time[p], b_fail[p]));
   }
   const fs::path out = test::temp_dir();
   write_user_study_report(out, sessions);

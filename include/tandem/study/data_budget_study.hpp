@@ -9,6 +9,8 @@
 #include <string>
 #include <vector>
 
+#include "tandem/sim/env.hpp"
+
 namespace tandem {
 
 /// The study's policies and sizes.
@@ -34,12 +36,7 @@ struct BudgetRollout {
   std::string task;
   int episode = 0;
   std::uint64_t seed = 0;
-  double progress = 0.0;
-  double total_s = 0.0;
-  int handover_mistakes = 0;
-  int manipulation_mistakes = 0;
-  int handover_failures = 0;
-  int manipulation_failures = 0;
+  sim::EpisodeStats stats;  ///< with mistakes and failures split by hand-over (SPEC §8)
 };
 
 /// Runs every rollout on config.jobs threads, in (policy, episode) order; throws ConfigError when

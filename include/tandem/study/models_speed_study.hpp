@@ -8,6 +8,8 @@
 #include <string>
 #include <vector>
 
+#include "tandem/sim/env.hpp"
+
 namespace tandem {
 
 /// The study's policies, conditions and sizes.
@@ -34,14 +36,7 @@ struct ModelRollout {
   std::string condition;
   int episode = 0;
   std::uint64_t seed = 0;
-  double progress = 0.0;  ///< task steps done / all
-  double total_s = 0.0;   ///< episode time
-  double robot_s = 0.0;   ///< time the robot moved
-  double human_s = 0.0;   ///< time the person waited for the robot
-  int mistakes = 0;
-  int failures = 0;
-  int wrong_commitments = 0;
-  int false_starts = 0;
+  sim::EpisodeStats stats;  ///< progress, times, mistakes, failures, ... (SPEC §8)
 };
 
 /// Runs every rollout on config.jobs threads, in (policy, condition, episode) order.

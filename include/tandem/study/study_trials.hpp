@@ -42,6 +42,14 @@ struct TrialSpec {
   std::uint64_t seed = 0;  ///< the simulator's and the sampler's seed
 };
 
+/// A task rollout (not idle) with the study's shared settings.
+[[nodiscard]] TrialSpec task_trial(std::filesystem::path policy, std::string task,
+                                   sim::CollaboratorProfile person, double time_limit_s, int t_exec,
+                                   StudyCondition condition, int particles, std::uint64_t seed);
+
+/// Throws ConfigError "<study>: --<option> must be >= <least>, got <value>" when value < least.
+void require_at_least(const char* study, const char* option, double value, double least);
+
 /// Settings that hold for every trial of a run.
 struct TrialRunOptions {
   std::filesystem::path basins;  ///< needed when a trial is steered or pulled

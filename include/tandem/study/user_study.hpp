@@ -9,6 +9,8 @@
 #include <string>
 #include <vector>
 
+#include "tandem/sim/env.hpp"
+
 namespace tandem {
 
 /// The study's two configurations, participants and inputs.
@@ -39,12 +41,7 @@ struct UserSession {
   int session = 0;            ///< 0 first, 1 second
   std::string configuration;  ///< e.g. "T_a=12 speed+steer+pull"
   std::uint64_t seed = 0;
-  double time_s = 0.0;  ///< time on task
-  double progress = 0.0;
-  int mistakes = 0;
-  int failures = 0;
-  int handover_collisions = 0;
-  int false_starts = 0;
+  sim::EpisodeStats stats;  ///< time on task (duration), mistakes, failures, collisions, ...
 };
 
 /// Runs both sessions of every participant on config.jobs threads; participant p does
