@@ -47,7 +47,8 @@ void check_windows(const WindowSet& set, const PolicyConfig& config, const char*
 
 }  // namespace
 
-TrainingData load_training_data(const std::filesystem::path& file, PolicyConfig& config) {
+TrainingData load_training_data(const std::filesystem::path& file, PolicyConfig& config,
+                                int max_demos) {
   const Dataset dataset(file);
   if (dataset.demos().empty())
     throw DataError(fmt::format("{}: the dataset holds no demos", file.string()));
@@ -57,8 +58,23 @@ TrainingData load_training_data(const std::filesystem::path& file, PolicyConfig&
   config.window.state_keys =
       resolve_keys(config.window.state_keys, available, file.string() + " (policy.state_keys)");
   TrainingData data;
-  const std::vector<std::string> train = dataset.mask("train");
-  const std::vector<std::string> valid = dataset.mask("valid");
+  if (max_demos < 0) throw ConfigError(fmt::format("--max-demos must be >= 0, got {}", max_demos));
+  const std::size_t budget =
+      max_demos > 0 ? static_cast<std::size_t>(max_demos) : dataset.demos().size();
+  if (budget > dataset.demos().size()) {
+    throw DataError(fmt::format("{}: --max-demos {} but the dataset holds {} demos", file.string(),
+                                max_demos, dataset.demos().size()));
+  }
+  const std::vector<std::string> kept_demos(
+      dataset.demos().begin(), dataset.demos().begin() + static_cast<std::ptrdiff_t>(budget));
+  const auto within_budget = [&](const std::vector<std::string>& names) {
+    std::vector<std::string> kept;
+    for (const std::string& n : names)
+      if (std::find(kept_demos.begin(), kept_demos.end(), n) != kept_demos.end()) kept.push_back(n);
+    return kept;
+  };
+  const std::vector<std::string> train = within_budget(dataset.mask("train"));
+  const std::vector<std::string> valid = within_budget(dataset.mask("valid"));
   data.train = make_windows(dataset, train, config.window, file.string());
   if (!valid.empty()) data.valid = make_windows(dataset, valid, config.window, file.string());
   data.dataset = {{"file", std::filesystem::absolute(file).string()},

@@ -187,6 +187,20 @@ TEST(Trainer, DatasetsThatDoNotFitTheConfigAreRejectedWithTheKey) {
   }
 }
 
+TEST(Trainer, ADataBudgetKeepsTheFirstDemosOnly) {
+  const fs::path file = write_dataset(test::temp_dir(), 4, 20);
+  RunConfig config = tiny_config(PolicyType::kDit);
+  const TrainingData all = load_training_data(file, config.policy);
+  const TrainingData two = load_training_data(file, config.policy, 2);
+  EXPECT_EQ(all.dataset["train_demos"].get<int>() + all.dataset["valid_demos"].get<int>(), 4);
+  EXPECT_EQ(two.dataset["train_demos"].get<int>() + two.dataset["valid_demos"].get<int>(), 2);
+  // equally long demos: half the demos, half the windows (10 per 20-frame demo at 10 Hz)
+  EXPECT_EQ(two.train.size() + two.valid.size(), 20U);
+  EXPECT_EQ(all.train.size() + all.valid.size(), 40U);
+  EXPECT_THROW((void)load_training_data(file, config.policy, 5), DataError);
+  EXPECT_THROW((void)load_training_data(file, config.policy, -1), ConfigError);
+}
+
 TEST(PolicyConfig, YamlPresetsOverridesAndUnknownFields) {
   for (const char* name : {"dit-small", "flow-small", "dit-paper"}) {
     const RunConfig c = run_config_from_json(

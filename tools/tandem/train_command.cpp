@@ -18,6 +18,7 @@ void add_train_command(CLI::App& app) {
     bool resume = false;
     std::vector<std::string> overrides;
     std::optional<int> steps, batch_size, threads;
+    int max_demos = 0;
     std::optional<std::uint64_t> seed;
   };
   auto o = std::make_shared<Options>();
@@ -30,6 +31,9 @@ void add_train_command(CLI::App& app) {
   cmd->add_option("--batch-size", o->batch_size, "train.batch_size");
   cmd->add_option("--seed", o->seed, "train.seed");
   cmd->add_option("--threads", o->threads, "train.threads (torch intra-op threads)");
+  cmd->add_option("--max-demos", o->max_demos,
+                  "train on the dataset's first N demos only (0: all), for data budgets")
+      ->capture_default_str();
   cmd->add_option("--set", o->overrides, "override any config field: --set policy.model.hidden=96");
   cmd->callback([o] {
     nlohmann::json j = read_config_file(o->config);
@@ -39,7 +43,7 @@ void add_train_command(CLI::App& app) {
     if (o->seed) j["train"]["seed"] = *o->seed;
     if (o->threads) j["train"]["threads"] = *o->threads;
     RunConfig config = run_config_from_json(j);
-    TrainingData data = load_training_data(o->dataset, config.policy);
+    TrainingData data = load_training_data(o->dataset, config.policy, o->max_demos);
     fmt::print("{}: {} training windows from {} demos, {} validation windows; state keys {}\n",
                config.name, data.train.size(), data.dataset["train_demos"].get<int>(),
                data.valid.size(), fmt::join(config.policy.window.state_keys, ","));

@@ -22,9 +22,11 @@ struct TrainingData {
 
 /// Cuts the /mask/train and /mask/valid demos of `file` into windows for `config`, first
 /// resolving its state-key patterns against the dataset (written back into `config`). Throws
-/// DataError naming the file, demo and key when the data does not fit the config.
+/// DataError naming the file, demo and key when the data does not fit the config. With
+/// `max_demos` > 0 only the file's first max_demos demos count (a data budget: with tandem
+/// record's per-episode seeds, the first N demos of a recording are an N-demo recording).
 [[nodiscard]] TrainingData load_training_data(const std::filesystem::path& file,
-                                              PolicyConfig& config);
+                                              PolicyConfig& config, int max_demos = 0);
 
 /// What the trainer reports every train.log_every steps.
 struct TrainProgress {
