@@ -1,7 +1,7 @@
 #!/bin/sh
 # The full-size studies behind docs/results.md: record demonstrations, train the policies, build
 # basins, then run false-commitments, jerk, models-speed and user-study with their defaults.
-# Takes about 1.5 h on 2 cores (training ~10 min per policy, the false-commitment study ~25 min).
+# Takes about 2 h on 2 cores (training 4-10 min per policy, the false-commitment study ~25 min).
 # Usage: bench/studies.sh [build dir] [work dir]
 set -eu
 BUILD=${1:-build/default}
@@ -24,3 +24,13 @@ MC="$WORK/dit-small-mini-chair"
 "$TANDEM" study models-speed --out "$WORK/models-speed" --policy \
   "$WORK/dit-small-abstract-assembly,$WORK/flow-small-abstract-assembly,$MC,$WORK/flow-small-mini-chair"
 "$TANDEM" study user-study --policy "$MC" --basins "$WORK/basins.json" --out "$WORK/user-study"
+# data budget: flow policies on the first 20..100 of 100 Radio demos
+[ -f "$WORK/radio.h5" ] || "$TANDEM" record --task radio --episodes 100 --profiles train --seed 0 \
+  --out "$WORK/radio.h5"
+RUNS=""
+for n in 20 40 60 80 100; do
+  [ -f "$WORK/flow-radio-$n/latest" ] || "$TANDEM" train --config configs/flow-small.yaml \
+    --dataset "$WORK/radio.h5" --max-demos $n --out "$WORK/flow-radio-$n" --set train.log_every=1000
+  RUNS="$RUNS${RUNS:+,}$WORK/flow-radio-$n"
+done
+"$TANDEM" study data-budget --policy "$RUNS" --out "$WORK/data-budget"

@@ -11,7 +11,7 @@ enum class EventKind : int {
   kHandover = 1,            ///< an item changed hands
   kStepDone = 2,            ///< a task step was completed
   kTaskDone = 3,            ///< every step was completed
-  kFalseStart = 4,          ///< the robot left its waiting pose toward the person with no signal
+  kFalseStart = 4,          ///< the robot left its waiting pose with no signal
   kFalseCommitment = 5,     ///< the robot released an item in the hand-over zone with no signal
   kWrongCommitment = 6,     ///< the robot picked an item the next step does not need
   kGraspMiss = 7,           ///< the gripper closed next to an item without holding it (re-grasp)
