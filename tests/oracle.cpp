@@ -78,4 +78,9 @@ CliResult run_cli(const std::string& args) {
   return run_shell(std::string(TANDEM_CLI) + " " + args);
 }
 
+std::string read_text(const std::filesystem::path& file) {
+  std::ifstream in(file);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
 }  // namespace tandem::test

@@ -2,7 +2,9 @@
 // Runs the Python reference implementations (numpy, scipy, sklearn) for the tests.
 
 #include <Eigen/Core>
+#include <filesystem>
 #include <nlohmann/json.hpp>
+#include <string>
 
 namespace tandem::test {
 
@@ -32,5 +34,8 @@ CliResult run_cli(const std::string& args);
 
 /// A fresh, empty folder under the system temp folder for one test.
 std::string temp_dir();
+
+/// The whole text of `file` (empty when it cannot be read).
+std::string read_text(const std::filesystem::path& file);
 
 }  // namespace tandem::test

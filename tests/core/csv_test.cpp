@@ -80,9 +80,7 @@ TEST(AtomicFile, WritesAndReplacesWithoutTemporaryLeftovers) {
   const auto path = dir / "sub" / "out.txt";
   write_file_atomic(path, "first");
   write_file_atomic(path, "second");
-  std::ifstream in(path);
-  std::string content((std::istreambuf_iterator<char>(in)), {});
-  EXPECT_EQ(content, "second");
+  EXPECT_EQ(test::read_text(path), "second");
   int entries = 0;
   for ([[maybe_unused]] const auto& e : std::filesystem::directory_iterator(dir / "sub")) ++entries;
   EXPECT_EQ(entries, 1);

@@ -362,9 +362,7 @@ TEST(Server, TheCliAnswersHealthChecksAndStopsCleanlyOnSigtermAndSigint) {
     int port = 0;
     for (int i = 0; i < 600 && port == 0; ++i) {
       std::this_thread::sleep_for(std::chrono::milliseconds(50));
-      std::ifstream in(log);
-      const std::string text((std::istreambuf_iterator<char>(in)),
-                             std::istreambuf_iterator<char>());
+      const std::string text = test::read_text(log);
       const auto at = text.find("listening on ws://127.0.0.1:");
       if (at != std::string::npos) port = std::stoi(text.substr(at + 28));
     }
@@ -379,8 +377,7 @@ TEST(Server, TheCliAnswersHealthChecksAndStopsCleanlyOnSigtermAndSigint) {
     ASSERT_EQ(::kill(pid, signal), 0);
     int status = 0;
     ASSERT_EQ(::waitpid(pid, &status, 0), pid);
-    std::ifstream in(log);
-    const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    const std::string text = test::read_text(log);
     EXPECT_TRUE(WIFEXITED(status)) << text;
     EXPECT_EQ(WEXITSTATUS(status), 0) << text;
     EXPECT_NE(text.find("stopped: 1 connections, 1 replies, 0 errors"), std::string::npos) << text;

@@ -18,11 +18,6 @@ namespace {
 
 namespace fs = std::filesystem;
 
-std::string read(const fs::path& file) {
-  std::ifstream in(file);
-  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
-}
-
 // a tiny DiT that reads the keys the simulator has, and one basin at Mini-Chair's wait pose
 FalseCommitmentConfig tiny_study() {
   FalseCommitmentConfig c;
@@ -56,8 +51,9 @@ TEST(FalseCommitmentStudy, WritesEveryFileWithTablesThatMatchTheTrials) {
   // trials.csv reads back exactly, in the grid's order with paired seeds
   const auto back = read_trials_csv(out / "trials.csv");
   ASSERT_EQ(back.size(), 8U);
-  EXPECT_EQ(read(out / "trials.csv").substr(0, read(out / "trials.csv").find('\n')),
-            "condition,t_exec,trial,seed,drift_m,false_commitments,false_starts");
+  EXPECT_EQ(
+      test::read_text(out / "trials.csv").substr(0, test::read_text(out / "trials.csv").find('\n')),
+      "condition,t_exec,trial,seed,drift_m,false_commitments,false_starts");
   EXPECT_EQ(back[0].condition, "speed");
   EXPECT_EQ(back[7].condition, "speed+steer+pull");
   EXPECT_EQ(back[3].t_exec, 8);
@@ -65,7 +61,7 @@ TEST(FalseCommitmentStudy, WritesEveryFileWithTablesThatMatchTheTrials) {
   for (const auto& r : back) EXPECT_GT(r.drift_m, 0.0);  // the robot moves in every trial
 
   // the Markdown drift table holds mean (SD) of each cell's rows
-  const std::string md = read(out / "summary.md");
+  const std::string md = test::read_text(out / "summary.md");
   EXPECT_NE(md.find("| T_a | speed | speed+steer+pull |"), std::string::npos) << md;
   std::smatch m;
   ASSERT_TRUE(std::regex_search(md, m, std::regex(R"(\| 8 \| ([0-9.]+) \(([0-9.]+)\) \|)"))) << md;
@@ -74,10 +70,10 @@ TEST(FalseCommitmentStudy, WritesEveryFileWithTablesThatMatchTheTrials) {
   EXPECT_NEAR(std::stod(m[2].str()), std::abs(a - b) / std::sqrt(2.0), 5e-4);
   EXPECT_NE(md.find("## False commitments"), std::string::npos);
 
-  const std::string html = read(out / "index.html");
+  const std::string html = test::read_text(out / "index.html");
   for (const char* id : {"plot-drift", "plot-false-commitments", "<table>", "trials.csv"})
     EXPECT_NE(html.find(id), std::string::npos) << id;
-  const std::string svg = read(out / "drift.svg");
+  const std::string svg = test::read_text(out / "drift.svg");
   EXPECT_EQ(std::count(svg.begin(), svg.end(), '\n') > 10, true);
   std::ptrdiff_t bars = 0;
   for (std::size_t at = svg.find("class=\"bar\""); at != std::string::npos;
@@ -103,7 +99,7 @@ TEST(FalseCommitmentStudy, ShardsMergeIntoTheSameFilesAsOneRun) {
   const fs::path out = test::temp_dir();
   write_false_commitment_report(out, merged);
   for (const char* f : {"trials.csv", "summary.md", "drift.svg", "index.html"})
-    EXPECT_EQ(read(out / f), read(whole / f)) << f;
+    EXPECT_EQ(test::read_text(out / f), test::read_text(whole / f)) << f;
 }
 
 TEST(FalseCommitmentStudy, TheCliRunsShardsAndMergesThem) {
@@ -125,7 +121,8 @@ TEST(FalseCommitmentStudy, TheCliRunsShardsAndMergesThem) {
   const auto merged = test::run_cli("study merge --out " + (dir / "merged").string() + " " +
                                     (dir / "s0").string() + " " + (dir / "s1").string());
   ASSERT_EQ(merged.exit_code, 0) << merged.output;
-  EXPECT_EQ(read(dir / "merged" / "trials.csv"), read(dir / "whole" / "trials.csv"));
+  EXPECT_EQ(test::read_text(dir / "merged" / "trials.csv"),
+            test::read_text(dir / "whole" / "trials.csv"));
   const auto bad = test::run_cli(common + " --shard 2/2 --out " + (dir / "x").string());
   EXPECT_EQ(bad.exit_code, 1);
   EXPECT_NE(bad.output.find("--shard 2/2"), std::string::npos) << bad.output;

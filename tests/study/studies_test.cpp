@@ -24,11 +24,6 @@ namespace {
 
 namespace fs = std::filesystem;
 
-std::string read(const fs::path& file) {
-  std::ifstream in(file);
-  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
-}
-
 // the cells of the Markdown table row that starts with `first` ("| first | a | b |")
 std::vector<std::string> markdown_row(const std::string& md, const std::string& first) {
   const std::size_t at = md.find("| " + first + " |");
@@ -109,7 +104,7 @@ TEST(JerkStudy, WritesEveryFileAndItsTableIsNumpyOfTheSamples) {
   for (const char* f :
        {"handovers.csv", "jerk.csv", "summary.md", "jerk_box.svg", "jerk_kde.svg", "index.html"})
     EXPECT_TRUE(fs::exists(out / f)) << f;
-  const std::string md = read(out / "summary.md");
+  const std::string md = test::read_text(out / "summary.md");
   const auto row = markdown_row(md, "4");
   ASSERT_EQ(row.size(), 8U) << md;
   std::vector<double> pooled;
@@ -120,17 +115,17 @@ TEST(JerkStudy, WritesEveryFileAndItsTableIsNumpyOfTheSamples) {
   EXPECT_NEAR(std::stod(row[4]), ref["percentiles"][0].get<double>(), 1e-3);
   EXPECT_NEAR(std::stod(row[5]), ref["mean"].get<double>(), 1e-3);
   EXPECT_NEAR(std::stod(row[6]), ref["percentiles"][1].get<double>(), 1e-3);
-  const std::string csv = read(out / "jerk.csv");
+  const std::string csv = test::read_text(out / "jerk.csv");
   EXPECT_EQ(static_cast<std::size_t>(std::count(csv.begin(), csv.end(), '\n')),
             1 + pooled.size() + results[2].jerk.size() + results[3].jerk.size());
-  const std::string box = read(out / "jerk_box.svg");
+  const std::string box = test::read_text(out / "jerk_box.svg");
   EXPECT_EQ(std::count(box.begin(), box.end(), 'g') > 0, true);
   std::size_t boxes = 0;
   for (auto at = box.find("class=\"box\""); at != std::string::npos;
        at = box.find("class=\"box\"", at + 1))
     ++boxes;
   EXPECT_EQ(boxes, 2U);
-  EXPECT_NE(read(out / "jerk_kde.svg").find("class=\"line\""), std::string::npos);
+  EXPECT_NE(test::read_text(out / "jerk_kde.svg").find("class=\"line\""), std::string::npos);
   JerkStudyConfig bad = c;
   bad.handovers = 0;
   EXPECT_THROW((void)run_jerk_study(bad), ConfigError);
@@ -159,7 +154,7 @@ TEST(ModelsSpeedStudy, RunsEachPolicyOnItsOwnTaskAtBothRates) {
   write_models_speed_report(out, rows);
   for (const char* f : {"rollouts.csv", "summary.md", "time.svg", "progress.svg", "index.html"})
     EXPECT_TRUE(fs::exists(out / f)) << f;
-  const std::string md = read(out / "summary.md");
+  const std::string md = test::read_text(out / "summary.md");
   const auto row = markdown_row(md, "abstract-assembly");
   ASSERT_EQ(row.size(), 12U) << md;
   EXPECT_EQ(row[1], "flow");
@@ -188,14 +183,14 @@ TEST(DataBudgetStudy, SplitsErrorsPerBudgetAndRefusesMixedTasks) {
   write_data_budget_report(out, rows);
   for (const char* f : {"rollouts.csv", "summary.md", "errors.svg", "progress.svg", "index.html"})
     EXPECT_TRUE(fs::exists(out / f)) << f;
-  const std::string md = read(out / "summary.md");
+  const std::string md = test::read_text(out / "summary.md");
   for (const char* budget : {"2", "3"}) {
     const auto row = markdown_row(md, budget);
     ASSERT_EQ(row.size(), 7U) << md;
     EXPECT_EQ(row[1], "2");
   }
   std::size_t bars = 0;
-  const std::string svg = read(out / "errors.svg");
+  const std::string svg = test::read_text(out / "errors.svg");
   for (auto at = svg.find("class=\"bar\""); at != std::string::npos;
        at = svg.find("class=\"bar\"", at + 1))
     ++bars;
@@ -229,7 +224,7 @@ TEST(UserStudy, CounterbalancesTheOrderAndRunsBothConfigurations) {
   write_user_study_report(out, sessions);
   for (const char* f : {"sessions.csv", "summary.md", "time.svg", "events.svg", "index.html"})
     EXPECT_TRUE(fs::exists(out / f)) << f;
-  EXPECT_EQ(markdown_row(read(out / "summary.md"), "time on task (s)").size(), 6U);
+  EXPECT_EQ(markdown_row(test::read_text(out / "summary.md"), "time on task (s)").size(), 6U);
   UserStudyConfig bad = c;
   bad.t_exec = {4};
   EXPECT_THROW(bad.validate(), ConfigError);
@@ -255,7 +250,7 @@ TEST(UserStudy, TTestsInTheTableMatchScipyOnFixedSessions) {
   }
   const fs::path out = test::temp_dir();
   write_user_study_report(out, sessions);
-  const std::string md = read(out / "summary.md");
+  const std::string md = test::read_text(out / "summary.md");
   nlohmann::json pairs = nlohmann::json::array();
   pairs.push_back(
       {std::vector<double>(a_time, a_time + 5), std::vector<double>(b_time, b_time + 5)});

@@ -80,12 +80,10 @@ TEST_F(Cli, DriftPrintsPathLength) {
 TEST_F(Cli, DemoWritesTheReportWithItsPlot) {
   const test::CliResult r = test::run_cli("demo --calls 60 --episodes 6 --out " + dir_ + "/demo");
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  std::ifstream report(dir_ + "/demo/report.md");
-  const std::string text((std::istreambuf_iterator<char>(report)), {});
+  const std::string text = test::read_text(dir_ + "/demo/report.md");
   EXPECT_NE(text.find("| steer + pull, in basin | 60 |"), std::string::npos) << text;
   EXPECT_NE(text.find("(end_distance.svg)"), std::string::npos);
-  std::ifstream svg(dir_ + "/demo/end_distance.svg");
-  const std::string plot((std::istreambuf_iterator<char>(svg)), {});
+  const std::string plot = test::read_text(dir_ + "/demo/end_distance.svg");
   EXPECT_EQ(plot.rfind("<svg", 0), 0u);
   EXPECT_NE(plot.find("</svg>"), std::string::npos);
   // two conditions x 20 bins, plus the background and two legend swatches
