@@ -99,12 +99,16 @@ void write_models_speed_report(const std::filesystem::path& dir,
             {table},
             {{"plot-time", "time.svg", "Total time per task and model, by condition"},
              {"plot-progress", "progress.svg", "Progress per task and model, by condition"}}});
-  // groups: task / model; one bar per condition
+  // groups: task and model (labelled on two lines); one bar per condition
+  std::vector<std::pair<std::string, std::string>> task_models;
   std::vector<std::string> groups;
   std::vector<std::string> conditions;
   for (const auto& [task, family, condition] : keys) {
-    const std::string g = task + " / " + family;
-    if (std::find(groups.begin(), groups.end(), g) == groups.end()) groups.push_back(g);
+    const auto tm = std::pair(task, family);
+    if (std::find(task_models.begin(), task_models.end(), tm) == task_models.end()) {
+      task_models.push_back(tm);
+      groups.push_back(task + "\n" + family);
+    }
     if (std::find(conditions.begin(), conditions.end(), condition) == conditions.end())
       conditions.push_back(condition);
   }
@@ -112,10 +116,8 @@ void write_models_speed_report(const std::filesystem::path& dir,
     std::vector<BarSeries> out;
     for (const std::string& condition : conditions) {
       std::vector<std::vector<double>> values;
-      for (const std::string& g : groups) {
-        const std::size_t cut = g.find(" / ");
-        values.push_back(column(std::tuple(g.substr(0, cut), g.substr(cut + 3), condition), field));
-      }
+      for (const auto& [task, family] : task_models)
+        values.push_back(column(std::tuple(task, family, condition), field));
       out.push_back(bar_series(condition, values));
     }
     return out;

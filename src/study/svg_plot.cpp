@@ -92,10 +92,20 @@ struct Canvas {
   [[nodiscard]] double y_of(double v) const {
     return kTop + kPlotH * (1.0 - std::clamp(v, 0.0, top) / top);
   }
+  // a label below the axis; "\n" starts another line
   void x_label(double x, const std::string& text) {
+    std::string lines;
+    std::size_t start = 0;
+    for (int line = 0;; ++line) {
+      const std::size_t end = text.find('\n', start);
+      lines += fmt::format(R"svg(<tspan x="{:.1f}" dy="{}">{}</tspan>)svg", x, line == 0 ? 0 : 14,
+                           escape(text.substr(start, end - start)));
+      if (end == std::string::npos) break;
+      start = end + 1;
+    }
     svg += fmt::format(R"svg(<text x="{:.1f}" y="{}" text-anchor="middle">{}</text>)svg"
                        "\n",
-                       x, kHeight - kBottom + 18, escape(text));
+                       x, kHeight - kBottom + 18, lines);
   }
   std::string finish() { return svg + "</svg>\n"; }
 };

@@ -18,9 +18,10 @@ struct BarSeries {
 [[nodiscard]] BarSeries bar_series(std::string name,
                                    const std::vector<std::vector<double>>& values_per_group);
 
-/// Bars grouped along x (e.g. one group per T_a, one bar per condition) with SD error bars and a
-/// legend; `id` becomes the svg element's id (the report's DOM check looks for it). Throws
-/// ConfigError when a series has another number of values than there are groups.
+/// Bars grouped along x (e.g. one group per T_a, one bar per condition; a "\n" in a group's name
+/// breaks its label) with SD error bars and a legend; `id` becomes the svg element's id (the
+/// report's DOM check looks for it). Throws ConfigError when a series has another number of values
+/// than there are groups.
 [[nodiscard]] std::string grouped_bar_svg(const std::string& id, const std::string& title,
                                           const std::string& y_label,
                                           const std::vector<std::string>& groups,
