@@ -4,30 +4,9 @@
 
 #include "tandem/core/atomic_file.hpp"
 #include "tandem/core/statistics.hpp"
+#include "tandem/study/svg_plot.hpp"
 
 namespace tandem {
-
-namespace {
-
-std::string html_escape(const std::string& text) {
-  std::string out;
-  for (char c : text) {
-    if (c == '<') {
-      out += "&lt;";
-    } else if (c == '>') {
-      out += "&gt;";
-    } else if (c == '&') {
-      out += "&amp;";
-    } else if (c == '"') {
-      out += "&quot;";
-    } else {
-      out += c;
-    }
-  }
-  return out;
-}
-
-}  // namespace
 
 std::string mean_sd(std::span<const double> values, int decimals) {
   if (values.empty()) return "-";
@@ -57,19 +36,19 @@ std::string report_html(const ReportPage& page) {
   std::string body;
   std::string links;
   for (const std::string& f : page.csv_files) {
-    links += fmt::format("{}<a href=\"{}\">{}</a>", links.empty() ? "" : ", ", html_escape(f),
-                         html_escape(f));
+    links += fmt::format("{}<a href=\"{}\">{}</a>", links.empty() ? "" : ", ", xml_escape(f),
+                         xml_escape(f));
   }
   body +=
       fmt::format("<p>{}</p>\n<p>Data: {}; tables: <a href=\"summary.md\">summary.md</a>.</p>\n",
-                  html_escape(page.intro), links);
+                  xml_escape(page.intro), links);
   for (const ReportTable& t : page.tables) {
-    body += fmt::format("<h2>{}</h2>\n<table><tr>", html_escape(t.title));
-    for (const std::string& h : t.header) body += "<th>" + html_escape(h) + "</th>";
+    body += fmt::format("<h2>{}</h2>\n<table><tr>", xml_escape(t.title));
+    for (const std::string& h : t.header) body += "<th>" + xml_escape(h) + "</th>";
     body += "</tr>\n";
     for (const auto& row : t.rows) {
       body += "<tr>";
-      for (const std::string& cell : row) body += "<td>" + html_escape(cell) + "</td>";
+      for (const std::string& cell : row) body += "<td>" + xml_escape(cell) + "</td>";
       body += "</tr>\n";
     }
     body += "</table>\n";
@@ -77,7 +56,7 @@ std::string report_html(const ReportPage& page) {
   for (const ReportFigure& f : page.figures) {
     body += fmt::format(
         "<figure><img id=\"{}\" src=\"{}\" alt=\"{}\"><figcaption>{}</figcaption></figure>\n",
-        html_escape(f.id), html_escape(f.file), html_escape(f.caption), html_escape(f.caption));
+        xml_escape(f.id), xml_escape(f.file), xml_escape(f.caption), xml_escape(f.caption));
   }
   return fmt::format(R"(<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>tandem: {}</title>
@@ -86,7 +65,7 @@ std::string report_html(const ReportPage& page) {
 <h1>{}</h1>
 {}</body></html>
 )",
-                     html_escape(page.title), html_escape(page.title), body);
+                     xml_escape(page.title), xml_escape(page.title), body);
 }
 
 void write_report_page(const std::filesystem::path& dir, const ReportPage& page) {

@@ -22,7 +22,74 @@ double nice_ceiling(double v) {
   return 10.0 * p;
 }
 
-std::string escape(const std::string& text) {
+constexpr int kWidth = 720, kHeight = 340, kLeft = 60, kRight = 190, kTop = 34, kBottom = 44;
+constexpr double kPlotW = kWidth - kLeft - kRight, kPlotH = kHeight - kTop - kBottom;
+const char* const kColours[] = {"#9e9e9e", "#337ab7", "#f0ad4e", "#5cb85c", "#d9534f", "#8e44ad"};
+
+const char* colour(std::size_t i) { return kColours[i % 6]; }
+
+// the canvas every plot shares: title, y axis from 0 to `top` with grid lines, its label, the x
+// baseline and a legend of `names`; y_of maps a value to its pixel row
+struct Canvas {
+  double top = 1.0;
+  std::string svg;
+
+  Canvas(const std::string& id, const std::string& title, const std::string& y_label,
+         double max_value, const std::vector<std::string>& names)
+      : top(nice_ceiling(max_value)) {
+    svg = fmt::format(
+        R"svg(<svg xmlns="http://www.w3.org/2000/svg" id="{}" width="{}" height="{}" font-family="sans-serif" font-size="12">)svg"
+        "\n<rect width=\"{}\" height=\"{}\" fill=\"white\"/>\n"
+        R"svg(<text x="{}" y="20" text-anchor="middle" font-size="14">{}</text>)svg"
+        "\n",
+        xml_escape(id), kWidth, kHeight, kWidth, kHeight, kLeft + kPlotW / 2, xml_escape(title));
+    for (int tick = 0; tick <= 4; ++tick) {
+      const double v = top * tick / 4.0;
+      svg += fmt::format(
+          R"svg(<line x1="{}" y1="{:.1f}" x2="{:.1f}" y2="{:.1f}" stroke="#e0e0e0"/><text x="{}" y="{:.1f}" text-anchor="end">{:g}</text>)svg"
+          "\n",
+          kLeft, y_of(v), kLeft + kPlotW, y_of(v), kLeft - 6, y_of(v) + 4, v);
+    }
+    svg += fmt::format(
+        R"svg(<text x="14" y="{:.1f}" transform="rotate(-90 14 {:.1f})" text-anchor="middle">{}</text>)svg"
+        "\n",
+        kTop + kPlotH / 2, kTop + kPlotH / 2, xml_escape(y_label));
+    svg += fmt::format(R"svg(<line x1="{}" y1="{:.1f}" x2="{:.1f}" y2="{:.1f}" stroke="black"/>)svg"
+                       "\n",
+                       kLeft, kTop + kPlotH, kLeft + kPlotW, kTop + kPlotH);
+    for (std::size_t s = 0; s < names.size(); ++s) {
+      svg += fmt::format(
+          R"svg(<rect x="{}" y="{}" width="12" height="12" fill="{}"/><text x="{}" y="{}">{}</text>)svg"
+          "\n",
+          kWidth - kRight + 14, kTop + 18 * s, colour(s), kWidth - kRight + 32, kTop + 10 + 18 * s,
+          xml_escape(names[s]));
+    }
+  }
+
+  [[nodiscard]] double y_of(double v) const {
+    return kTop + kPlotH * (1.0 - std::clamp(v, 0.0, top) / top);
+  }
+  // a label below the axis; "\n" starts another line
+  void x_label(double x, const std::string& text) {
+    std::string lines;
+    std::size_t start = 0;
+    for (int line = 0;; ++line) {
+      const std::size_t end = text.find('\n', start);
+      lines += fmt::format(R"svg(<tspan x="{:.1f}" dy="{}">{}</tspan>)svg", x, line == 0 ? 0 : 14,
+                           xml_escape(text.substr(start, end - start)));
+      if (end == std::string::npos) break;
+      start = end + 1;
+    }
+    svg += fmt::format(R"svg(<text x="{:.1f}" y="{}" text-anchor="middle">{}</text>)svg"
+                       "\n",
+                       x, kHeight - kBottom + 18, lines);
+  }
+  std::string finish() { return svg + "</svg>\n"; }
+};
+
+}  // namespace
+
+std::string xml_escape(const std::string& text) {
   std::string out;
   for (char c : text) {
     switch (c) {
@@ -44,73 +111,6 @@ std::string escape(const std::string& text) {
   }
   return out;
 }
-
-constexpr int kWidth = 720, kHeight = 340, kLeft = 60, kRight = 190, kTop = 34, kBottom = 44;
-constexpr double kPlotW = kWidth - kLeft - kRight, kPlotH = kHeight - kTop - kBottom;
-const char* const kColours[] = {"#9e9e9e", "#337ab7", "#f0ad4e", "#5cb85c", "#d9534f", "#8e44ad"};
-
-const char* colour(std::size_t i) { return kColours[i % 6]; }
-
-// the canvas every plot shares: title, y axis from 0 to `top` with grid lines, its label, the x
-// baseline and a legend of `names`; y_of maps a value to its pixel row
-struct Canvas {
-  double top = 1.0;
-  std::string svg;
-
-  Canvas(const std::string& id, const std::string& title, const std::string& y_label,
-         double max_value, const std::vector<std::string>& names)
-      : top(nice_ceiling(max_value)) {
-    svg = fmt::format(
-        R"svg(<svg xmlns="http://www.w3.org/2000/svg" id="{}" width="{}" height="{}" font-family="sans-serif" font-size="12">)svg"
-        "\n<rect width=\"{}\" height=\"{}\" fill=\"white\"/>\n"
-        R"svg(<text x="{}" y="20" text-anchor="middle" font-size="14">{}</text>)svg"
-        "\n",
-        escape(id), kWidth, kHeight, kWidth, kHeight, kLeft + kPlotW / 2, escape(title));
-    for (int tick = 0; tick <= 4; ++tick) {
-      const double v = top * tick / 4.0;
-      svg += fmt::format(
-          R"svg(<line x1="{}" y1="{:.1f}" x2="{:.1f}" y2="{:.1f}" stroke="#e0e0e0"/><text x="{}" y="{:.1f}" text-anchor="end">{:g}</text>)svg"
-          "\n",
-          kLeft, y_of(v), kLeft + kPlotW, y_of(v), kLeft - 6, y_of(v) + 4, v);
-    }
-    svg += fmt::format(
-        R"svg(<text x="14" y="{:.1f}" transform="rotate(-90 14 {:.1f})" text-anchor="middle">{}</text>)svg"
-        "\n",
-        kTop + kPlotH / 2, kTop + kPlotH / 2, escape(y_label));
-    svg += fmt::format(R"svg(<line x1="{}" y1="{:.1f}" x2="{:.1f}" y2="{:.1f}" stroke="black"/>)svg"
-                       "\n",
-                       kLeft, kTop + kPlotH, kLeft + kPlotW, kTop + kPlotH);
-    for (std::size_t s = 0; s < names.size(); ++s) {
-      svg += fmt::format(
-          R"svg(<rect x="{}" y="{}" width="12" height="12" fill="{}"/><text x="{}" y="{}">{}</text>)svg"
-          "\n",
-          kWidth - kRight + 14, kTop + 18 * s, colour(s), kWidth - kRight + 32, kTop + 10 + 18 * s,
-          escape(names[s]));
-    }
-  }
-
-  [[nodiscard]] double y_of(double v) const {
-    return kTop + kPlotH * (1.0 - std::clamp(v, 0.0, top) / top);
-  }
-  // a label below the axis; "\n" starts another line
-  void x_label(double x, const std::string& text) {
-    std::string lines;
-    std::size_t start = 0;
-    for (int line = 0;; ++line) {
-      const std::size_t end = text.find('\n', start);
-      lines += fmt::format(R"svg(<tspan x="{:.1f}" dy="{}">{}</tspan>)svg", x, line == 0 ? 0 : 14,
-                           escape(text.substr(start, end - start)));
-      if (end == std::string::npos) break;
-      start = end + 1;
-    }
-    svg += fmt::format(R"svg(<text x="{:.1f}" y="{}" text-anchor="middle">{}</text>)svg"
-                       "\n",
-                       x, kHeight - kBottom + 18, lines);
-  }
-  std::string finish() { return svg + "</svg>\n"; }
-};
-
-}  // namespace
 
 BarSeries bar_series(std::string name, const std::vector<std::vector<double>>& values_per_group) {
   BarSeries s{std::move(name), {}, {}};
@@ -160,8 +160,8 @@ std::string grouped_bar_svg(const std::string& id, const std::string& title,
       c.svg += fmt::format(
           R"svg(<rect class="bar" x="{:.1f}" y="{:.1f}" width="{:.1f}" height="{:.1f}" fill="{}"><title>{}: {:g}</title></rect>)svg"
           "\n",
-          x, c.y_of(m), bar_w * 0.92, kTop + kPlotH - c.y_of(m), colour(s), escape(series[s].name),
-          m);
+          x, c.y_of(m), bar_w * 0.92, kTop + kPlotH - c.y_of(m), colour(s),
+          xml_escape(series[s].name), m);
       if (!series[s].sd.empty() && std::isfinite(series[s].sd[g]) && series[s].sd[g] > 0.0) {
         const double cx = x + bar_w * 0.46;
         c.svg += fmt::format(
@@ -199,7 +199,7 @@ std::string box_plot_svg(const std::string& id, const std::string& title,
         R"svg(<rect x="{:.1f}" y="{:.1f}" width="{:.1f}" height="{:.1f}" fill="{}" stroke="black"/>)svg"
         R"svg(<line x1="{:.1f}" y1="{:.1f}" x2="{:.1f}" y2="{:.1f}" stroke="black" stroke-width="2"/></g>)svg"
         "\n",
-        escape(g.name), g.median, g.q1, g.q3, g.whisker_low, g.whisker_high, cx,
+        xml_escape(g.name), g.median, g.q1, g.q3, g.whisker_low, g.whisker_high, cx,
         c.y_of(g.whisker_high), cx, c.y_of(g.whisker_low), cx - half, c.y_of(g.q3), 2 * half,
         c.y_of(g.q1) - c.y_of(g.q3), colour(i + 1), cx - half, c.y_of(g.median), cx + half,
         c.y_of(g.median));
@@ -236,7 +236,7 @@ std::string line_plot_svg(const std::string& id, const std::string& title,
   }
   c.svg += fmt::format(R"svg(<text x="{:.1f}" y="{}" text-anchor="middle">{}</text>)svg"
                        "\n",
-                       kLeft + kPlotW / 2, kHeight - 6, escape(x_label));
+                       kLeft + kPlotW / 2, kHeight - 6, xml_escape(x_label));
   for (std::size_t s = 0; s < series.size(); ++s) {
     std::string points;
     for (std::size_t i = 0; i < series[s].x.size(); ++i)
@@ -244,7 +244,7 @@ std::string line_plot_svg(const std::string& id, const std::string& title,
     c.svg += fmt::format(
         R"svg(<polyline class="line" fill="none" stroke="{}" stroke-width="2" points="{}"><title>{}</title></polyline>)svg"
         "\n",
-        colour(s), points, escape(series[s].name));
+        colour(s), points, xml_escape(series[s].name));
   }
   return c.finish();
 }

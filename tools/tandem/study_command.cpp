@@ -74,7 +74,6 @@ void add_common_options(CLI::App& cmd, Config& c, std::string& out) {
 template <class Config, class Run, class Write>
 void run_study(const char* name, const Config& c, const std::string& out, Run run, Write write) {
   set_compute_threads(1);  // one torch thread per trial; trials run in parallel instead
-  c.validate();
   Progress progress(name, 1);
   const auto rows = run(c, [&](int done, int total) {
     progress.set_total(total);

@@ -6,6 +6,9 @@
 
 namespace tandem {
 
+/// `text` with <, >, & and " as entities: safe in XML or HTML text and attribute values.
+[[nodiscard]] std::string xml_escape(const std::string& text);
+
 /// One coloured series of a grouped bar chart: a mean and SD per group.
 struct BarSeries {
   std::string name;
