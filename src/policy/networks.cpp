@@ -1,5 +1,6 @@
 #include "tandem/policy/networks.hpp"
 
+#include <Eigen/Core>
 #include <cmath>
 #include <numbers>
 #include <string>
@@ -54,6 +55,12 @@ AttentionImpl::AttentionImpl(int hidden, int heads) : heads_(heads) {
 }
 
 torch::Tensor AttentionImpl::forward(const torch::Tensor& x, const torch::Tensor& memory) {
+  const torch::Tensor q = q_(x);
+  const torch::Tensor k = k_(memory);
+  const torch::Tensor v = v_(memory);
+  if (!torch::GradMode::is_enabled() && q.device().is_cpu() && q.scalar_type() == torch::kFloat32) {
+    return out_(attend_cpu(q.contiguous(), k.contiguous(), v.contiguous(), heads_));
+  }
   const auto b = x.size(0);
   const auto l = x.size(1);
   const auto s = memory.size(1);
@@ -62,13 +69,43 @@ torch::Tensor AttentionImpl::forward(const torch::Tensor& x, const torch::Tensor
   const auto split = [&](const torch::Tensor& t, int64_t len) {
     return t.view({t.size(0), len, heads_, d}).transpose(1, 2);
   };
-  const torch::Tensor q = split(q_(x), l);
-  const torch::Tensor k = split(k_(memory), s);
-  const torch::Tensor v = split(v_(memory), s);
-  const torch::Tensor weights =
-      torch::softmax(torch::matmul(q, k.transpose(-2, -1)) / std::sqrt(static_cast<double>(d)), -1);
-  const torch::Tensor y = torch::matmul(weights, v).transpose(1, 2).reshape({b, l, e});
+  const torch::Tensor weights = torch::softmax(
+      torch::matmul(split(q, l), split(k, s).transpose(-2, -1)) / std::sqrt(static_cast<double>(d)),
+      -1);
+  const torch::Tensor y = torch::matmul(weights, split(v, s)).transpose(1, 2).reshape({b, l, e});
   return out_(y);
+}
+
+torch::Tensor attend_cpu(const torch::Tensor& q, const torch::Tensor& k, const torch::Tensor& v,
+                         int heads) {
+  using Matrix = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  using Head = Eigen::Map<const Matrix, 0, Eigen::OuterStride<>>;
+  using OutputHead = Eigen::Map<Matrix, 0, Eigen::OuterStride<>>;
+  const auto b = q.size(0);
+  const auto l = q.size(1);
+  const auto s = k.size(1);
+  const auto e = q.size(2);
+  const auto d = e / heads;
+  torch::Tensor y = torch::empty({b, l, e}, q.options());
+  const float scale = 1.0F / std::sqrt(static_cast<float>(d));
+  Matrix w(l, s);
+  for (int64_t i = 0; i < b; ++i) {
+    for (int64_t h = 0; h < heads; ++h) {
+      const Eigen::OuterStride<> stride(e);
+      const Head qh(q.data_ptr<float>() + (i * l * e) + (h * d), l, d, stride);
+      const Head kh(k.data_ptr<float>() + (i * s * e) + (h * d), s, d, stride);
+      const Head vh(v.data_ptr<float>() + (i * s * e) + (h * d), s, d, stride);
+      w.noalias() = qh.lazyProduct(kh.transpose());
+      for (Eigen::Index r = 0; r < l; ++r) {
+        auto row = w.row(r).array();
+        row = ((row - row.maxCoeff()) * scale).exp();
+        row /= row.sum();
+      }
+      OutputHead(y.data_ptr<float>() + (i * l * e) + (h * d), l, d, stride).noalias() =
+          w.lazyProduct(vh);
+    }
+  }
+  return y;
 }
 
 ObservationEncoderImpl::ObservationEncoderImpl(const PolicyConfig& config, int state_dim) {

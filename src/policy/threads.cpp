@@ -1,6 +1,9 @@
 #include "tandem/policy/threads.hpp"
 
 #include <dlfcn.h>
+#if defined(__GLIBC__)
+#include <malloc.h>
+#endif
 #include <fmt/format.h>
 #include <torch/torch.h>
 
@@ -13,6 +16,7 @@ bool set_compute_threads(int threads, int blas_threads) {
     throw ConfigError(fmt::format("thread counts must be >= 1, got {} (torch) and {} (BLAS)",
                                   threads, blas_threads));
   }
+  (void)retain_freed_memory();
   torch::set_num_threads(threads);
   // looked up at run time: libtorch reaches OpenBLAS through libblas.so.3, which may be another
   // BLAS
@@ -21,6 +25,17 @@ bool set_compute_threads(int threads, int blas_threads) {
   if (set == nullptr) return false;
   set(blas_threads);
   return true;
+}
+
+bool retain_freed_memory() {
+#if defined(__GLIBC__)
+  constexpr int kMmapThreshold = 32 << 20;  // glibc's largest on 64-bit
+  constexpr int kTrimThreshold = 1 << 30;
+  return mallopt(M_MMAP_THRESHOLD, kMmapThreshold) == 1 &&
+         mallopt(M_TRIM_THRESHOLD, kTrimThreshold) == 1;
+#else
+  return false;
+#endif
 }
 
 }  // namespace tandem

@@ -10,6 +10,7 @@
 #include "oracle.hpp"
 #include "policy/synthetic_data.hpp"
 #include "tandem/core/error.hpp"
+#include "tandem/policy/networks.hpp"
 #include "tandem/policy/threads.hpp"
 #include "tandem/policy/trainer.hpp"
 
@@ -236,9 +237,30 @@ TEST(PolicyConfig, YamlPresetsOverridesAndUnknownFields) {
   EXPECT_THROW(apply_override(heads, "no-equals-sign"), ConfigError);
 }
 
+TEST(Attention, TheCpuKernelEqualsLibTorchsOpsForSelfAndCrossAttention) {
+  torch::manual_seed(3);
+  Attention attention(64, 4);
+  for (const int keys : {16, 5}) {  // self-attention over 16 action tokens; cross over 5
+    const torch::Tensor x = torch::randn({3, 16, 64});
+    const torch::Tensor memory = keys == 16 ? x : torch::randn({3, keys, 64});
+    torch::Tensor reference;
+    {
+      torch::AutoGradMode grad(true);  // LibTorch's matmul / softmax path
+      reference = attention->forward(x, memory).detach();
+    }
+    torch::InferenceMode inference;  // attend_cpu
+    const torch::Tensor fast = attention->forward(x, memory);
+    EXPECT_LT((fast - reference).abs().max().item<float>(), 1e-5F) << keys;
+    EXPECT_GT(reference.abs().max().item<float>(), 0.1F);
+  }
+}
+
 TEST(Threads, SetsTorchThreadsAndRejectsZero) {
   (void)set_compute_threads(1);
   EXPECT_EQ(torch::get_num_threads(), 1);
+#if !defined(__SANITIZE_ADDRESS__)     // AddressSanitizer's allocator ignores mallopt
+  EXPECT_TRUE(retain_freed_memory());  // glibc accepts both thresholds
+#endif
   EXPECT_THROW((void)set_compute_threads(0), ConfigError);
   EXPECT_THROW((void)set_compute_threads(1, 0), ConfigError);
 }

@@ -16,7 +16,15 @@ struct ObservationTensors {
   std::vector<torch::Tensor> images;  ///< per camera: [B, H, 3, h, w] float in [0, 1]
 };
 
-/// Multi-head attention of queries x over keys/values `memory`, batch first.
+/// softmax(q_h k_h^T / sqrt(d)) v_h for each head h (the h-th block of d = E / heads columns) of
+/// contiguous float CPU tensors q [B, L, E], k and v [B, S, E]: what Attention computes without
+/// autograd, in one pass instead of LibTorch 1.13's per-matrix BLAS calls (a 16 x 16 x 16
+/// product per particle and head; docs/benchmarks.md).
+[[nodiscard]] torch::Tensor attend_cpu(const torch::Tensor& q, const torch::Tensor& k,
+                                       const torch::Tensor& v, int heads);
+
+/// Multi-head attention of queries x over keys/values `memory`, batch first; without autograd
+/// on the CPU it runs attend_cpu.
 class AttentionImpl : public torch::nn::Module {
  public:
   AttentionImpl(int hidden, int heads);
