@@ -124,6 +124,7 @@ if(TARGET tandem::policy AND TARGET tandem::sim)
     src/study/models_speed_study.cpp
     src/study/report_page.cpp
     src/study/rollout.cpp
+    src/study/study_shards.cpp
     src/study/study_trials.cpp
     src/study/svg_plot.cpp
     src/study/user_study.cpp

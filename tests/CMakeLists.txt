@@ -61,6 +61,7 @@ if(TARGET tandem::study)
     study/false_commitment_test.cpp
     study/report_render_test.cpp
     study/rollout_test.cpp
+    study/shards_test.cpp
     study/studies_test.cpp
     study/tiny_policy.cpp
     policy/synthetic_data.cpp

@@ -5,6 +5,7 @@
 #include <map>
 
 #include "tandem/core/atomic_file.hpp"
+#include "tandem/core/csv.hpp"
 #include "tandem/core/error.hpp"
 #include "tandem/study/report_page.hpp"
 #include "tandem/study/study_trials.hpp"
@@ -18,7 +19,16 @@ void DataBudgetConfig::validate() const {
   require_at_least("data-budget", "episodes", episodes, 1);
   require_at_least("data-budget", "t-exec", t_exec, 1);
   require_at_least("data-budget", "duration", duration_s, 0);
+  shard.validate("data-budget");
 }
+
+namespace {
+
+const char* const kRolloutsHeader =
+    "demos,task,episode,seed,progress,total_s,handover_mistakes,manipulation_mistakes,"
+    "handover_failures,manipulation_failures";
+
+}  // namespace
 
 std::vector<BudgetRollout> run_data_budget_study(const DataBudgetConfig& c,
                                                  const std::function<void(int, int)>& progress) {
@@ -26,6 +36,7 @@ std::vector<BudgetRollout> run_data_budget_study(const DataBudgetConfig& c,
   std::vector<BudgetRollout> rows;
   std::vector<TrialSpec> specs;
   std::string task;
+  std::size_t unit = 0;
   for (const std::filesystem::path& policy : c.policies) {
     const PolicyIdentity id = policy_identity(policy);
     if (!task.empty() && id.task != task) {
@@ -34,6 +45,7 @@ std::vector<BudgetRollout> run_data_budget_study(const DataBudgetConfig& c,
     }
     task = id.task;
     for (int k = 0; k < c.episodes; ++k) {
+      if (!c.shard.contains(unit++)) continue;
       BudgetRollout r;
       r.demos = id.demos;
       r.task = id.task;
@@ -53,14 +65,12 @@ std::vector<BudgetRollout> run_data_budget_study(const DataBudgetConfig& c,
 
 void write_data_budget_report(const std::filesystem::path& dir,
                               const std::vector<BudgetRollout>& rollouts) {
-  std::string csv =
-      "demos,task,episode,seed,progress,total_s,handover_mistakes,manipulation_mistakes,"
-      "handover_failures,manipulation_failures\n";
+  std::string csv = std::string(kRolloutsHeader) + "\n";
   std::map<int, std::vector<BudgetRollout>> cells;
   for (const BudgetRollout& r : rollouts) {
     const sim::EpisodeStats& s = r.stats;
     csv +=
-        fmt::format("{},{},{},{},{:.6f},{:.6f},{},{},{},{}\n", r.demos, r.task, r.episode, r.seed,
+        fmt::format("{},{},{},{},{},{},{},{},{},{}\n", r.demos, r.task, r.episode, r.seed,
                     s.progress, s.duration, s.handover_mistakes, s.mistakes - s.handover_mistakes,
                     s.handover_failures, s.failures - s.handover_failures);
     cells[r.demos].push_back(r);
@@ -115,6 +125,23 @@ void write_data_budget_report(const std::filesystem::path& dir,
   write_file_atomic(dir / "progress.svg",
                     grouped_bar_svg("progress", "Progress per rollout", "progress (%)", groups,
                                     {bar_series("progress", pr)}));
+}
+
+std::vector<BudgetRollout> read_budget_rollouts(const std::filesystem::path& file) {
+  const CsvRecords csv = read_csv_records(file, split_csv_line(kRolloutsHeader));
+  std::vector<BudgetRollout> rows;
+  for (std::size_t i = 0; i < csv.rows.size(); ++i) {
+    BudgetRollout r{
+        csv.integer(i, 0), csv.text(i, 1), csv.integer(i, 2), csv.unsigned_integer(i, 3), {}};
+    r.stats.progress = csv.number(i, 4);
+    r.stats.duration = csv.number(i, 5);
+    r.stats.handover_mistakes = csv.integer(i, 6);
+    r.stats.mistakes = r.stats.handover_mistakes + csv.integer(i, 7);
+    r.stats.handover_failures = csv.integer(i, 8);
+    r.stats.failures = r.stats.handover_failures + csv.integer(i, 9);
+    rows.push_back(std::move(r));
+  }
+  return rows;
 }
 
 }  // namespace tandem

@@ -3,16 +3,11 @@
 #include <fmt/format.h>
 
 #include <algorithm>
-#include <atomic>
-#include <exception>
-#include <fstream>
 #include <map>
-#include <mutex>
 #include <set>
-#include <sstream>
-#include <thread>
 
 #include "tandem/core/atomic_file.hpp"
+#include "tandem/core/csv.hpp"
 #include "tandem/core/error.hpp"
 #include "tandem/core/statistics.hpp"
 #include "tandem/sim/profile.hpp"
@@ -63,20 +58,17 @@ void FalseCommitmentConfig::validate() const {
         fmt::format("false-commitments: --duration must be positive, got {}", duration_s));
   if (jobs < 1)
     throw ConfigError(fmt::format("false-commitments: --jobs must be >= 1, got {}", jobs));
-  if (shard_count < 1 || shard_index < 0 || shard_index >= shard_count) {
-    throw ConfigError(fmt::format("false-commitments: --shard {}/{} is not i/n with 0 <= i < n",
-                                  shard_index, shard_count));
-  }
+  shard.validate("false-commitments");
 }
 
 std::vector<IdleTrialResult> false_commitment_trials(const FalseCommitmentConfig& c) {
   c.validate();
   std::vector<IdleTrialResult> trials;
-  int k = 0;
+  std::size_t k = 0;
   for (const std::string& condition : c.conditions) {
     for (int t : c.t_exec) {
-      for (int trial = 0; trial < c.trials; ++trial, ++k) {
-        if (k % c.shard_count != c.shard_index) continue;
+      for (int trial = 0; trial < c.trials; ++trial) {
+        if (!c.shard.contains(k++)) continue;
         trials.push_back({condition, t, trial, c.seed + static_cast<std::uint64_t>(trial)});
       }
     }
@@ -110,37 +102,19 @@ const char* trials_csv_header() {
 }
 
 std::vector<IdleTrialResult> read_trials_csv(const std::filesystem::path& file) {
-  std::ifstream in(file);
-  if (!in) throw DataError(fmt::format("{}: cannot read (a study's trials.csv)", file.string()));
-  std::string line;
-  if (!std::getline(in, line) || line != trials_csv_header()) {
-    throw DataError(
-        fmt::format("{}:1: expected the header \"{}\"", file.string(), trials_csv_header()));
-  }
+  const CsvRecords csv = read_csv_records(file, split_csv_line(trials_csv_header()));
   std::vector<IdleTrialResult> out;
-  for (int number = 2; std::getline(in, line); ++number) {
-    if (line.empty()) continue;
-    std::vector<std::string> cells;
-    std::stringstream s(line);
-    for (std::string cell; std::getline(s, cell, ',');) cells.push_back(cell);
-    try {
-      if (cells.size() != 7) throw std::invalid_argument("7 columns");
-      IdleTrialResult r{cells[0],
-                        std::stoi(cells[1]),
-                        std::stoi(cells[2]),
-                        std::stoull(cells[3]),
-                        std::stod(cells[4]),
-                        std::stoi(cells[5]),
-                        std::stoi(cells[6])};
-      if (condition_rank(r.condition) == static_cast<int>(false_commitment_conditions().size()))
-        throw std::invalid_argument("a known condition");
-      out.push_back(r);
-    } catch (const std::exception&) {
+  for (std::size_t i = 0; i < csv.rows.size(); ++i) {
+    IdleTrialResult r{
+        csv.text(i, 0),   csv.integer(i, 1), csv.integer(i, 2), csv.unsigned_integer(i, 3),
+        csv.number(i, 4), csv.integer(i, 5), csv.integer(i, 6)};
+    if (condition_rank(r.condition) == static_cast<int>(false_commitment_conditions().size())) {
       throw DataError(
-          fmt::format("{}:{}: expected {} (condition one of speed, speed+pull, "
-                      "speed+steer, speed+steer+pull), got \"{}\"",
-                      file.string(), number, trials_csv_header(), line));
+          fmt::format("{}:{}: column 'condition': expected speed, speed+pull, speed+steer or "
+                      "speed+steer+pull, got '{}'",
+                      file.string(), csv.line_numbers[i], r.condition));
     }
+    out.push_back(r);
   }
   return out;
 }

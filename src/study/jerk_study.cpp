@@ -6,6 +6,7 @@
 #include <map>
 
 #include "tandem/core/atomic_file.hpp"
+#include "tandem/core/csv.hpp"
 #include "tandem/core/error.hpp"
 #include "tandem/core/statistics.hpp"
 #include "tandem/metrics/jerk.hpp"
@@ -24,15 +25,26 @@ void JerkStudyConfig::validate() const {
   require_at_least("jerk", "handovers", handovers, 1);
   if (!(duration_s > 0.0))
     throw ConfigError(fmt::format("jerk: --duration must be positive, got {}", duration_s));
+  shard.validate("jerk");
 }
+
+namespace {
+
+const char* const kHandoversHeader =
+    "t_exec,handover,seed,delivered,duration_s,samples,median,mean,p90";
+const char* const kSamplesHeader = "t_exec,handover,t,jerk";
+
+}  // namespace
 
 std::vector<HandoverJerk> run_jerk_study(const JerkStudyConfig& c,
                                          const std::function<void(int, int)>& progress) {
   c.validate();
   std::vector<HandoverJerk> results;
   std::vector<TrialSpec> specs;
+  std::size_t unit = 0;
   for (int t : c.t_exec) {
     for (int k = 0; k < c.handovers; ++k) {
+      if (!c.shard.contains(unit++)) continue;
       HandoverJerk r;
       r.t_exec = t;
       r.handover = k;
@@ -64,20 +76,20 @@ std::vector<HandoverJerk> run_jerk_study(const JerkStudyConfig& c,
 }
 
 void write_jerk_report(const std::filesystem::path& dir, const std::vector<HandoverJerk>& results) {
-  std::string handovers = "t_exec,handover,seed,delivered,duration_s,samples,median,mean,p90\n";
-  std::string samples = "t_exec,handover,t,jerk\n";
+  std::string handovers = std::string(kHandoversHeader) + "\n";
+  std::string samples = std::string(kSamplesHeader) + "\n";
   std::map<int, std::vector<double>> by_t;
   std::map<int, std::vector<double>> durations;
   std::map<int, int> delivered;
   for (const HandoverJerk& r : results) {
     const bool any = !r.jerk.empty();
-    handovers += fmt::format("{},{},{},{},{:.6f},{},{},{},{}\n", r.t_exec, r.handover, r.seed,
+    handovers += fmt::format("{},{},{},{},{},{},{},{},{}\n", r.t_exec, r.handover, r.seed,
                              r.delivered ? 1 : 0, r.duration_s, r.jerk.size(),
                              any ? fmt::format("{:.6g}", median(r.jerk)) : "",
                              any ? fmt::format("{:.6g}", mean(r.jerk)) : "",
                              any ? fmt::format("{:.6g}", percentile(r.jerk, 90.0)) : "");
     for (std::size_t i = 0; i < r.jerk.size(); ++i)
-      samples += fmt::format("{},{},{:.6f},{:.9g}\n", r.t_exec, r.handover, r.time[i], r.jerk[i]);
+      samples += fmt::format("{},{},{},{}\n", r.t_exec, r.handover, r.time[i], r.jerk[i]);
     auto& all = by_t[r.t_exec];
     all.insert(all.end(), r.jerk.begin(), r.jerk.end());
     durations[r.t_exec].push_back(r.duration_s);
@@ -126,6 +138,45 @@ void write_jerk_report(const std::filesystem::path& dir, const std::vector<Hando
   write_file_atomic(dir / "jerk_kde.svg",
                     line_plot_svg("jerk_kde", "Jerk density (Gaussian KDE, Scott)", "jerk (m/s^3)",
                                   "density", curves));
+}
+
+std::vector<HandoverJerk> read_jerk_results(const std::filesystem::path& dir) {
+  const CsvRecords rows = read_csv_records(dir / "handovers.csv", split_csv_line(kHandoversHeader));
+  std::vector<HandoverJerk> results;
+  std::map<std::pair<int, int>, std::size_t> index;
+  for (std::size_t i = 0; i < rows.rows.size(); ++i) {
+    HandoverJerk r;
+    r.t_exec = rows.integer(i, 0);
+    r.handover = rows.integer(i, 1);
+    r.seed = rows.unsigned_integer(i, 2);
+    r.delivered = rows.integer(i, 3) != 0;
+    r.duration_s = rows.number(i, 4);
+    if (!index.emplace(std::pair(r.t_exec, r.handover), results.size()).second) {
+      throw DataError(fmt::format("{}:{}: hand-over {} at T_a {} appears twice", rows.source,
+                                  rows.line_numbers[i], r.handover, r.t_exec));
+    }
+    results.push_back(std::move(r));
+  }
+  const CsvRecords samples = read_csv_records(dir / "jerk.csv", split_csv_line(kSamplesHeader));
+  for (std::size_t i = 0; i < samples.rows.size(); ++i) {
+    const auto at = index.find({samples.integer(i, 0), samples.integer(i, 1)});
+    if (at == index.end()) {
+      throw DataError(fmt::format("{}:{}: no such hand-over in handovers.csv", samples.source,
+                                  samples.line_numbers[i]));
+    }
+    results[at->second].time.push_back(samples.number(i, 2));
+    results[at->second].jerk.push_back(samples.number(i, 3));
+  }
+  for (std::size_t i = 0; i < results.size(); ++i) {
+    const int expected = rows.integer(i, 5);
+    if (static_cast<int>(results[i].jerk.size()) != expected) {
+      throw DataError(
+          fmt::format("{}: hand-over {} at T_a {} has {} samples, handovers.csv:{} says {}",
+                      samples.source, results[i].handover, results[i].t_exec,
+                      results[i].jerk.size(), rows.line_numbers[i], expected));
+    }
+  }
+  return results;
 }
 
 }  // namespace tandem

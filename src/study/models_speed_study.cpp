@@ -5,6 +5,7 @@
 #include <map>
 
 #include "tandem/core/atomic_file.hpp"
+#include "tandem/core/csv.hpp"
 #include "tandem/core/error.hpp"
 #include "tandem/study/report_page.hpp"
 #include "tandem/study/study_trials.hpp"
@@ -19,17 +20,28 @@ void ModelsSpeedConfig::validate() const {
   require_at_least("models-speed", "episodes", episodes, 1);
   require_at_least("models-speed", "t-exec", t_exec, 1);
   require_at_least("models-speed", "duration", duration_s, 0);
+  shard.validate("models-speed");
 }
+
+namespace {
+
+const char* const kRolloutsHeader =
+    "task,model,condition,episode,seed,progress,total_s,robot_s,human_s,mistakes,failures,"
+    "wrong_commitments,false_starts";
+
+}  // namespace
 
 std::vector<ModelRollout> run_models_speed_study(const ModelsSpeedConfig& c,
                                                  const std::function<void(int, int)>& progress) {
   c.validate();
   std::vector<ModelRollout> rows;
   std::vector<TrialSpec> specs;
+  std::size_t unit = 0;
   for (const std::filesystem::path& policy : c.policies) {
     const PolicyIdentity id = policy_identity(policy);
     for (const std::string& condition : c.conditions) {
       for (int k = 0; k < c.episodes; ++k) {
+        if (!c.shard.contains(unit++)) continue;
         ModelRollout r;
         r.task = id.task;
         r.family = id.family;
@@ -51,17 +63,15 @@ std::vector<ModelRollout> run_models_speed_study(const ModelsSpeedConfig& c,
 
 void write_models_speed_report(const std::filesystem::path& dir,
                                const std::vector<ModelRollout>& rollouts) {
-  std::string csv =
-      "task,model,condition,episode,seed,progress,total_s,robot_s,human_s,mistakes,failures,"
-      "wrong_commitments,false_starts\n";
+  std::string csv = std::string(kRolloutsHeader) + "\n";
   // cells in first-seen order: task, model, condition
   std::vector<std::tuple<std::string, std::string, std::string>> keys;
   std::map<std::tuple<std::string, std::string, std::string>, std::vector<ModelRollout>> cells;
   for (const ModelRollout& r : rollouts) {
     const sim::EpisodeStats& s = r.stats;
-    csv += fmt::format("{},{},{},{},{},{:.6f},{:.6f},{:.6f},{:.6f},{},{},{},{}\n", r.task, r.family,
-                       r.condition, r.episode, r.seed, s.progress, s.duration, s.robot_active,
-                       s.human_wait, s.mistakes, s.failures, s.wrong_commitments, s.false_starts);
+    csv += fmt::format("{},{},{},{},{},{},{},{},{},{},{},{},{}\n", r.task, r.family, r.condition,
+                       r.episode, r.seed, s.progress, s.duration, s.robot_active, s.human_wait,
+                       s.mistakes, s.failures, s.wrong_commitments, s.false_starts);
     const auto key = std::tuple(r.task, r.family, r.condition);
     if (!cells.count(key)) keys.push_back(key);
     cells[key].push_back(r);
@@ -128,6 +138,29 @@ void write_models_speed_report(const std::filesystem::path& dir,
   write_file_atomic(dir / "progress.svg",
                     grouped_bar_svg("progress", "Progress per rollout", "progress (%)", groups,
                                     series([](S s) { return 100.0 * s.progress; })));
+}
+
+std::vector<ModelRollout> read_model_rollouts(const std::filesystem::path& file) {
+  const CsvRecords csv = read_csv_records(file, split_csv_line(kRolloutsHeader));
+  std::vector<ModelRollout> rows;
+  for (std::size_t i = 0; i < csv.rows.size(); ++i) {
+    ModelRollout r{csv.text(i, 0),
+                   csv.text(i, 1),
+                   csv.text(i, 2),
+                   csv.integer(i, 3),
+                   csv.unsigned_integer(i, 4),
+                   {}};
+    r.stats.progress = csv.number(i, 5);
+    r.stats.duration = csv.number(i, 6);
+    r.stats.robot_active = csv.number(i, 7);
+    r.stats.human_wait = csv.number(i, 8);
+    r.stats.mistakes = csv.integer(i, 9);
+    r.stats.failures = csv.integer(i, 10);
+    r.stats.wrong_commitments = csv.integer(i, 11);
+    r.stats.false_starts = csv.integer(i, 12);
+    rows.push_back(std::move(r));
+  }
+  return rows;
 }
 
 }  // namespace tandem

@@ -53,6 +53,32 @@ TrialSpec task_trial(std::filesystem::path policy, std::string task,
   return t;
 }
 
+Shard Shard::parse(const std::string& text) {
+  Shard s;
+  const auto slash = text.find('/');
+  try {
+    std::size_t used_index = 0, used_count = 0;
+    if (slash == std::string::npos) throw std::invalid_argument("no slash");
+    s.index = std::stoi(text.substr(0, slash), &used_index);
+    s.count = std::stoi(text.substr(slash + 1), &used_count);
+    if (used_index != slash || used_count != text.size() - slash - 1)
+      throw std::invalid_argument("trailing text");
+  } catch (const std::exception&) {
+    throw ConfigError(fmt::format("--shard \"{}\" must be i/n, e.g. 0/4", text));
+  }
+  s.validate("tandem study");
+  return s;
+}
+
+void Shard::validate(const char* study) const {
+  if (count < 1 || index < 0 || index >= count) {
+    throw ConfigError(
+        fmt::format("{}: --shard {}/{} is not i/n with 0 <= i < n", study, index, count));
+  }
+}
+
+std::string Shard::name() const { return fmt::format("{}/{}", index, count); }
+
 void require_at_least(const char* study, const char* option, double value, double least) {
   if (!(value >= least))
     throw ConfigError(fmt::format("{}: --{} must be >= {}, got {}", study, option, least, value));

@@ -3,9 +3,11 @@
 #include <fmt/format.h>
 
 #include <cmath>
+#include <limits>
 #include <map>
 
 #include "tandem/core/atomic_file.hpp"
+#include "tandem/core/csv.hpp"
 #include "tandem/core/error.hpp"
 #include "tandem/core/statistics.hpp"
 #include "tandem/study/report_page.hpp"
@@ -15,6 +17,10 @@
 namespace tandem {
 
 namespace {
+
+const char* const kSessionsHeader =
+    "participant,profile,session,configuration,seed,time_s,progress,mistakes,failures,"
+    "handover_collisions,false_starts";
 
 std::string configuration_name(int t_exec, const std::string& condition) {
   return fmt::format("T_a={} {}", t_exec, condition);
@@ -41,6 +47,7 @@ void UserStudyConfig::validate() const {
     throw ConfigError(fmt::format("user-study: --practice must be in (0, 1], got {}", practice));
   require_at_least("user-study", "duration", duration_s, 0);
   if (profile != "drawn") (void)sim::profile_by_name(profile);
+  shard.validate("user-study");
 }
 
 std::vector<UserSession> run_user_study(const UserStudyConfig& c,
@@ -50,6 +57,7 @@ std::vector<UserSession> run_user_study(const UserStudyConfig& c,
   std::vector<UserSession> rows;
   std::vector<TrialSpec> specs;
   for (int p = 0; p < c.participants; ++p) {
+    if (!c.shard.contains(static_cast<std::size_t>(p))) continue;
     const sim::CollaboratorProfile person =
         c.profile == "drawn" ? sim::draw_participant(p, c.seed) : sim::profile_by_name(c.profile);
     for (int session = 0; session < 2; ++session) {
@@ -81,16 +89,14 @@ std::vector<UserSession> run_user_study(const UserStudyConfig& c,
 
 void write_user_study_report(const std::filesystem::path& dir,
                              const std::vector<UserSession>& sessions) {
-  std::string csv =
-      "participant,profile,session,configuration,seed,time_s,progress,mistakes,failures,"
-      "handover_collisions,false_starts\n";
+  std::string csv = std::string(kSessionsHeader) + "\n";
   std::vector<std::string> configurations;
   std::map<int, std::map<std::string, const UserSession*>> by_participant;
   for (const UserSession& s : sessions) {
     const sim::EpisodeStats& e = s.stats;
-    csv += fmt::format("{},{},{},{},{},{:.6f},{:.6f},{},{},{},{}\n", s.participant, s.profile,
-                       s.session, s.configuration, s.seed, e.duration, e.progress, e.mistakes,
-                       e.failures, e.handover_collisions, e.false_starts);
+    csv += fmt::format("{},{},{},{},{},{},{},{},{},{},{}\n", s.participant, s.profile, s.session,
+                       s.configuration, s.seed, e.duration, e.progress, e.mistakes, e.failures,
+                       e.handover_collisions, e.false_starts);
     if (std::find(configurations.begin(), configurations.end(), s.configuration) ==
         configurations.end())
       configurations.push_back(s.configuration);
@@ -130,7 +136,9 @@ void write_user_study_report(const std::filesystem::path& dir,
                     {}};
   for (const Measure& m : measures) {
     const std::vector<double> va = values(a, m), vb = values(b, m);
-    const PairedTTest t = paired_t_test(va, vb);
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    // a shard may hold a single participant: no test, "-"
+    const PairedTTest t = va.size() >= 2 ? paired_t_test(va, vb) : PairedTTest{nan, 0, nan};
     const auto number = [](double x, const char* f) {
       return std::isnan(x) ? std::string("-") : fmt::format(fmt::runtime(f), x);
     };
@@ -160,6 +168,24 @@ void write_user_study_report(const std::filesystem::path& dir,
       dir / "events.svg",
       grouped_bar_svg("events", "Errors per session", "count",
                       {"mistakes", "failures", "hand-over collisions"}, event_series));
+}
+
+std::vector<UserSession> read_user_sessions(const std::filesystem::path& file) {
+  const CsvRecords csv = read_csv_records(file, split_csv_line(kSessionsHeader));
+  std::vector<UserSession> rows;
+  for (std::size_t i = 0; i < csv.rows.size(); ++i) {
+    UserSession r{csv.integer(i, 0),          csv.text(i, 1),
+                  csv.integer(i, 2),          csv.text(i, 3),
+                  csv.unsigned_integer(i, 4), {}};
+    r.stats.duration = csv.number(i, 5);
+    r.stats.progress = csv.number(i, 6);
+    r.stats.mistakes = csv.integer(i, 7);
+    r.stats.failures = csv.integer(i, 8);
+    r.stats.handover_collisions = csv.integer(i, 9);
+    r.stats.false_starts = csv.integer(i, 10);
+    rows.push_back(std::move(r));
+  }
+  return rows;
 }
 
 }  // namespace tandem

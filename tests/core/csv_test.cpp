@@ -48,7 +48,7 @@ TEST(Csv, ErrorsNameFileLineAndExpectation) {
             nan + ":2: column 'z': expected a finite number, got 'nan'");
   const std::string fields = write("f.csv", "x,y,z\n1,2\n");
   EXPECT_EQ(error_of(fields, {"x", "y", "z"}),
-            fields + ":2: expected 3 comma-separated numbers (x,y,z), got 2 fields");
+            fields + ":2: expected 3 comma-separated fields (x,y,z), got 2");
   const std::string few = write("few.csv", "x,y,z\n1,2,3\n");
   EXPECT_EQ(error_of(few, {"x", "y", "z"}, 7), few + ": expected at least 7 data rows, got 1");
   const std::string empty = write("e.csv", "");
@@ -85,6 +85,37 @@ TEST(AtomicFile, WritesAndReplacesWithoutTemporaryLeftovers) {
   for ([[maybe_unused]] const auto& e : std::filesystem::directory_iterator(dir / "sub")) ++entries;
   EXPECT_EQ(entries, 1);
   EXPECT_THROW(write_file_atomic("/proc/definitely/not/here.txt", "x"), Error);
+}
+
+TEST(Csv, RecordsKeepTextAndTypeEachCellOnRequest) {
+  const std::string path = write("mixed.csv",
+                                 "name,n,seed,x\nspeed+pull,4,18446744073709551615,0.25\n"
+                                 "base,-2,0,1e-3\n");
+  const CsvRecords t = read_csv_records(path, {"name", "n", "seed", "x"});
+  ASSERT_EQ(t.rows.size(), 2U);
+  EXPECT_EQ(t.text(0, 0), "speed+pull");
+  EXPECT_EQ(t.integer(1, 1), -2);
+  EXPECT_EQ(t.unsigned_integer(0, 2), 18446744073709551615ULL);
+  EXPECT_DOUBLE_EQ(t.number(1, 3), 1e-3);
+  const auto error = [&](auto read) {
+    try {
+      read();
+    } catch (const DataError& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_EQ(error([&] { (void)t.integer(0, 0); }),
+            path + ":2: column 'name': expected an integer, got 'speed+pull'");
+  EXPECT_EQ(error([&] { (void)t.unsigned_integer(1, 1); }),
+            path + ":3: column 'n': expected a non-negative integer, got '-2'");
+  EXPECT_EQ(error([&] { (void)t.integer(0, 3); }),
+            path + ":2: column 'x': expected an integer, got '0.25'");
+  const std::string short_row = write("short.csv", "a,b\nx\n");
+  EXPECT_EQ(error([&] {
+              (void)read_csv_records(short_row, {"a", "b"});
+            }),
+            short_row + ":2: expected 2 comma-separated fields (a,b), got 1");
 }
 
 }  // namespace

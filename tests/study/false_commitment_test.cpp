@@ -89,10 +89,10 @@ TEST(FalseCommitmentStudy, ShardsMergeIntoTheSameFilesAsOneRun) {
   const fs::path whole = test::temp_dir();
   write_false_commitment_report(whole, run_false_commitment_study(c));
   c.jobs = 1;
-  c.shard_count = 3;
+  c.shard.count = 3;
   std::vector<IdleTrialResult> merged;
   for (int i = 0; i < 3; ++i) {
-    c.shard_index = i;
+    c.shard.index = i;
     const auto part = run_false_commitment_study(c);
     merged.insert(merged.begin(), part.begin(), part.end());  // out of order on purpose
   }
@@ -133,8 +133,7 @@ TEST(FalseCommitmentStudy, BadInputIsRefusedWithTheFieldOrLine) {
   c.conditions = {"speed", "steer"};
   EXPECT_THROW(c.validate(), ConfigError);
   c = tiny_study();
-  c.shard_index = 2;
-  c.shard_count = 2;
+  c.shard = {2, 2};
   EXPECT_THROW(c.validate(), ConfigError);
   const fs::path dir = test::temp_dir();
   std::ofstream(dir / "trials.csv") << trials_csv_header() << "\nspeed,4,0,0,0.5,0,0\nspeed,4,x\n";

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "tandem/sim/env.hpp"
+#include "tandem/study/study_trials.hpp"
 
 namespace tandem {
 
@@ -26,6 +27,7 @@ struct DataBudgetConfig {
   std::uint64_t seed = 0;  ///< rollout k of every policy uses seed + k
   int particles = 16;
   int jobs = 1;
+  Shard shard;  ///< the rollouts (in (policy, episode) order) this process runs
   /// Throws ConfigError naming the field when a value is out of range or unknown.
   void validate() const;
 };
@@ -39,8 +41,8 @@ struct BudgetRollout {
   sim::EpisodeStats stats;  ///< with mistakes and failures split by hand-over (SPEC §8)
 };
 
-/// Runs every rollout on config.jobs threads, in (policy, episode) order; throws ConfigError when
-/// the policies were trained on different tasks.
+/// Runs this shard's rollouts on config.jobs threads, in (policy, episode) order; throws
+/// ConfigError when the policies were trained on different tasks.
 [[nodiscard]] std::vector<BudgetRollout> run_data_budget_study(
     const DataBudgetConfig& config, const std::function<void(int, int)>& progress = {});
 
@@ -48,5 +50,8 @@ struct BudgetRollout {
 /// index.html into `dir`.
 void write_data_budget_report(const std::filesystem::path& dir,
                               const std::vector<BudgetRollout>& rollouts);
+
+/// Reads a data-budget rollouts.csv back (to merge shards); throws DataError naming the line.
+[[nodiscard]] std::vector<BudgetRollout> read_budget_rollouts(const std::filesystem::path& file);
 
 }  // namespace tandem

@@ -9,6 +9,8 @@
 #include <string>
 #include <vector>
 
+#include "tandem/study/study_trials.hpp"
+
 namespace tandem {
 
 /// The conditions, in the table's column order: every one runs at `speed`; "+pull" adds the
@@ -28,8 +30,7 @@ struct FalseCommitmentConfig {
   std::uint64_t seed = 0;  ///< trial k of every cell uses seed + k (paired across cells)
   int particles = 16;      ///< M for steering
   int jobs = 1;            ///< trials run in parallel
-  int shard_index = 0;     ///< this process runs trials k with k % shard_count == shard_index
-  int shard_count = 1;
+  Shard shard;             ///< the trials of the grid this process runs
   /// Throws ConfigError naming the field when a value is out of range or unknown.
   void validate() const;
 };

@@ -8,6 +8,8 @@
 #include <string>
 #include <vector>
 
+#include "tandem/study/study_trials.hpp"
+
 namespace tandem {
 
 /// The study's grid, sizes and inputs.
@@ -23,6 +25,7 @@ struct JerkStudyConfig {
   std::uint64_t seed = 0;  ///< hand-over k of every T_a uses seed + k
   int particles = 16;
   int jobs = 1;
+  Shard shard;  ///< the hand-overs (in (T_a, hand-over) order) this process runs
   /// Throws ConfigError naming the field when a value is out of range or unknown.
   void validate() const;
 };
@@ -38,12 +41,16 @@ struct HandoverJerk {
   std::vector<double> jerk;  ///< ||j_i|| (m/s^3)
 };
 
-/// Runs every hand-over on config.jobs threads, in (T_a, hand-over) order.
+/// Runs this shard's hand-overs on config.jobs threads, in (T_a, hand-over) order.
 [[nodiscard]] std::vector<HandoverJerk> run_jerk_study(
     const JerkStudyConfig& config, const std::function<void(int, int)>& progress = {});
 
 /// Writes handovers.csv (one row per hand-over), jerk.csv (every sample), summary.md (median,
 /// mean, p90 per T_a), jerk_box.svg, jerk_kde.svg and index.html into `dir`.
 void write_jerk_report(const std::filesystem::path& dir, const std::vector<HandoverJerk>& results);
+
+/// Reads the hand-overs back from a report folder's handovers.csv and jerk.csv (to merge shards);
+/// throws DataError naming the file and line.
+[[nodiscard]] std::vector<HandoverJerk> read_jerk_results(const std::filesystem::path& dir);
 
 }  // namespace tandem

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "tandem/sim/env.hpp"
+#include "tandem/study/study_trials.hpp"
 
 namespace tandem {
 
@@ -25,6 +26,7 @@ struct ModelsSpeedConfig {
   std::uint64_t seed = 0;  ///< rollout k of every cell uses seed + k
   int particles = 16;
   int jobs = 1;
+  Shard shard;  ///< the rollouts (in (policy, condition, episode) order) this process runs
   /// Throws ConfigError naming the field when a value is out of range or unknown.
   void validate() const;
 };
@@ -39,7 +41,7 @@ struct ModelRollout {
   sim::EpisodeStats stats;  ///< progress, times, mistakes, failures, ... (SPEC §8)
 };
 
-/// Runs every rollout on config.jobs threads, in (policy, condition, episode) order.
+/// Runs this shard's rollouts on config.jobs threads, in (policy, condition, episode) order.
 [[nodiscard]] std::vector<ModelRollout> run_models_speed_study(
     const ModelsSpeedConfig& config, const std::function<void(int, int)>& progress = {});
 
@@ -47,5 +49,8 @@ struct ModelRollout {
 /// time.svg, progress.svg and index.html into `dir`.
 void write_models_speed_report(const std::filesystem::path& dir,
                                const std::vector<ModelRollout>& rollouts);
+
+/// Reads a models-speed rollouts.csv back (to merge shards); throws DataError naming the line.
+[[nodiscard]] std::vector<ModelRollout> read_model_rollouts(const std::filesystem::path& file);
 
 }  // namespace tandem

@@ -28,6 +28,23 @@ struct StudyCondition {
 /// valid names otherwise.
 [[nodiscard]] StudyCondition parse_condition(const std::string& name, double speed);
 
+/// One part of a study split across processes (`--shard i/n`, e.g. a Slurm job array): the
+/// study's units (trials; participants in the user study) k with k % count == index.
+struct Shard {
+  int index = 0;
+  int count = 1;
+  /// Parses "i/n"; throws ConfigError unless 0 <= i < n.
+  [[nodiscard]] static Shard parse(const std::string& text);
+  /// Throws ConfigError "<study>: --shard i/n is not i/n with 0 <= i < n" when out of range.
+  void validate(const char* study) const;
+  /// True when unit k belongs to this shard.
+  [[nodiscard]] bool contains(std::size_t k) const {
+    return static_cast<int>(k % static_cast<std::size_t>(count)) == index;
+  }
+  /// "i/n"
+  [[nodiscard]] std::string name() const;
+};
+
 /// One closed-loop trial of a study.
 struct TrialSpec {
   std::filesystem::path policy;  ///< run directory or checkpoint

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "tandem/sim/env.hpp"
+#include "tandem/study/study_trials.hpp"
 
 namespace tandem {
 
@@ -30,6 +31,7 @@ struct UserStudyConfig {
   std::uint64_t seed = 0;
   int particles = 16;
   int jobs = 1;
+  Shard shard;  ///< the participants (both sessions each) this process runs
   /// Throws ConfigError naming the field when a value is out of range or unknown.
   void validate() const;
 };
@@ -44,15 +46,19 @@ struct UserSession {
   sim::EpisodeStats stats;  ///< time on task (duration), mistakes, failures, collisions, ...
 };
 
-/// Runs both sessions of every participant on config.jobs threads; participant p does
+/// Runs both sessions of this shard's participants on config.jobs threads; participant p does
 /// configuration A first when p is even, B first otherwise.
 [[nodiscard]] std::vector<UserSession> run_user_study(
     const UserStudyConfig& config, const std::function<void(int, int)>& progress = {});
 
 /// Writes sessions.csv, summary.md (mean (SD) per configuration and paired t-tests, A - B, as
-/// scipy.stats.ttest_rel), time.svg, events.svg and index.html into `dir`. Throws DataError when
-/// a participant does not have exactly one session with each configuration.
+/// scipy.stats.ttest_rel; "-" with fewer than 2 participants), time.svg, events.svg and
+/// index.html into `dir`. Throws DataError when a participant does not have exactly one session
+/// with each configuration.
 void write_user_study_report(const std::filesystem::path& dir,
                              const std::vector<UserSession>& sessions);
+
+/// Reads a sessions.csv back (to merge shards); throws DataError naming the line.
+[[nodiscard]] std::vector<UserSession> read_user_sessions(const std::filesystem::path& file);
 
 }  // namespace tandem
