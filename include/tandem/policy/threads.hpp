@@ -13,9 +13,10 @@ bool set_compute_threads(int threads, int blas_threads = 1);
 /// Makes the C library keep freed tensor buffers for reuse instead of handing them back to the
 /// kernel after every operation (glibc: mmap threshold 32 MiB, trim threshold 1 GiB, which also
 /// stops glibc's threshold from adapting). A steered M = 16 DiT chunk allocates activations of
-/// 256 KiB hundreds of times; with glibc's defaults many become fresh mmaps whose page faults
-/// took 40 % of the chunk's time here (docs/benchmarks.md). The process keeps its peak heap
-/// instead. Returns false where the C library is not glibc (nothing is changed).
+/// 256 KiB hundreds of times; with glibc's defaults many became fresh mmaps whose page faults
+/// were most of the policy benchmark's time (50.8 -> 20.1 ms) and 12-17 % of a steered rollout's
+/// (docs/benchmarks.md). The process keeps its peak heap instead. Returns false where the C
+/// library is not glibc or refuses (nothing is changed).
 bool retain_freed_memory();
 
 }  // namespace tandem
