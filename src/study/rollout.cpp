@@ -90,6 +90,7 @@ RolloutEpisode Rollout::run(std::uint64_t seed, Rng& rng,
       command = step.command;
       chunk = step.chunk;
       out.executed.push_back(command);
+      out.executed_time.push_back(o.time);
     }
     builder.add_frame(o, now.features, command, chunk, views);
     builder.add_info("reward", Eigen::VectorXf::Constant(1, static_cast<float>(current.reward)));

@@ -104,6 +104,7 @@ RolloutEpisode run_trial(const TrialSpec& t, const Policy& policy, const Basins*
   rc.executor.t_pred = policy.config().window.t_pred;
   rc.executor.t_exec = t.t_exec;
   rc.executor.speed = t.condition.speed;
+  rc.executor.align = t.align;
   rc.executor.policy_rate_hz = policy.config().window.policy_rate_hz;
   LocalPolicy local(policy, std::move(steering));
   Rollout rollout(rc, local);

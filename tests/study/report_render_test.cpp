@@ -25,10 +25,12 @@ TEST(StudyReports, RenderInHeadlessChromiumWithEveryPlotLoaded) {
   write_false_commitment_report(root / "false-commitments", idle);
   std::vector<HandoverJerk> jerk;
   for (int t : {4, 16}) {
-    HandoverJerk h{t, 0, 0, true, 10.0, {}, {}};
+    HandoverJerk h{t, 0, 0, true, 10.0, {}, {}, {}, {}};
     for (int i = 0; i < 50; ++i) {
       h.time.push_back(0.05 * i);
       h.jerk.push_back(1.0 + (i * 7 % 13) / double(t));
+      h.executed_time.push_back(0.1 * i);
+      h.executed_jerk.push_back(2.0 + (i * 5 % 11) / double(t));
     }
     jerk.push_back(h);
   }
@@ -63,7 +65,7 @@ TEST(StudyReports, RenderInHeadlessChromiumWithEveryPlotLoaded) {
 
   const std::map<std::string, std::vector<std::string>> plots{
       {"false-commitments", {"plot-drift", "plot-false-commitments"}},
-      {"jerk", {"plot-jerk-box", "plot-jerk-kde"}},
+      {"jerk", {"plot-jerk-box", "plot-jerk-kde", "plot-executed-jerk-box"}},
       {"models-speed", {"plot-time", "plot-progress"}},
       {"data-budget", {"plot-errors", "plot-progress"}},
       {"user-study", {"plot-time", "plot-events"}}};

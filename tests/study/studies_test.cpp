@@ -96,13 +96,18 @@ TEST(JerkStudy, WritesEveryFileAndItsTableIsNumpyOfTheSamples) {
     const double dt = r.time[1] - r.time[0];
     EXPECT_NEAR(dt, 0.035, 1e-9);
     EXPECT_EQ(r.jerk.size(), static_cast<std::size_t>(std::lround(r.duration_s / dt)) - 6);
+    // the executed commands: one per executor action, every 2 simulator steps
+    ASSERT_GE(r.executed_time.size(), 2U);
+    EXPECT_NEAR(r.executed_time[1] - r.executed_time[0], 2 * dt, 1e-9);
+    EXPECT_EQ(r.executed_jerk.size(), r.executed_time.size());
+    EXPECT_NEAR(static_cast<double>(r.executed_jerk.size()), r.duration_s / (2 * dt) - 6, 1.0);
   }
   EXPECT_EQ(results[2].t_exec, 8);
   EXPECT_EQ(results[3].seed, 1U);
   const fs::path out = test::temp_dir();
   write_jerk_report(out, results);
-  for (const char* f :
-       {"handovers.csv", "jerk.csv", "summary.md", "jerk_box.svg", "jerk_kde.svg", "index.html"})
+  for (const char* f : {"handovers.csv", "jerk.csv", "executed_jerk.csv", "summary.md",
+                        "jerk_box.svg", "jerk_kde.svg", "executed_jerk_box.svg", "index.html"})
     EXPECT_TRUE(fs::exists(out / f)) << f;
   const std::string md = test::read_text(out / "summary.md");
   const auto row = markdown_row(md, "4");
@@ -115,6 +120,19 @@ TEST(JerkStudy, WritesEveryFileAndItsTableIsNumpyOfTheSamples) {
   EXPECT_NEAR(std::stod(row[4]), ref["percentiles"][0].get<double>(), 1e-3);
   EXPECT_NEAR(std::stod(row[5]), ref["mean"].get<double>(), 1e-3);
   EXPECT_NEAR(std::stod(row[6]), ref["percentiles"][1].get<double>(), 1e-3);
+  // the executed commands' table, against numpy likewise
+  const std::string executed_md = md.substr(md.find("## Jerk of the executed commands"));
+  const auto executed_row = markdown_row(executed_md, "4");
+  ASSERT_EQ(executed_row.size(), 5U) << md;
+  std::vector<double> commanded;
+  for (int k : {0, 1})
+    commanded.insert(commanded.end(), results[k].executed_jerk.begin(),
+                     results[k].executed_jerk.end());
+  const nlohmann::json executed_ref =
+      test::run_oracle({{"op", "statistics"}, {"values", commanded}, {"q", {50.0, 90.0}}});
+  EXPECT_EQ(std::stoul(executed_row[1]), commanded.size());
+  EXPECT_NEAR(std::stod(executed_row[2]), executed_ref["percentiles"][0].get<double>(), 1e-3);
+  EXPECT_NEAR(std::stod(executed_row[4]), executed_ref["percentiles"][1].get<double>(), 1e-3);
   const std::string csv = test::read_text(out / "jerk.csv");
   EXPECT_EQ(static_cast<std::size_t>(std::count(csv.begin(), csv.end(), '\n')),
             1 + pooled.size() + results[2].jerk.size() + results[3].jerk.size());
@@ -126,6 +144,15 @@ TEST(JerkStudy, WritesEveryFileAndItsTableIsNumpyOfTheSamples) {
     ++boxes;
   EXPECT_EQ(boxes, 2U);
   EXPECT_NE(test::read_text(out / "jerk_kde.svg").find("class=\"line\""), std::string::npos);
+  // without alignment the executor installs each chunk from its start: other commands
+  JerkStudyConfig unaligned = c;
+  unaligned.t_exec = {4};
+  unaligned.handovers = 1;
+  unaligned.align = false;
+  const std::vector<HandoverJerk> raw = run_jerk_study(unaligned);
+  ASSERT_EQ(raw.size(), 1U);
+  EXPECT_EQ(raw[0].seed, results[0].seed);
+  EXPECT_NE(raw[0].executed_jerk, results[0].executed_jerk);
   JerkStudyConfig bad = c;
   bad.handovers = 0;
   EXPECT_THROW((void)run_jerk_study(bad), ConfigError);

@@ -110,6 +110,8 @@ void add_study_command(CLI::App& app) {
       ->capture_default_str();
   jc->add_option("--duration", jerk->config.duration_s, "most simulated seconds per hand-over")
       ->capture_default_str();
+  jc->add_flag("--align,!--no-align", jerk->config.align,
+               "chunk alignment (default on; off measures the chunk switches it removes)");
   jc->callback([jerk, jc] { run_study(*jc, *jerk, run_jerk_study, write_jerk_report); });
 
   auto models = std::make_shared<StudyCli<ModelsSpeedConfig>>();

@@ -66,6 +66,7 @@ struct RolloutEpisode {
   int chunks = 0;                     ///< policy calls
   int resets = 0;                     ///< experimenter resets (the executor restarts after each)
   std::vector<StateVector> executed;  ///< every command that left the executor, in order
+  std::vector<double> executed_time;  ///< simulated time of each executed command
   double policy_wall_s = 0.0;         ///< wall time inside the policy (network and steering)
   double simulator_wall_s = 0.0;      ///< wall time inside the simulator's step and render
 };

@@ -57,6 +57,7 @@ struct TrialSpec {
   StudyCondition condition;
   int particles = 16;      ///< M when steered
   std::uint64_t seed = 0;  ///< the simulator's and the sampler's seed
+  bool align = true;       ///< chunk alignment (Eq. 3); off only to measure what it does
 };
 
 /// A task rollout (not idle) with the study's shared settings.
