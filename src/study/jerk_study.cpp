@@ -25,6 +25,7 @@ void JerkStudyConfig::validate() const {
   require_at_least("jerk", "handovers", handovers, 1);
   if (!(duration_s > 0.0))
     throw ConfigError(fmt::format("jerk: --duration must be positive, got {}", duration_s));
+  require_at_least("jerk", "latency-ms", latency_ms, 0);
   shard.validate("jerk");
 }
 
@@ -66,6 +67,7 @@ std::vector<HandoverJerk> run_jerk_study(const JerkStudyConfig& c,
                      parse_condition(c.condition, c.speed), c.particles, r.seed);
       s.stop_after_steps = 1;  // the first delivery: the screwdriver hand-over
       s.align = c.align;
+      s.latency_s = c.latency_ms / 1000.0;
       specs.push_back(std::move(s));
     }
   }

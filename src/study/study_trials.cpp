@@ -105,6 +105,8 @@ RolloutEpisode run_trial(const TrialSpec& t, const Policy& policy, const Basins*
   rc.executor.t_exec = t.t_exec;
   rc.executor.speed = t.condition.speed;
   rc.executor.align = t.align;
+  rc.executor.latency_s = t.latency_s;
+  rc.executor.mode = t.latency_s > 0.0 ? InferenceMode::kAsync : InferenceMode::kBlocking;
   rc.executor.policy_rate_hz = policy.config().window.policy_rate_hz;
   LocalPolicy local(policy, std::move(steering));
   Rollout rollout(rc, local);

@@ -153,9 +153,17 @@ TEST(JerkStudy, WritesEveryFileAndItsTableIsNumpyOfTheSamples) {
   ASSERT_EQ(raw.size(), 1U);
   EXPECT_EQ(raw[0].seed, results[0].seed);
   EXPECT_NE(raw[0].executed_jerk, results[0].executed_jerk);
+  // with inference latency each chunk arrives 0.1 s after its request (async)
+  unaligned.align = true;
+  unaligned.latency_ms = 100.0;
+  const std::vector<HandoverJerk> late = run_jerk_study(unaligned);
+  EXPECT_NE(late[0].executed_jerk, results[0].executed_jerk);
   JerkStudyConfig bad = c;
   bad.handovers = 0;
   EXPECT_THROW((void)run_jerk_study(bad), ConfigError);
+  bad = c;
+  bad.latency_ms = -1.0;
+  EXPECT_THROW(bad.validate(), ConfigError);
 }
 
 TEST(ModelsSpeedStudy, RunsEachPolicyOnItsOwnTaskAtBothRates) {

@@ -110,6 +110,9 @@ void add_study_command(CLI::App& app) {
       ->capture_default_str();
   jc->add_option("--duration", jerk->config.duration_s, "most simulated seconds per hand-over")
       ->capture_default_str();
+  jc->add_option("--latency-ms", jerk->config.latency_ms,
+                 "simulated inference latency (async execution, as tandem rollout)")
+      ->capture_default_str();
   jc->add_flag("--align,!--no-align", jerk->config.align,
                "chunk alignment (default on; off measures the chunk switches it removes)");
   jc->callback([jerk, jc] { run_study(*jc, *jerk, run_jerk_study, write_jerk_report); });

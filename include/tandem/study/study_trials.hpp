@@ -58,6 +58,7 @@ struct TrialSpec {
   int particles = 16;      ///< M when steered
   std::uint64_t seed = 0;  ///< the simulator's and the sampler's seed
   bool align = true;       ///< chunk alignment (Eq. 3); off only to measure what it does
+  double latency_s = 0.0;  ///< simulated inference latency; > 0 runs the executor async
 };
 
 /// A task rollout (not idle) with the study's shared settings.
