@@ -19,6 +19,7 @@ void DataBudgetConfig::validate() const {
   require_at_least("data-budget", "episodes", episodes, 1);
   require_at_least("data-budget", "t-exec", t_exec, 1);
   require_at_least("data-budget", "duration", duration_s, 0);
+  require_at_least("data-budget", "latency-ms", latency_ms, 0);
   shard.validate("data-budget");
 }
 
@@ -55,6 +56,7 @@ std::vector<BudgetRollout> run_data_budget_study(const DataBudgetConfig& c,
       specs.push_back(task_trial(policy, id.task, sim::profile_by_name(c.profile), c.duration_s,
                                  c.t_exec, parse_condition(c.condition, c.speed), c.particles,
                                  r.seed));
+      specs.back().latency_s = c.latency_ms / 1000.0;
     }
   }
   run_trials(

@@ -58,6 +58,7 @@ void FalseCommitmentConfig::validate() const {
         fmt::format("false-commitments: --duration must be positive, got {}", duration_s));
   if (jobs < 1)
     throw ConfigError(fmt::format("false-commitments: --jobs must be >= 1, got {}", jobs));
+  require_at_least("false-commitments", "latency-ms", latency_ms, 0);
   shard.validate("false-commitments");
 }
 
@@ -84,6 +85,7 @@ std::vector<IdleTrialResult> run_false_commitment_study(
     TrialSpec t = task_trial(c.policy, "mini-chair", sim::profile_by_name(c.profile), c.duration_s,
                              r.t_exec, parse_condition(r.condition, c.speed), c.particles, r.seed);
     t.idle = true;
+    t.latency_s = c.latency_ms / 1000.0;
     specs.push_back(std::move(t));
   }
   run_trials(

@@ -20,6 +20,7 @@ void ModelsSpeedConfig::validate() const {
   require_at_least("models-speed", "episodes", episodes, 1);
   require_at_least("models-speed", "t-exec", t_exec, 1);
   require_at_least("models-speed", "duration", duration_s, 0);
+  require_at_least("models-speed", "latency-ms", latency_ms, 0);
   shard.validate("models-speed");
 }
 
@@ -52,6 +53,7 @@ std::vector<ModelRollout> run_models_speed_study(const ModelsSpeedConfig& c,
         specs.push_back(task_trial(policy, id.task, sim::profile_by_name(c.profile), c.duration_s,
                                    c.t_exec, parse_condition(condition, c.speed), c.particles,
                                    r.seed));
+        specs.back().latency_s = c.latency_ms / 1000.0;
       }
     }
   }

@@ -47,6 +47,7 @@ void UserStudyConfig::validate() const {
     throw ConfigError(fmt::format("user-study: --practice must be in (0, 1], got {}", practice));
   require_at_least("user-study", "duration", duration_s, 0);
   if (profile != "drawn") (void)sim::profile_by_name(profile);
+  require_at_least("user-study", "latency-ms", latency_ms, 0);
   shard.validate("user-study");
 }
 
@@ -79,6 +80,7 @@ std::vector<UserSession> run_user_study(const UserStudyConfig& c,
       specs.push_back(task_trial(c.policy, task, practised, c.duration_s, c.t_exec[which],
                                  parse_condition(c.conditions[which], c.speed), c.particles,
                                  r.seed));
+      specs.back().latency_s = c.latency_ms / 1000.0;
     }
   }
   run_trials(

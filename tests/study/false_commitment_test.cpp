@@ -128,6 +128,21 @@ TEST(FalseCommitmentStudy, TheCliRunsShardsAndMergesThem) {
   EXPECT_NE(bad.output.find("--shard 2/2"), std::string::npos) << bad.output;
 }
 
+TEST(FalseCommitmentStudy, LatencyDelaysEveryChunkAndMustNotBeNegative) {
+  FalseCommitmentConfig c = tiny_study();
+  c.conditions = {"speed"};
+  c.t_exec = {4};
+  c.trials = 1;
+  const std::vector<IdleTrialResult> prompt = run_false_commitment_study(c);
+  c.latency_ms = 150.0;  // async: the robot keeps executing the old chunk meanwhile
+  const std::vector<IdleTrialResult> late = run_false_commitment_study(c);
+  ASSERT_EQ(late.size(), 1U);
+  EXPECT_EQ(late[0].seed, prompt[0].seed);
+  EXPECT_NE(late[0].drift_m, prompt[0].drift_m);
+  c.latency_ms = -1.0;
+  EXPECT_THROW(c.validate(), ConfigError);
+}
+
 TEST(FalseCommitmentStudy, BadInputIsRefusedWithTheFieldOrLine) {
   FalseCommitmentConfig c = tiny_study();
   c.conditions = {"speed", "steer"};

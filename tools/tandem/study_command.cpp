@@ -45,6 +45,9 @@ void add_common_options(CLI::App& cmd, StudyCli<Config>& s) {
   cmd.add_option("--profile", c.profile, "collaborator profile")->capture_default_str();
   cmd.add_option("--seed", c.seed, "first seed")->capture_default_str();
   cmd.add_option("--particles", c.particles, "M for steering")->capture_default_str();
+  cmd.add_option("--latency-ms", c.latency_ms,
+                 "simulated inference latency (async execution, as tandem rollout)")
+      ->capture_default_str();
   cmd.add_option("--jobs", c.jobs, "trials in parallel (default: all cores)")
       ->capture_default_str()
       ->configurable(false);
@@ -109,9 +112,6 @@ void add_study_command(CLI::App& app) {
   jc->add_option("--episodes,--handovers", jerk->config.handovers, "hand-overs per T_a")
       ->capture_default_str();
   jc->add_option("--duration", jerk->config.duration_s, "most simulated seconds per hand-over")
-      ->capture_default_str();
-  jc->add_option("--latency-ms", jerk->config.latency_ms,
-                 "simulated inference latency (async execution, as tandem rollout)")
       ->capture_default_str();
   jc->add_flag("--align,!--no-align", jerk->config.align,
                "chunk alignment (default on; off measures the chunk switches it removes)");

@@ -27,10 +27,11 @@ struct FalseCommitmentConfig {
   double duration_s = 300.0;  ///< simulated seconds per trial
   double speed = 1.5;         ///< execution rate / demonstration rate
   std::string profile = "train-1";
-  std::uint64_t seed = 0;  ///< trial k of every cell uses seed + k (paired across cells)
-  int particles = 16;      ///< M for steering
-  int jobs = 1;            ///< trials run in parallel
-  Shard shard;             ///< the trials of the grid this process runs
+  std::uint64_t seed = 0;   ///< trial k of every cell uses seed + k (paired across cells)
+  int particles = 16;       ///< M for steering
+  double latency_ms = 0.0;  ///< simulated inference latency (async execution)
+  int jobs = 1;             ///< trials run in parallel
+  Shard shard;              ///< the trials of the grid this process runs
   /// Throws ConfigError naming the field when a value is out of range or unknown.
   void validate() const;
 };

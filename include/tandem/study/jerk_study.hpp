@@ -27,7 +27,7 @@ struct JerkStudyConfig {
   int particles = 16;
   /// Chunk alignment (Eq. 3); false measures the chunk switches it removes.
   bool align = true;
-  double latency_ms = 0.0;  ///< simulated inference latency (the robot moves on meanwhile)
+  double latency_ms = 0.0;  ///< simulated inference latency (async execution)
   int jobs = 1;
   Shard shard;  ///< the hand-overs (in (T_a, hand-over) order) this process runs
   /// Throws ConfigError naming the field when a value is out of range or unknown.

@@ -25,6 +25,7 @@ struct ModelsSpeedConfig {
   std::string profile = "held-out-1";
   std::uint64_t seed = 0;  ///< rollout k of every cell uses seed + k
   int particles = 16;
+  double latency_ms = 0.0;  ///< simulated inference latency (async execution)
   int jobs = 1;
   Shard shard;  ///< the rollouts (in (policy, condition, episode) order) this process runs
   /// Throws ConfigError naming the field when a value is out of range or unknown.

@@ -30,6 +30,7 @@ struct UserStudyConfig {
   double practice = 0.9;
   std::uint64_t seed = 0;
   int particles = 16;
+  double latency_ms = 0.0;  ///< simulated inference latency (async execution)
   int jobs = 1;
   Shard shard;  ///< the participants (both sessions each) this process runs
   /// Throws ConfigError naming the field when a value is out of range or unknown.
