@@ -56,11 +56,10 @@ std::vector<BudgetRollout> run_data_budget_study(const DataBudgetConfig& c,
       specs.push_back(task_trial(policy, id.task, sim::profile_by_name(c.profile), c.duration_s,
                                  c.t_exec, parse_condition(c.condition, c.speed), c.particles,
                                  r.seed));
-      specs.back().latency_s = c.latency_ms / 1000.0;
     }
   }
   run_trials(
-      specs, {c.basins, c.jobs},
+      specs, {c.basins, c.jobs, c.latency_ms / 1000.0},
       [&](std::size_t i, const RolloutEpisode& e) { rows[i].stats = e.stats; }, progress);
   return rows;
 }

@@ -85,11 +85,10 @@ std::vector<IdleTrialResult> run_false_commitment_study(
     TrialSpec t = task_trial(c.policy, "mini-chair", sim::profile_by_name(c.profile), c.duration_s,
                              r.t_exec, parse_condition(r.condition, c.speed), c.particles, r.seed);
     t.idle = true;
-    t.latency_s = c.latency_ms / 1000.0;
     specs.push_back(std::move(t));
   }
   run_trials(
-      specs, {c.basins, c.jobs},
+      specs, {c.basins, c.jobs, c.latency_ms / 1000.0},
       [&](std::size_t i, const RolloutEpisode& e) {
         results[i].drift_m = e.stats.path_length;
         results[i].false_commitments = e.stats.false_commitments;

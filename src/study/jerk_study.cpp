@@ -36,6 +36,9 @@ const char* const kHandoversHeader =
     "executed_median,executed_p90";
 const char* const kSamplesHeader = "t_exec,handover,t,jerk";
 
+// one of a hand-over's two sample series (time or jerk; measured or executed)
+using Series = std::vector<double> HandoverJerk::*;
+
 // ||jerk|| of a position series into (time, jerk); nothing when it is too short for a third
 // derivative
 void magnitudes(const Eigen::MatrixXd& positions, const Eigen::VectorXd& t,
@@ -67,12 +70,11 @@ std::vector<HandoverJerk> run_jerk_study(const JerkStudyConfig& c,
                      parse_condition(c.condition, c.speed), c.particles, r.seed);
       s.stop_after_steps = 1;  // the first delivery: the screwdriver hand-over
       s.align = c.align;
-      s.latency_s = c.latency_ms / 1000.0;
       specs.push_back(std::move(s));
     }
   }
   run_trials(
-      specs, {c.basins, c.jobs},
+      specs, {c.basins, c.jobs, c.latency_ms / 1000.0},
       [&](std::size_t i, const RolloutEpisode& e) {
         HandoverJerk& r = results[i];
         r.delivered = e.stats.steps_done >= 1;
@@ -112,16 +114,16 @@ void write_jerk_report(const std::filesystem::path& dir, const std::vector<Hando
                              r.delivered ? 1 : 0, r.duration_s, r.jerk.size(), stat(r.jerk, med),
                              stat(r.jerk, avg), stat(r.jerk, p90), r.executed_jerk.size(),
                              stat(r.executed_jerk, med), stat(r.executed_jerk, p90));
-    for (std::size_t i = 0; i < r.jerk.size(); ++i)
-      samples += fmt::format("{},{},{},{}\n", r.t_exec, r.handover, r.time[i], r.jerk[i]);
-    for (std::size_t i = 0; i < r.executed_jerk.size(); ++i) {
-      executed += fmt::format("{},{},{},{}\n", r.t_exec, r.handover, r.executed_time[i],
-                              r.executed_jerk[i]);
-    }
-    auto& all = by_t[r.t_exec];
-    all.insert(all.end(), r.jerk.begin(), r.jerk.end());
-    auto& commanded = executed_by_t[r.t_exec];
-    commanded.insert(commanded.end(), r.executed_jerk.begin(), r.executed_jerk.end());
+    // each sample into its CSV and its T_a's pool
+    const auto add = [&r](std::string& csv, std::map<int, std::vector<double>>& pools, Series time,
+                          Series jerk) {
+      for (std::size_t i = 0; i < (r.*jerk).size(); ++i)
+        csv += fmt::format("{},{},{},{}\n", r.t_exec, r.handover, (r.*time)[i], (r.*jerk)[i]);
+      auto& pool = pools[r.t_exec];
+      pool.insert(pool.end(), (r.*jerk).begin(), (r.*jerk).end());
+    };
+    add(samples, by_t, &HandoverJerk::time, &HandoverJerk::jerk);
+    add(executed, executed_by_t, &HandoverJerk::executed_time, &HandoverJerk::executed_jerk);
     durations[r.t_exec].push_back(r.duration_s);
     delivered[r.t_exec] += r.delivered ? 1 : 0;
   }
@@ -201,7 +203,6 @@ std::vector<HandoverJerk> read_jerk_results(const std::filesystem::path& dir) {
     }
     results.push_back(std::move(r));
   }
-  using Series = std::vector<double> HandoverJerk::*;
   const auto read_samples = [&](const char* name, Series time, Series jerk) {
     const CsvRecords samples = read_csv_records(dir / name, split_csv_line(kSamplesHeader));
     for (std::size_t i = 0; i < samples.rows.size(); ++i) {

@@ -53,12 +53,11 @@ std::vector<ModelRollout> run_models_speed_study(const ModelsSpeedConfig& c,
         specs.push_back(task_trial(policy, id.task, sim::profile_by_name(c.profile), c.duration_s,
                                    c.t_exec, parse_condition(condition, c.speed), c.particles,
                                    r.seed));
-        specs.back().latency_s = c.latency_ms / 1000.0;
       }
     }
   }
   run_trials(
-      specs, {c.basins, c.jobs},
+      specs, {c.basins, c.jobs, c.latency_ms / 1000.0},
       [&](std::size_t i, const RolloutEpisode& e) { rows[i].stats = e.stats; }, progress);
   return rows;
 }

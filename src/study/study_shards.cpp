@@ -6,6 +6,7 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
+#include <type_traits>
 
 #include "tandem/core/atomic_file.hpp"
 #include "tandem/core/error.hpp"
@@ -93,11 +94,19 @@ std::vector<Row> interleave(const std::vector<std::vector<Row>>& parts,
   return rows;
 }
 
-template <class Row, class Read>
-std::vector<std::vector<Row>> read_parts(const std::vector<fs::path>& dirs, Read read) {
-  std::vector<std::vector<Row>> parts;
+// Reads every shard's rows with read(dir), restores the run's order and writes the study's files.
+template <class Read, class Write, class SameUnit>
+void merge_rows(const fs::path& out, const std::vector<fs::path>& dirs, Read read, Write write,
+                SameUnit same_unit) {
+  std::vector<std::invoke_result_t<Read, const fs::path&>> parts;
   for (const fs::path& dir : dirs) parts.push_back(read(dir));
-  return parts;
+  write(out, interleave(parts, dirs, same_unit));
+}
+
+// read(dir / file), for the studies whose rows are one CSV file
+template <class Read>
+auto in_folder(const char* file, Read read) {
+  return [file, read](const fs::path& dir) { return read(dir / file); };
 }
 
 }  // namespace
@@ -140,37 +149,20 @@ void merge_study_shards(const fs::path& out, const std::vector<fs::path>& shards
   const auto each_row = [](const auto&, const auto&) { return false; };
   const std::string& study = first.study;
   if (study == "false-commitments") {
-    write_false_commitment_report(
-        out,
-        interleave(read_parts<IdleTrialResult>(
-                       dirs, [](const fs::path& d) { return read_trials_csv(d / "trials.csv"); }),
-                   dirs, each_row));
+    merge_rows(out, dirs, in_folder("trials.csv", read_trials_csv), write_false_commitment_report,
+               each_row);
   } else if (study == "jerk") {
-    write_jerk_report(
-        out, interleave(read_parts<HandoverJerk>(dirs, read_jerk_results), dirs, each_row));
+    merge_rows(out, dirs, read_jerk_results, write_jerk_report, each_row);
   } else if (study == "models-speed") {
-    write_models_speed_report(
-        out, interleave(read_parts<ModelRollout>(dirs,
-                                                 [](const fs::path& d) {
-                                                   return read_model_rollouts(d / "rollouts.csv");
-                                                 }),
-                        dirs, each_row));
+    merge_rows(out, dirs, in_folder("rollouts.csv", read_model_rollouts), write_models_speed_report,
+               each_row);
   } else if (study == "data-budget") {
-    write_data_budget_report(
-        out, interleave(read_parts<BudgetRollout>(dirs,
-                                                  [](const fs::path& d) {
-                                                    return read_budget_rollouts(d / "rollouts.csv");
-                                                  }),
-                        dirs, each_row));
+    merge_rows(out, dirs, in_folder("rollouts.csv", read_budget_rollouts), write_data_budget_report,
+               each_row);
   } else if (study == "user-study") {
-    write_user_study_report(
-        out, interleave(read_parts<UserSession>(dirs,
-                                                [](const fs::path& d) {
-                                                  return read_user_sessions(d / "sessions.csv");
-                                                }),
-                        dirs, [](const UserSession& a, const UserSession& b) {
-                          return a.participant == b.participant;
-                        }));
+    merge_rows(
+        out, dirs, in_folder("sessions.csv", read_user_sessions), write_user_study_report,
+        [](const UserSession& a, const UserSession& b) { return a.participant == b.participant; });
   } else {
     throw DataError(
         fmt::format("{}: unknown study '{}'", (shards.front() / "study.json").string(), study));

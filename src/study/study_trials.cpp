@@ -86,7 +86,8 @@ void require_at_least(const char* study, const char* option, double value, doubl
 
 namespace {
 
-RolloutEpisode run_trial(const TrialSpec& t, const Policy& policy, const Basins* basins) {
+RolloutEpisode run_trial(const TrialSpec& t, double latency_s, const Policy& policy,
+                         const Basins* basins) {
   std::optional<FkSteering> steering;
   if (t.condition.steered()) {
     SteeringConfig sc;
@@ -105,8 +106,8 @@ RolloutEpisode run_trial(const TrialSpec& t, const Policy& policy, const Basins*
   rc.executor.t_exec = t.t_exec;
   rc.executor.speed = t.condition.speed;
   rc.executor.align = t.align;
-  rc.executor.latency_s = t.latency_s;
-  rc.executor.mode = t.latency_s > 0.0 ? InferenceMode::kAsync : InferenceMode::kBlocking;
+  rc.executor.latency_s = latency_s;
+  rc.executor.mode = latency_s > 0.0 ? InferenceMode::kAsync : InferenceMode::kBlocking;
   rc.executor.policy_rate_hz = policy.config().window.policy_rate_hz;
   LocalPolicy local(policy, std::move(steering));
   Rollout rollout(rc, local);
@@ -143,7 +144,7 @@ void run_trials(const std::vector<TrialSpec>& trials, const TrialRunOptions& opt
         const TrialSpec& t = trials[i];
         auto it = policies.find(t.policy);
         if (it == policies.end()) it = policies.emplace(t.policy, Policy::load(t.policy)).first;
-        consume(i, run_trial(t, it->second, basins ? &*basins : nullptr));
+        consume(i, run_trial(t, options.latency_s, it->second, basins ? &*basins : nullptr));
       } catch (...) {
         std::lock_guard lock(mutex);
         if (!failure) failure = std::current_exception();

@@ -80,11 +80,10 @@ std::vector<UserSession> run_user_study(const UserStudyConfig& c,
       specs.push_back(task_trial(c.policy, task, practised, c.duration_s, c.t_exec[which],
                                  parse_condition(c.conditions[which], c.speed), c.particles,
                                  r.seed));
-      specs.back().latency_s = c.latency_ms / 1000.0;
     }
   }
   run_trials(
-      specs, {c.basins, c.jobs},
+      specs, {c.basins, c.jobs, c.latency_ms / 1000.0},
       [&](std::size_t i, const RolloutEpisode& e) { rows[i].stats = e.stats; }, progress);
   return rows;
 }

@@ -59,8 +59,7 @@ struct HandoverJerk {
 void write_jerk_report(const std::filesystem::path& dir, const std::vector<HandoverJerk>& results);
 
 /// Reads the hand-overs back from a report folder's handovers.csv, jerk.csv and executed_jerk.csv
-/// (to merge shards);
-/// throws DataError naming the file and line.
+/// (to merge shards); throws DataError naming the file and line.
 [[nodiscard]] std::vector<HandoverJerk> read_jerk_results(const std::filesystem::path& dir);
 
 }  // namespace tandem

@@ -58,7 +58,6 @@ struct TrialSpec {
   int particles = 16;      ///< M when steered
   std::uint64_t seed = 0;  ///< the simulator's and the sampler's seed
   bool align = true;       ///< chunk alignment (Eq. 3); off only to measure what it does
-  double latency_s = 0.0;  ///< simulated inference latency; > 0 runs the executor async
 };
 
 /// A task rollout (not idle) with the study's shared settings.
@@ -73,6 +72,7 @@ void require_at_least(const char* study, const char* option, double value, doubl
 struct TrialRunOptions {
   std::filesystem::path basins;  ///< needed when a trial is steered or pulled
   int jobs = 1;                  ///< threads; each loads every policy it runs once
+  double latency_s = 0.0;        ///< simulated inference latency; > 0 runs the executor async
 };
 
 /// Runs `trials` on options.jobs threads. `consume(i, episode)` is called on a worker thread
