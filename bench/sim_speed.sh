@@ -13,7 +13,7 @@ measure() {  # label, then record arguments
   shift
   local start end
   start=$(date +%s.%N)
-  "$tandem" record "$@" --out "$work/d.h5" 2>/dev/null > "$work/out.txt"
+  "$tandem" record "$@" --overwrite --out "$work/d.h5" 2>/dev/null > "$work/out.txt"
   end=$(date +%s.%N)
   local minutes
   minutes=$(sed -n 's/.*successful, \([0-9.]*\) simulated minutes.*/\1/p' "$work/out.txt")

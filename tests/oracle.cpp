@@ -7,15 +7,45 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <mutex>
 #include <stdexcept>
+#include <system_error>
+#include <vector>
 
 namespace tandem::test {
 
-std::string temp_dir() {
-  std::string pattern = (std::filesystem::temp_directory_path() / "tandem-test-XXXXXX").string();
-  if (::mkdtemp(pattern.data()) == nullptr) throw std::runtime_error("mkdtemp failed");
-  return pattern;
-}
+namespace {
+// Every test program makes dozens of folders (checkpoints, HDF5 files, study results); without
+// this each `make test` left ~150 of them, half a gigabyte over a few runs.
+class TempDirs {
+ public:
+  TempDirs(const TempDirs&) = delete;
+  TempDirs& operator=(const TempDirs&) = delete;
+  static TempDirs& instance() {
+    static TempDirs dirs;
+    return dirs;
+  }
+  std::string make() {
+    std::string pattern = (std::filesystem::temp_directory_path() / "tandem-test-XXXXXX").string();
+    const std::lock_guard lock(mutex_);
+    if (::mkdtemp(pattern.data()) == nullptr) throw std::runtime_error("mkdtemp failed");
+    made_.push_back(pattern);
+    return pattern;
+  }
+  ~TempDirs() {
+    if (std::getenv("TANDEM_KEEP_TEST_DIRS") != nullptr) return;
+    std::error_code ignored;
+    for (const std::string& dir : made_) std::filesystem::remove_all(dir, ignored);
+  }
+
+ private:
+  TempDirs() = default;
+  std::mutex mutex_;
+  std::vector<std::string> made_;
+};
+}  // namespace
+
+std::string temp_dir() { return TempDirs::instance().make(); }
 
 namespace {
 CliResult run_shell(const std::string& command) {

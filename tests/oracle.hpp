@@ -32,7 +32,8 @@ struct CliResult {
 };
 CliResult run_cli(const std::string& args);
 
-/// A fresh, empty folder under the system temp folder for one test.
+/// A fresh, empty folder under the system temp folder for one test; removed with everything in
+/// it when the test program exits, unless TANDEM_KEEP_TEST_DIRS is set (to look at a failure).
 std::string temp_dir();
 
 /// The whole text of `file` (empty when it cannot be read).

@@ -38,12 +38,22 @@ Executor::Executor(const ExecutorConfig& config, const SafetyLimits& limits)
   config_.validate();
 }
 
-void Executor::reset(const RobotState& state, double /*now*/) {
+namespace {
+void require_finite_time(double t, const char* what) {
+  if (!std::isfinite(t)) {
+    throw SafetyError(fmt::format("executor: {} is {}; the control clock must be finite", what, t));
+  }
+}
+}  // namespace
+
+void Executor::reset(const RobotState& state, double now) {
   // forget the old episode first, so that a refused start cannot resume it
   pending_.reset();
   queue_.clear();
   chunk_count_ = 0;
+  require_finite_time(now, "the reset time");
   filter_.reset(state);
+  last_tick_ = now;
 }
 
 bool Executor::needs_chunk() const {
@@ -60,6 +70,7 @@ void Executor::submit(const ActionChunk& chunk, const ActionMask& mask, const Ro
     throw DataError(fmt::format("executor: expected a chunk of T_p = {} actions x {}, got {} x {}",
                                 config_.t_pred, kStateDim, chunk.rows(), chunk.cols()));
   }
+  require_finite_time(ready_at, "a chunk's ready_at");
   pending_ = Pending{to_absolute(chunk.topRows(config_.t_pred), mask, reference), ready_at};
 }
 
@@ -81,6 +92,14 @@ ExecutorStep Executor::step(const RobotState& observed, double now) {
   if (!filter_.started()) {
     throw SafetyError("executor: reset() must succeed before step(); there is no safe command");
   }
+  require_finite_time(now, "the tick time");
+  // a clock that jumps back would hold a pending chunk (and the robot) until it caught up
+  if (now < last_tick_) {
+    throw SafetyError(fmt::format(
+        "executor: the tick time went back from {} s to {} s; reset() starts a new clock",
+        last_tick_, now));
+  }
+  last_tick_ = now;
   ExecutorStep out;
   if (!observed.is_finite()) {
     // a chunk predicted before the fault may no longer fit the robot: ask for a fresh one

@@ -5,10 +5,26 @@
 
 #include <algorithm>
 #include <cmath>
+#include <optional>
 
 #include "tandem/core/error.hpp"
 
 namespace tandem {
+
+namespace {
+
+// q / |q|, or nothing when |q| < 1e-6 or q is not finite; divided by its largest entry first, so
+// a finite but huge quaternion normalises instead of overflowing to Inf (and then to zeros)
+std::optional<Eigen::Vector4d> unit_quaternion(const Eigen::Vector4d& q) {
+  if (!q.allFinite()) return std::nullopt;
+  const double largest = q.cwiseAbs().maxCoeff();
+  if (!(largest > 0.0)) return std::nullopt;
+  const Eigen::Vector4d scaled = q / largest;
+  if (!(largest * scaled.norm() >= 1e-6)) return std::nullopt;
+  return scaled.normalized();
+}
+
+}  // namespace
 
 void SafetyLimits::validate() const {
   // a box beyond 100 m is a typo, and extents near the double range would overflow the step
@@ -67,11 +83,9 @@ void SafetyFilter::reset(const RobotState& state) {
         "inside or widen safety.workspace_min/max",
         p.x(), p.y(), p.z()));
   }
-  const double norm = v.segment<4>(kQx).stableNorm();
-  if (!(norm >= 1e-6) || !std::isfinite(norm)) {
-    throw SafetyError("safety filter: the initial orientation quaternion has zero norm");
-  }
-  v.segment<4>(kQx) /= norm;
+  const std::optional<Eigen::Vector4d> q = unit_quaternion(v.segment<4>(kQx));
+  if (!q) throw SafetyError("safety filter: the initial orientation quaternion has zero norm");
+  v.segment<4>(kQx) = *q;
   v[kGripper] = std::clamp(v[kGripper], 0.0, 1.0);
   last_ = v;
   started_ = true;
@@ -113,14 +127,12 @@ FilteredCommand SafetyFilter::filter(const StateVector& target) {
   c.head<3>() = (from + step).cwiseMax(limits_.workspace_min).cwiseMin(limits_.workspace_max);
 
   // orientation: unit quaternion, or the last one when the target's is degenerate
-  // stableNorm: a finite but huge quaternion must not overflow to Inf
-  const double norm = c.segment<4>(kQx).stableNorm();
-  if (!(norm >= 1e-6)) {
-    c.segment<4>(kQx) = last_.segment<4>(kQx);
-    out.events.push_back(
-        {SafetyEventKind::kDegenerateOrientation, fmt::format("quaternion norm {}", norm)});
+  if (const std::optional<Eigen::Vector4d> q = unit_quaternion(c.segment<4>(kQx))) {
+    c.segment<4>(kQx) = *q;
   } else {
-    c.segment<4>(kQx) /= norm;
+    out.events.push_back({SafetyEventKind::kDegenerateOrientation,
+                          fmt::format("quaternion norm {}", c.segment<4>(kQx).norm())});
+    c.segment<4>(kQx) = last_.segment<4>(kQx);
   }
 
   // gripper: range, then rate

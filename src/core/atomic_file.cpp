@@ -42,7 +42,9 @@ void write_file_atomic(const std::filesystem::path& path, std::string_view conte
   }
   // mkstemp creates 0600; results are meant to be shared like any other file
   ::fchmod(fd, 0644);
-  if (::fsync(fd) != 0 || ::close(fd) != 0) {
+  const bool synced = ::fsync(fd) == 0;
+  const bool closed = ::close(fd) == 0;
+  if (!synced || !closed) {
     ::unlink(temp.c_str());
     fail(path, "flushing failed");
   }
@@ -50,6 +52,16 @@ void write_file_atomic(const std::filesystem::path& path, std::string_view conte
     ::unlink(temp.c_str());
     fail(path, "renaming the temporary file failed");
   }
+  // the rename itself is only durable once the folder is
+  sync_to_disk(parent.empty() ? std::filesystem::path(".") : parent);
+}
+
+void sync_to_disk(const std::filesystem::path& path) {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) fail(path, "opening it to flush it to disk failed");
+  const bool synced = ::fsync(fd) == 0;
+  ::close(fd);
+  if (!synced) fail(path, "flushing it to disk failed");
 }
 
 }  // namespace tandem

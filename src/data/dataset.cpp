@@ -1,12 +1,16 @@
 #include "tandem/data/dataset.hpp"
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 #include <hdf5.h>
 
 #include <algorithm>
+#include <array>
 #include <cstdio>
 #include <nlohmann/json.hpp>
 
+#include "tandem/core/action.hpp"
+#include "tandem/core/atomic_file.hpp"
 #include "tandem/core/error.hpp"
 
 namespace tandem {
@@ -120,10 +124,64 @@ nlohmann::json codes_json(const std::map<std::string, int>& codes) {
 
 // --- reading
 
+std::vector<hsize_t> dims_of(hid_t d) {
+  Handle space(H5Dget_space(d), H5Sclose);
+  const int rank = H5Sget_simple_extent_ndims(space);
+  std::vector<hsize_t> dims(static_cast<std::size_t>(std::max(rank, 0)));
+  if (rank > 0) H5Sget_simple_extent_dims(space, dims.data(), nullptr);
+  return dims;
+}
+
+std::string shape_text(const std::vector<hsize_t>& dims) {
+  return dims.empty() ? "scalar" : fmt::format("{}", fmt::join(dims, " x "));
+}
+
+// The number of elements of a dataset of shape `dims`, refused above a bound no recording reaches
+// (a file can declare a shape far larger than its storage: a chunked dataset with no chunks
+// written): a clear error instead of an allocation failure or a wrapped-around size.
+std::size_t element_count(const std::vector<hsize_t>& dims, std::size_t element_size,
+                          const std::string& name, const std::string& where) {
+  constexpr std::size_t kMaxBytes = std::size_t{16} << 30;
+  std::size_t count = 1;
+  for (hsize_t v : dims) {
+    if (__builtin_mul_overflow(count, static_cast<std::size_t>(v), &count) ||
+        count > kMaxBytes / std::max<std::size_t>(element_size, 1)) {
+      throw DataError(fmt::format("{}: '{}' has shape {}, more than the {} GiB a dataset may hold",
+                                  where, name, shape_text(dims), kMaxBytes >> 30));
+    }
+  }
+  return count;
+}
+
+// attributes tandem reads are single values; an array attribute would overrun the buffer
+void check_scalar_attribute(hid_t attribute, const char* name, const std::string& where) {
+  Handle space(H5Aget_space(attribute), H5Sclose);
+  if (H5Sget_simple_extent_npoints(space) != 1) {
+    throw DataError(fmt::format("{}: attribute '{}' must be a single value", where, name));
+  }
+}
+
+// A boolean attribute as tandem writes it (h5py's int8 enum) or as any integer: read in the
+// file's own type, into a buffer of that type's size, so no conversion is needed.
+bool read_flag(hid_t attribute, const char* name, const std::string& where) {
+  check_scalar_attribute(attribute, name, where);
+  Handle type(H5Aget_type(attribute), H5Tclose);
+  const H5T_class_t kind = H5Tget_class(type);
+  const std::size_t size = H5Tget_size(type);
+  std::array<unsigned char, 16> bytes{};
+  if ((kind != H5T_ENUM && kind != H5T_INTEGER) || size > bytes.size() ||
+      H5Aread(attribute, type, bytes.data()) < 0) {
+    throw DataError(fmt::format("{}: attribute '{}' must be a bool or an integer", where, name));
+  }
+  return std::any_of(bytes.begin(), bytes.begin() + static_cast<std::ptrdiff_t>(size),
+                     [](unsigned char b) { return b != 0; });
+}
+
 std::string read_attr_string(hid_t loc, const char* name, const std::string& where) {
   if (H5Aexists(loc, name) <= 0)
     throw DataError(fmt::format("{}: missing attribute '{}'", where, name));
   Handle a(H5Aopen(loc, name, H5P_DEFAULT), H5Aclose);
+  check_scalar_attribute(a, name, where);
   Handle type(H5Aget_type(a), H5Tclose);
   if (H5Tget_class(type) != H5T_STRING) {
     throw DataError(fmt::format("{}: attribute '{}' must be a string", where, name));
@@ -146,17 +204,14 @@ double read_attr_double(hid_t loc, const char* name, const std::string& where) {
   if (H5Aexists(loc, name) <= 0)
     throw DataError(fmt::format("{}: missing attribute '{}'", where, name));
   Handle a(H5Aopen(loc, name, H5P_DEFAULT), H5Aclose);
+  check_scalar_attribute(a, name, where);
+  Handle type(H5Aget_type(a), H5Tclose);
+  const H5T_class_t kind = H5Tget_class(type);
   double v = 0.0;
-  check(H5Aread(a, H5T_NATIVE_DOUBLE, &v), std::string("reading attribute ") + name);
+  if ((kind != H5T_FLOAT && kind != H5T_INTEGER) || H5Aread(a, H5T_NATIVE_DOUBLE, &v) < 0) {
+    throw DataError(fmt::format("{}: attribute '{}' must be a number", where, name));
+  }
   return v;
-}
-
-std::vector<hsize_t> dims_of(hid_t d) {
-  Handle space(H5Dget_space(d), H5Sclose);
-  const int rank = H5Sget_simple_extent_ndims(space);
-  std::vector<hsize_t> dims(static_cast<std::size_t>(std::max(rank, 0)));
-  if (rank > 0) H5Sget_simple_extent_dims(space, dims.data(), nullptr);
-  return dims;
 }
 
 // names of the links in a group, in name order
@@ -193,8 +248,7 @@ std::vector<T> read_all(hid_t loc, const std::string& name, hid_t memory_type, s
     throw DataError(
         fmt::format("{}: '{}' must have {} dimensions, has {}", where, name, rank, dims.size()));
   }
-  std::size_t count = 1;
-  for (hsize_t v : dims) count *= static_cast<std::size_t>(v);
+  const std::size_t count = element_count(dims, sizeof(T), name, where);
   std::vector<T> values(count);
   if (count > 0)
     check(H5Dread(d, memory_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, values.data()), "reading " + name);
@@ -207,7 +261,14 @@ std::vector<std::string> read_strings(hid_t loc, const std::string& name,
   Handle d = open_dataset(loc, name, where);
   Handle type(H5Dget_type(d), H5Tclose);
   const std::vector<hsize_t> dims = dims_of(d);
-  const std::size_t n = dims.empty() ? 1 : static_cast<std::size_t>(dims[0]);
+  if (dims.size() > 1) {
+    throw DataError(fmt::format("{}: '{}' must be a string or a list of strings, has shape {}",
+                                where, name, shape_text(dims)));
+  }
+  if (H5Tget_class(type) != H5T_STRING) {
+    throw DataError(fmt::format("{}: '{}' must hold strings", where, name));
+  }
+  const std::size_t n = element_count(dims, H5Tget_size(type), name, where);
   std::vector<std::string> out;
   if (H5Tis_variable_str(type) > 0) {
     Handle memory(string_type(), H5Tclose);
@@ -247,10 +308,24 @@ std::map<std::string, int> codes_from(const std::string& json, const std::string
 
 }  // namespace
 
-DatasetWriter::DatasetWriter(const std::filesystem::path& path, const DatasetInfo& info)
+DatasetWriter::DatasetWriter(const std::filesystem::path& path, const DatasetInfo& info,
+                             bool overwrite)
     : path_(path), partial_(path.string() + ".partial") {
   quiet();
-  file_ = H5Fcreate(partial_.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+  std::error_code ec;
+  if (!overwrite && std::filesystem::exists(path_, ec)) {
+    throw DataError(
+        fmt::format("{}: the file exists; choose another output or pass --overwrite to replace it",
+                    path_.string()));
+  }
+  if (!overwrite && std::filesystem::exists(partial_, ec)) {
+    throw DataError(fmt::format(
+        "{}: an interrupted recording is there (its finished episodes open in h5py); move it "
+        "away or pass --overwrite to discard it",
+        partial_.string()));
+  }
+  file_ = H5Fcreate(partial_.c_str(), overwrite ? H5F_ACC_TRUNC : H5F_ACC_EXCL, H5P_DEFAULT,
+                    H5P_DEFAULT);
   if (file_ < 0) {
     throw DataError(
         fmt::format("{}: cannot create the dataset file (is the folder writable?)", path.string()));
@@ -333,18 +408,23 @@ void DatasetWriter::close(int valid_every) {
   const herr_t closed = H5Fclose(file_);
   file_ = -1;
   if (closed < 0) throw DataError(fmt::format("{}: closing the dataset failed", partial_.string()));
+  sync_to_disk(partial_);
   std::error_code ec;
   std::filesystem::rename(partial_, path_, ec);
   if (ec) {
     throw DataError(fmt::format("{}: cannot rename {} into place: {}", path_.string(),
                                 partial_.string(), ec.message()));
   }
+  sync_to_disk(path_.has_parent_path() ? path_.parent_path() : std::filesystem::path("."));
 }
 
 Dataset::Dataset(const std::filesystem::path& path) : path_(path) {
   quiet();
   const std::string where = path.string();
-  if (!std::filesystem::exists(path)) throw DataError(where + ": no such file");
+  std::error_code ec;
+  if (!std::filesystem::exists(path, ec)) {
+    throw DataError(where + (ec ? ": cannot be read: " + ec.message() : ": no such file"));
+  }
   if (H5Fis_hdf5(path.c_str()) <= 0) throw DataError(where + ": not an HDF5 file");
   file_ = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
   if (file_ < 0) throw DataError(where + ": cannot open the HDF5 file");
@@ -404,6 +484,12 @@ EpisodeRecord Dataset::read(const std::string& demo, bool with_images) const {
   std::vector<hsize_t> dims;
   const std::vector<float> actions =
       read_all<float>(g, "actions", H5T_NATIVE_FLOAT, 2, where, &dims);
+  if (dims[1] != kStateDim) {
+    throw DataError(
+        fmt::format("{}: 'actions' is {} x {}, expected N x {} (x, y, z, qx, qy, qz, "
+                    "qw, gripper)",
+                    where, dims[0], dims[1], kStateDim));
+  }
   e.actions = Eigen::Map<const FrameMatrix>(actions.data(), static_cast<Eigen::Index>(dims[0]),
                                             static_cast<Eigen::Index>(dims[1]));
   e.phase = read_all<std::int32_t>(g, "phase", H5T_NATIVE_INT32, 1, where);
@@ -412,14 +498,24 @@ EpisodeRecord Dataset::read(const std::string& demo, bool with_images) const {
   } else {
     e.robot_phase.assign(n, -1);
   }
-  if (H5Lexists(g, "events", H5P_DEFAULT) > 0)
-    e.events_json = read_strings(g, "events", where).front();
+  if (H5Lexists(g, "events", H5P_DEFAULT) > 0) {
+    const std::vector<std::string> events = read_strings(g, "events", where);
+    if (events.size() != 1) {
+      throw DataError(fmt::format("{}: 'events' must be one JSON string, has {} strings", where,
+                                  events.size()));
+    }
+    e.events_json = events.front();
+  }
   Handle obs(H5Gopen2(g, "obs", H5P_DEFAULT), H5Gclose);
   if (!obs.valid()) throw DataError(where + ": missing group 'obs'");
   for (const std::string& key : link_names(obs)) {
     Handle d = open_dataset(obs, key, where + "/obs");
     const std::vector<hsize_t> kd = dims_of(d);
     if (kd.size() == 4) {
+      if (kd[3] != 3) {
+        throw DataError(fmt::format("{}/obs: image '{}' is {}, expected N x H x W x 3 (RGB)", where,
+                                    key, shape_text(kd)));
+      }
       if (!with_images) continue;
       ImageSeries s;
       s.height = static_cast<int>(kd[1]);
@@ -447,16 +543,20 @@ EpisodeRecord Dataset::read(const std::string& demo, bool with_images) const {
   e.progress = read_attr_double(g, "progress", where);
   {
     Handle a(H5Aopen(g, "seed", H5P_DEFAULT), H5Aclose);
-    if (a.valid()) H5Aread(a, H5T_NATIVE_UINT64, &e.seed);
-    Handle s(H5Aopen(g, "success", H5P_DEFAULT), H5Aclose);
-    std::int8_t v = 0;
-    if (s.valid()) {
-      Handle type(H5Aget_type(s), H5Tclose);  // the int8 enum it was written with
-      H5Aread(s, type, &v);
+    if (a.valid()) {
+      check_scalar_attribute(a, "seed", where);
+      Handle type(H5Aget_type(a), H5Tclose);
+      if (H5Tget_class(type) != H5T_INTEGER || H5Aread(a, H5T_NATIVE_UINT64, &e.seed) < 0)
+        throw DataError(fmt::format("{}: attribute 'seed' must be an unsigned integer", where));
     }
-    e.success = v != 0;
+    Handle s(H5Aopen(g, "success", H5P_DEFAULT), H5Aclose);
+    e.success = s.valid() && read_flag(s, "success", where);
   }
-  e.validate();
+  try {
+    e.validate();
+  } catch (const DataError& error) {
+    throw DataError(fmt::format("{}: {}", where, error.what()));
+  }
   return e;
 }
 

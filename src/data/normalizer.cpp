@@ -99,7 +99,14 @@ Eigen::VectorXd read_vector(const nlohmann::json& j, const char* key, int expect
     throw DataError(
         fmt::format("{}: normalisation field \"{}\" is missing or not a list", what, key));
   }
-  const auto values = j[key].get<std::vector<double>>();
+  std::vector<double> values;
+  for (const nlohmann::json& v : j[key]) {
+    if (!v.is_number() || !std::isfinite(v.get<double>())) {
+      throw DataError(
+          fmt::format("{}: normalisation field \"{}\" must hold finite numbers", what, key));
+    }
+    values.push_back(v.get<double>());
+  }
   if (expected >= 0 && static_cast<int>(values.size()) != expected) {
     throw DataError(fmt::format("{}: normalisation field \"{}\" has {} values, expected {}", what,
                                 key, values.size(), expected));

@@ -63,6 +63,11 @@ JerkSeries jerk(const Eigen::MatrixXd& positions, const Eigen::VectorXd& timesta
   JerkSeries series;
   series.timestamps = timestamps.segment(3, n - 6);
   series.magnitude = j.middleRows(3, n - 6).rowwise().norm();
+  if (!positions.allFinite() || !series.magnitude.allFinite()) {
+    throw DataError(
+        "jerk: the positions or their third derivative are not finite (NaN positions, or "
+        "timestamps too close together for the positions' scale)");
+  }
   return series;
 }
 

@@ -4,6 +4,7 @@
 #include <fmt/ranges.h>
 
 #include <fstream>
+#include <limits>
 #include <sstream>
 
 #include "tandem/core/atomic_file.hpp"
@@ -121,12 +122,19 @@ void write_checkpoint(const fs::path& run_dir, const CheckpointMeta& meta, torch
     throw Error(fmt::format("checkpoint: writing weights to {} failed: {}", temporary.string(),
                             e.what_without_backtrace()));
   }
+  // on disk before `latest` names it and the older steps are deleted: after a power cut,
+  // `latest` never points at weights that were still in the page cache
+  for (const char* weights : {"model.pt", "ema.pt", "optimizer.pt"}) {
+    if (fs::exists(temporary / weights)) sync_to_disk(temporary / weights);
+  }
+  sync_to_disk(temporary);
   fs::remove_all(final_dir, ec);
   fs::rename(temporary, final_dir, ec);
   if (ec) {
     throw Error(fmt::format("checkpoint: cannot rename {} to {}: {}", temporary.string(),
                             final_dir.string(), ec.message()));
   }
+  sync_to_disk(run_dir);
   write_file_atomic(run_dir / "latest", name + "\n");
   for (const auto& entry : fs::directory_iterator(run_dir)) {
     const std::string other = entry.path().filename().string();
@@ -150,7 +158,12 @@ CheckpointMeta read_checkpoint_meta(const fs::path& step_dir) {
     throw DataError(
         fmt::format("checkpoint: {} needs state_dim, states and actions", norm_file.string()));
   }
-  meta.state_dim = norm["state_dim"].get<int>();
+  const auto state_dim = norm["state_dim"].get<std::int64_t>();
+  if (state_dim < 1 || state_dim > std::numeric_limits<int>::max()) {
+    throw DataError(fmt::format("checkpoint: {}: state_dim must be a positive int, got {}",
+                                norm_file.string(), state_dim));
+  }
+  meta.state_dim = static_cast<int>(state_dim);
   meta.states =
       Normalizer::from_json(norm["states"], meta.state_dim, norm_file.string() + " states");
   const PolicyConfig& policy = meta.config.policy;

@@ -162,7 +162,10 @@ void TrainConfig::validate() const {
   require(grad_accumulation >= 1,
           fmt::format("train.grad_accumulation must be >= 1, got {}", grad_accumulation));
   require(std::isfinite(lr) && lr > 0, fmt::format("train.lr must be positive, got {}", lr));
-  require(weight_decay >= 0, fmt::format("train.weight_decay must be >= 0, got {}", weight_decay));
+  require(std::isfinite(weight_decay) && weight_decay >= 0,
+          fmt::format("train.weight_decay must be >= 0, got {}", weight_decay));
+  require(std::isfinite(adam_eps) && adam_eps > 0,
+          fmt::format("train.adam_eps must be positive, got {}", adam_eps));
   require(
       beta1 >= 0 && beta1 < 1 && beta2 >= 0 && beta2 < 1,
       fmt::format("train.beta1 and train.beta2 must be in [0, 1), got {} and {}", beta1, beta2));
@@ -175,7 +178,10 @@ void TrainConfig::validate() const {
           fmt::format("train.ema must be \"power\" or \"fixed\", got \"{}\"", ema));
   require(ema_decay >= 0 && ema_decay < 1,
           fmt::format("train.ema_decay must be in [0, 1), got {}", ema_decay));
-  require(grad_clip >= 0, fmt::format("train.grad_clip must be >= 0, got {}", grad_clip));
+  require(std::isfinite(ema_power) && ema_power > 0,
+          fmt::format("train.ema_power must be positive, got {}", ema_power));
+  require(std::isfinite(grad_clip) && grad_clip >= 0,
+          fmt::format("train.grad_clip must be >= 0, got {}", grad_clip));
   require(threads >= 1, fmt::format("train.threads must be >= 1, got {}", threads));
   require(log_every >= 1 && valid_every >= 1 && checkpoint_every >= 1,
           "train.log_every, train.valid_every and train.checkpoint_every must be >= 1");

@@ -294,6 +294,15 @@ std::vector<LossRecord> Trainer::run(const std::filesystem::path& run_dir,
       loss_count = 0;
     }
     if (meta_.step % t.checkpoint_every == 0 || last) {
+      // the EMA weights are what a robot runs: never save them non-finite
+      for (const torch::Tensor& p : ema_->parameters()) {
+        if (!torch::isfinite(p).all().item<bool>()) {
+          throw Error(fmt::format(
+              "training diverged at step {}: the EMA weights are not finite (check train.ema_*); "
+              "no checkpoint written",
+              meta_.step));
+        }
+      }
       write_checkpoint(run_dir, meta_, *model_, *ema_, optimizer_.get());
     }
   }

@@ -203,7 +203,8 @@ PolicyObservation ObservationSchema::decode(const WireMessage& message) const {
       const NdArray& a = require_array(message, f, obs_horizon_, {"<f4", "<f8"});
       const std::vector<double> v = a.to_doubles(f.key);
       for (std::size_t i = 0; i < v.size(); ++i) {
-        if (!std::isfinite(v[i])) {
+        // the policy computes in float: a larger float64 would become Inf
+        if (!std::isfinite(v[i]) || std::abs(v[i]) > std::numeric_limits<float>::max()) {
           throw ProtocolError(
               fmt::format("\"{}\" has a non-finite value ({}) in frame {}, "
                           "entry {}",

@@ -5,6 +5,7 @@
 #include <boost/asio.hpp>
 #include <boost/beast.hpp>
 #include <chrono>
+#include <cmath>
 #include <regex>
 
 #include "tandem/core/error.hpp"
@@ -112,7 +113,15 @@ RemotePolicy::RemotePolicy(const std::string& url, double timeout_s)
   schema_ = ObservationSchema::from_metadata(metadata_);
   window_.obs_horizon = schema_.obs_horizon();
   window_.state_keys = schema_.state_keys();
-  window_.policy_rate_hz = metadata_.value("policy_rate_hz", 10.0);
+  if (metadata_.contains("policy_rate_hz")) {
+    const nlohmann::json& rate = metadata_["policy_rate_hz"];
+    if (!rate.is_number() || !(rate.get<double>() > 0.0) || !std::isfinite(rate.get<double>())) {
+      throw ProtocolError(
+          fmt::format("remote policy {}: metadata policy_rate_hz must be a positive number, got {}",
+                      url, rate.dump()));
+    }
+    window_.policy_rate_hz = rate.get<double>();
+  }
   for (const WireField& f : schema_.fields()) {
     if (f.input != "state" && f.input != "prompt") window_.image_keys.push_back(f.input);
   }
@@ -169,7 +178,8 @@ ChunkDecision RemotePolicy::decide(const std::deque<ObservationFrame>& history, 
     return fallback;
   };
   d.reward = number("tandem/reward", -1.0);
-  d.active_basin = static_cast<int>(number("tandem/active_basin", -1.0));
+  const double basin = number("tandem/active_basin", -1.0);
+  d.active_basin = basin >= 0.0 && basin < 1e6 ? static_cast<int>(basin) : -1;
   d.pull_weight = number("tandem/pull_weight", 0.0);
   last_infer_ms_ = number("policy_timing/infer_ms", -1.0);
   return d;

@@ -27,10 +27,10 @@ ServedPolicy::ServedPolicy(Policy policy, std::optional<FkSteering> steering, Se
       schema_(ObservationSchema::from_policy(policy_)) {
   options_.validate(policy_.config().window.t_pred);
   const ActionMask& mask = policy_.mask();
-  if ((mask.position_is_delta() || steering_) && !schema_.has_position()) {
+  if (!schema_.has_position()) {
     throw ConfigError(
-        "serve: the policy's state_keys have no eef_pos, which delta actions and steering need "
-        "as the robot's position");
+        "serve: the policy's state_keys have no eef_pos; the safety filter (and delta actions "
+        "and steering) need the robot's observed position");
   }
   for (int i = 3; i < 7; ++i) {
     if (mask.is_delta(i) && !schema_.has_orientation())
@@ -78,8 +78,19 @@ nlohmann::json ServedPolicy::metadata() const {
             {"policy_rate_hz", c.window.policy_rate_hz},
             {"control_rate_hz", options_.speed * c.window.policy_rate_hz},
             {"execution", execution},
-            {"steering", steering}});
+            {"steering", steering},
+            {"safety", safety_metadata()}});
   return m;
+}
+
+nlohmann::json ServedPolicy::safety_metadata() const {
+  const SafetyLimits& l = options_.limits;
+  const double control_hz = options_.speed * policy_.config().window.policy_rate_hz;
+  return {{"workspace_min", {l.workspace_min.x(), l.workspace_min.y(), l.workspace_min.z()}},
+          {"workspace_max", {l.workspace_max.x(), l.workspace_max.y(), l.workspace_max.z()}},
+          {"max_step_m", l.max_step_m},
+          {"max_speed_m_s", l.max_step_m * control_hz},
+          {"max_gripper_step", l.max_gripper_step}};
 }
 
 }  // namespace tandem::serve

@@ -29,10 +29,17 @@ SessionReply Session::infer(const WireMessage& observation) {
   const ServeOptions& o = served_.options();
   const int t_pred = static_cast<int>(absolute.rows());
   reply.actions.resize(served_.reply_rows(), kStateDim);
-  if (!o.t_exec || !started_) filter_.reset(RobotState::from_vector(current));
-  if (o.t_exec && started_) {
-    reply.aligned_start = align_chunk(absolute.topRows(*o.t_exec), filter_.last_command().head<3>(),
-                                      o.max_truncation);
+  // Eq. 3 aligns against the previous reply's last target, but the limits are measured from the
+  // observed robot at every request (and it must be inside the box): a robot that was reset or
+  // moved between requests is never sent a step from where it used to be.
+  const Eigen::Vector3d previous_target = filter_.last_command().head<3>();
+  const RobotState observed = RobotState::from_vector(current);
+  filter_.reset(observed);
+  const bool continues =
+      started_ && (previous_target - observed.pose.position).norm() <= o.limits.max_step_m;
+  if (o.t_exec && continues) {
+    reply.aligned_start =
+        align_chunk(absolute.topRows(*o.t_exec), previous_target, o.max_truncation);
   }
   for (int i = 0; i < served_.reply_rows(); ++i) {
     const int h = std::min(reply.aligned_start + i, t_pred);

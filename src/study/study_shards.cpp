@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <fstream>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <type_traits>
@@ -117,7 +118,7 @@ void merge_study_shards(const fs::path& out, const std::vector<fs::path>& shards
   for (const fs::path& dir : shards) manifests.push_back(read_study_manifest(dir));
   const StudyManifest& first = manifests.front();
   const int n = first.shard.count;
-  std::vector<fs::path> dirs(static_cast<std::size_t>(n));
+  std::map<int, fs::path> by_index;  // not sized by the manifests' count, which may be anything
   for (std::size_t i = 0; i < shards.size(); ++i) {
     const StudyManifest& m = manifests[i];
     const std::string where = shards[i].string();
@@ -135,16 +136,19 @@ void merge_study_shards(const fs::path& out, const std::vector<fs::path>& shards
                                   shards.front().string(),
                                   first_difference(m.options, first.options)));
     }
-    fs::path& slot = dirs[static_cast<std::size_t>(m.shard.index)];
-    if (!slot.empty()) {
+    const auto [slot, added] = by_index.emplace(m.shard.index, shards[i]);
+    if (!added) {
       throw DataError(
-          fmt::format("{} and {} are both shard {}", slot.string(), where, m.shard.name()));
+          fmt::format("{} and {} are both shard {}", slot->second.string(), where, m.shard.name()));
     }
-    slot = shards[i];
   }
-  for (int i = 0; i < n; ++i) {
-    if (dirs[static_cast<std::size_t>(i)].empty())
-      throw DataError(fmt::format("study merge: shard {}/{} is missing", i, n));
+  std::vector<fs::path> dirs;
+  for (const auto& [index, dir] : by_index) {
+    if (index != static_cast<int>(dirs.size())) break;
+    dirs.push_back(dir);
+  }
+  if (static_cast<int>(dirs.size()) != n) {
+    throw DataError(fmt::format("study merge: shard {}/{} is missing", dirs.size(), n));
   }
   const auto each_row = [](const auto&, const auto&) { return false; };
   const std::string& study = first.study;

@@ -171,6 +171,27 @@ TEST(Executor, RefusesToStepWithoutASafeStart) {
   EXPECT_TRUE(ex.step(at(0.4), 0.2).holding);
 }
 
+TEST(Executor, RefusesAClockThatIsNotFiniteOrRunsBackwards) {
+  constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
+  Executor ex(config(4), SafetyLimits{});
+  EXPECT_THROW(ex.reset(at(0.4), kNan), SafetyError);
+  ex.reset(at(0.4), 1.0);
+  EXPECT_THROW(ex.submit(ramp(16, 0.01), ActionMask::delta_position(), at(0.4), kNan), SafetyError);
+  ex.submit(ramp(16, 0.01), ActionMask::delta_position(), at(0.4), 1.1);
+  EXPECT_THROW((void)ex.step(at(0.4), kNan), SafetyError);
+  (void)ex.step(at(0.4), 1.2);
+  // without the check a pending chunk would wait (and the robot hold) until the clock caught up
+  try {
+    (void)ex.step(at(0.4), 0.5);
+    FAIL();
+  } catch (const SafetyError& e) {
+    EXPECT_EQ(std::string(e.what()),
+              "executor: the tick time went back from 1.2 s to 0.5 s; reset() starts a new clock");
+  }
+  ex.reset(at(0.4), 0.0);  // a new episode may start its clock again
+  EXPECT_TRUE(ex.step(at(0.4), 0.0).holding);
+}
+
 TEST(Executor, NonFiniteActionIsHeldAndReported) {
   Executor ex(config(4), SafetyLimits{});
   ex.reset(at(0.4), 0.0);

@@ -115,6 +115,17 @@ TEST(SafetyFilter, HugeFiniteQuaternionsAreNormalisedNotZeroed) {
   EXPECT_NEAR(f.last_command()[kQw], std::sqrt(0.5), 1e-15);
 }
 
+TEST(SafetyFilter, HugeFiniteTargetQuaternionsAreNormalisedNotZeroed) {
+  SafetyFilter f(limits());
+  f.reset(start());
+  constexpr double kHuge = std::numeric_limits<double>::max();
+  StateVector target = start().vector();
+  target.segment<4>(kQx) << kHuge, kHuge, kHuge, kHuge;  // its norm overflows to Inf
+  const FilteredCommand c = f.filter(target);
+  for (int i = kQx; i <= kQw; ++i) EXPECT_DOUBLE_EQ(c.command[i], 0.5) << i;
+  EXPECT_TRUE(c.events.empty());
+}
+
 TEST(SafetyFilter, RejectsBoxesThatCouldOverflow) {
   SafetyLimits huge = limits();
   huge.workspace_min = Eigen::Vector3d::Constant(-1e308);

@@ -4,6 +4,8 @@
 
 #include <filesystem>
 #include <fstream>
+#include <string>
+#include <vector>
 
 #include "oracle.hpp"
 #include "tandem/core/error.hpp"
@@ -128,6 +130,89 @@ TEST(Dataset, ErrorsNameTheFileAndWhatIsMissing) {
   } catch (const DataError& e) {
     EXPECT_EQ(std::string(e.what()), "episode: 'phase' has 9 frames, the timestamps 10");
   }
+}
+
+// Files from another writer, each broken in one place (tests/oracles/oracle.py h5_damage): a
+// DataError naming the file, the dataset and what was expected, never a buffer overrun (the ASan
+// preset runs this test too) or an allocation of what the file merely declares.
+TEST(Dataset, DamagedFilesGiveErrorsNamingTheFileTheDatasetAndTheShape) {
+  const std::string dir = test::temp_dir();
+  const std::string good = dir + "/good.h5";
+  {
+    DatasetWriter writer(good, info());
+    writer.append(episode(20, 1.0f));
+    writer.append(episode(20, 2.0f));
+    writer.close(2);
+  }
+  struct Case {
+    std::string damage;
+    std::string message;
+  };
+  const std::vector<Case> cases = {
+      {"success_string", ": /data/demo_0: attribute 'success' must be a bool or an integer"},
+      {"success_array", ": /data/demo_0: attribute 'success' must be a single value"},
+      {"seed_array", ": /data/demo_0: attribute 'seed' must be a single value"},
+      {"fps_string", ": /data: attribute 'fps' must be a number"},
+      {"mask_2d", ": /mask: 'train' must be a string or a list of strings, has shape 8 x 2"},
+      {"mask_numbers", ": /mask: 'train' must hold strings"},
+      {"events_2d",
+       ": /data/demo_0: 'events' must be a string or a list of strings, has shape 8 x 2"},
+      {"events_empty", ": /data/demo_0: 'events' must be one JSON string, has 0 strings"},
+      {"actions_3",
+       ": /data/demo_0: 'actions' is 20 x 3, expected N x 8 (x, y, z, qx, qy, qz, qw, gripper)"},
+      {"timestamps_huge",
+       ": /data/demo_0: 'timestamps' has shape 35184372088832, more than the 16 GiB a dataset may "
+       "hold"},
+      {"phase_short", ": /data/demo_0: episode: 'phase' has 5 frames, the timestamps 20"},
+      {"image_4_channels",
+       ": /data/demo_0/obs: image 'scene_image' is 20 x 4 x 5 x 4, expected N x H x W x 3 (RGB)"},
+  };
+  nlohmann::json damages = nlohmann::json::array({"success_int64"});
+  for (const Case& c : cases) damages.push_back(c.damage);
+  const nlohmann::json paths =
+      test::run_oracle({{"op", "h5_damage"}, {"source", good}, {"dir", dir}, {"damages", damages}});
+  // another integer type for the flag is read, not overrun
+  EXPECT_TRUE(Dataset(paths["success_int64"].get<std::string>()).read("demo_0").success);
+  for (const Case& c : cases) {
+    const std::string path = paths[c.damage].get<std::string>();
+    try {
+      const Dataset dataset(path);
+      (void)dataset.mask("train");
+      (void)dataset.read("demo_0", true);
+      ADD_FAILURE() << c.damage << ": no error";
+    } catch (const DataError& e) {
+      EXPECT_EQ(std::string(e.what()), path + c.message) << c.damage;
+    }
+  }
+}
+
+TEST(DatasetWriter, NeverReplacesARecordingUnlessAskedTo) {
+  const std::string dir = test::temp_dir();
+  const std::string path = dir + "/d.h5";
+  {
+    DatasetWriter writer(path, info());
+    writer.append(episode(10, 1.0f));
+    writer.close();
+  }
+  try {
+    DatasetWriter again(path, info());
+    FAIL();
+  } catch (const DataError& e) {
+    EXPECT_EQ(std::string(e.what()),
+              path + ": the file exists; choose another output or pass --overwrite to replace it");
+  }
+  EXPECT_EQ(Dataset(path).demos().size(), 1u);
+  // an interrupted recording (a .partial left by a crash) holds finished episodes too
+  std::filesystem::rename(path, path + ".partial");
+  EXPECT_THROW(DatasetWriter(path, info()), DataError);
+  EXPECT_EQ(Dataset(path + ".partial").demos().size(), 1u);
+  {
+    DatasetWriter replacing(path, info(), true);
+    replacing.append(episode(10, 1.0f));
+    replacing.append(episode(10, 2.0f));
+    replacing.close();
+  }
+  EXPECT_EQ(Dataset(path).demos().size(), 2u);
 }
 
 TEST(Leakage, HandWorkedWindows) {

@@ -4,6 +4,7 @@ Usage: oracle.py IN.json OUT.json, where IN holds {"op": NAME, ...}. Run by Debi
 /usr/bin/python3; a missing module is an error, never a skip.
 """
 import json
+import os
 import sys
 
 import numpy as np
@@ -96,6 +97,59 @@ def h5_layout(req):
     return out
 
 
+def h5_damage(req):
+    """Copies a dataset once per damage and breaks one thing in each copy's /data/demo_0 the way
+    another writer could: DIR/DAMAGE.h5."""
+    paths = {}
+    for damage in req["damages"]:
+        paths[damage] = os.path.join(req["dir"], damage + ".h5")
+        damage_copy(req["source"], paths[damage], damage)
+    return paths
+
+
+def damage_copy(source, out, damage):
+    import shutil
+    import h5py
+    shutil.copyfile(source, out)
+    with h5py.File(out, "r+") as f:
+        demo = f["data/demo_0"]
+
+        def replace(group, name, **kwargs):
+            del group[name]
+            group.create_dataset(name, **kwargs)
+
+        if damage == "success_int64":
+            demo.attrs["success"] = np.int64(1)
+        elif damage == "success_string":
+            demo.attrs["success"] = "yes"
+        elif damage == "success_array":
+            demo.attrs["success"] = np.ones(64, dtype=np.int8)
+        elif damage == "seed_array":
+            demo.attrs["seed"] = np.arange(64, dtype=np.uint64)
+        elif damage == "fps_string":
+            f["data"].attrs["fps"] = "twenty"
+        elif damage == "mask_2d":
+            replace(f["mask"], "train", data=np.array([[b"demo_0", b"demo_1"]] * 8, dtype="S8"))
+        elif damage == "mask_numbers":
+            replace(f["mask"], "train", data=np.arange(3))
+        elif damage == "events_2d":
+            replace(demo, "events", data=np.array([[b"[]", b"[]"]] * 8, dtype="S4"))
+        elif damage == "events_empty":
+            replace(demo, "events", data=np.array([], dtype="S4"))
+        elif damage == "actions_3":
+            a = demo["actions"][()]
+            replace(demo, "actions", data=a[:, :3])
+        elif damage == "timestamps_huge":
+            replace(demo, "timestamps", shape=(2 ** 45,), dtype="<f8", chunks=(1024,))
+        elif damage == "phase_short":
+            p = demo["phase"][()]
+            replace(demo, "phase", data=p[:5])
+        elif damage == "image_4_channels":
+            replace(demo["obs"], "scene_image", data=np.zeros((demo["timestamps"].shape[0], 4, 5, 4), dtype=np.uint8))
+        else:
+            raise ValueError("unknown damage " + damage)
+
+
 def diffusion_schedule(req):
     """diffusers' betas_for_alpha_bar (squaredcos_cap_v2) and DDIMScheduler.set_timesteps
     ("leading" spacing, steps_offset 0), written out with numpy."""
@@ -118,7 +172,8 @@ def normalizer(req):
             "q01": np.percentile(x, 1, axis=0).tolist(), "q99": np.percentile(x, 99, axis=0).tolist()}
 
 
-OPS = {"diffusion_schedule": diffusion_schedule, "normalizer": normalizer, "h5_layout": h5_layout, "meanshift": meanshift, "bin_seeds": bin_seeds, "jerk": jerk, "kde": kde,
+OPS = {"diffusion_schedule": diffusion_schedule, "normalizer": normalizer, "h5_layout": h5_layout,
+       "h5_damage": h5_damage, "meanshift": meanshift, "bin_seeds": bin_seeds, "jerk": jerk, "kde": kde,
        "statistics": statistics, "ttest_rel": ttest_rel}
 
 if __name__ == "__main__":

@@ -184,7 +184,9 @@ TEST(Trainer, DatasetsThatDoNotFitTheConfigAreRejectedWithTheKey) {
     (void)load_training_data(bad, ok.policy);
     FAIL();
   } catch (const DataError& e) {
-    EXPECT_NE(std::string(e.what()).find("7 columns"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("/data/demo_0: 'actions' is 20 x 7, expected N x 8"),
+              std::string::npos)
+        << e.what();
   }
 }
 
@@ -235,6 +237,18 @@ TEST(PolicyConfig, YamlPresetsOverridesAndUnknownFields) {
   apply_override(heads, "policy.model.heads=7");
   EXPECT_THROW((void)run_config_from_json(heads), ConfigError);
   EXPECT_THROW(apply_override(heads, "no-equals-sign"), ConfigError);
+  // values that train "fine" but give NaN EMA weights, the ones a robot runs
+  for (const char* bad : {"train.ema_power=-1", "train.adam_eps=0", "train.grad_clip=-1"}) {
+    nlohmann::json b = j;
+    apply_override(b, bad);
+    const std::string field = std::string(bad).substr(0, std::string(bad).find('='));
+    try {
+      (void)run_config_from_json(b);
+      ADD_FAILURE() << bad;
+    } catch (const ConfigError& e) {
+      EXPECT_NE(std::string(e.what()).find(field), std::string::npos) << e.what();
+    }
+  }
 }
 
 TEST(Attention, TheCpuKernelEqualsLibTorchsOpsForSelfAndCrossAttention) {
@@ -309,6 +323,31 @@ TEST(Cli, TrainSampleAndBadInputs) {
       test::run_cli("sample --policy " + run + " --dataset " + file.string() + " --index 100000");
   EXPECT_EQ(range.exit_code, 1);
   EXPECT_NE(range.output.find("out of range"), std::string::npos) << range.output;
+  EXPECT_NE(
+      test::run_cli("evaluate --policy " + run + " --dataset " + file.string() + " --max-windows 0")
+          .exit_code,
+      0);
+
+  // a checkpoint written at a step that was not logged has no history; resuming it to the same
+  // --steps has nothing to do (it used to read history.back() of an empty list)
+  const fs::path step = fs::path(run) / "step_0000020";
+  std::ofstream(step / "state.json") << R"({"step": 20, "history": []})";
+  const auto resumed =
+      test::run_cli("train --config " + config + " --dataset " + file.string() + " --out " + run +
+                    " --steps 20 --resume --set policy.state_keys=[eef_pos,hand_pos]");
+  EXPECT_EQ(resumed.exit_code, 0) << resumed.output;
+  EXPECT_NE(resumed.output.find("nothing to train"), std::string::npos) << resumed.output;
+  // hand-edited statistics: the file and the field, not a JSON library's type error
+  std::ofstream(step / "normalization.json")
+      << R"({"state_dim": 6, "states": {"mode": "zscore", "mean": ["a"], "std": [], "q01": [],)"
+         R"( "q99": []}, "actions": {}})";
+  const auto edited =
+      test::run_cli("sample --policy " + run + " --dataset " + file.string() + " --index 0");
+  EXPECT_EQ(edited.exit_code, 1);
+  EXPECT_NE(edited.output.find((step / "normalization.json").string() +
+                               " states: normalisation field \"mean\" must hold finite numbers"),
+            std::string::npos)
+      << edited.output;
 }
 
 }  // namespace

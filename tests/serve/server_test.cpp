@@ -217,6 +217,37 @@ TEST(Session, ExecutorRepliesStartAtTheAlignedStepAfterThePreviousCommand) {
   EXPECT_THROW(ServedPolicy(Policy::load(t.run), std::nullopt, options), ConfigError);
 }
 
+// openpi clients keep one connection across episodes: after a reset the robot is elsewhere, and
+// the safety filter must measure from where it is, not from the previous reply's last target
+TEST(Session, ExecutorRepliesAreLimitedFromTheObservedRobotAtEveryRequest) {
+  const Trained& t = trained();
+  const Policy policy = Policy::load(t.run);
+  PolicyObservation obs = window(policy, t.file, 9);
+  ServeOptions options;
+  options.seed = 11;
+  options.t_exec = 4;
+  options.speed = 1.5;
+  const ServedPolicy s(Policy::load(t.run), std::nullopt, options);
+  // announced: the per-command step limit as a speed at 1.5 x 10 Hz
+  EXPECT_DOUBLE_EQ(s.metadata()["safety"]["max_speed_m_s"].get<double>(), 0.08 * 15.0);
+  EXPECT_EQ(s.metadata()["safety"]["workspace_max"], nlohmann::json::array({1.0, 1.0, 1.5}));
+  Session session(s);
+  (void)session.infer(message(obs, 2, 7));
+  // the robot was put back 0.5 m away (both frames of the observation: x is entry 0 of 7)
+  PolicyObservation moved = obs;
+  moved.states(0, 0) -= 0.5F;
+  moved.states(0, 7) -= 0.5F;
+  const Eigen::Vector3d observed(moved.states(0, 7), moved.states(0, 8), moved.states(0, 9));
+  const SessionReply after_reset = session.infer(message(moved, 2, 7));
+  EXPECT_EQ(after_reset.aligned_start, 1);  // a first chunk: nothing to align with
+  EXPECT_LE((after_reset.actions.row(0).head<3>().transpose() - observed).norm(),
+            options.limits.max_step_m + 1e-9);
+  // and an observed state outside the box is refused on any request, not only the first
+  PolicyObservation outside = obs;
+  outside.states(0, 7) = 5.0F;
+  EXPECT_THROW((void)session.infer(message(outside, 2, 7)), SafetyError);
+}
+
 TEST(Session, ObservationsThatDoNotFitNameTheKeyAndTheExpectedShape) {
   const Trained& t = trained();
   const ServedPolicy s(Policy::load(t.run), std::nullopt, {});

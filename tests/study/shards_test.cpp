@@ -4,6 +4,8 @@
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
+#include <filesystem>
+#include <fstream>
 #include <set>
 
 #include "oracle.hpp"
@@ -122,6 +124,13 @@ TEST(StudyShards, MergeRefusesFoldersThatAreNotTheShardsOfOneRun) {
   EXPECT_NE(merge_error({"a0", "whole"}).find("shard 0/1 of a run in 1 parts"), std::string::npos);
   fs::create_directories(dir / "empty");
   EXPECT_NE(merge_error({"a0", "empty"}).find("study.json: cannot read"), std::string::npos);
+  // a hand-edited manifest claiming two billion shards: refused, not a two-billion-entry table
+  fs::create_directories(dir / "huge");
+  fs::copy(dir / "a0", dir / "huge", fs::copy_options::recursive);
+  std::string manifest = test::read_text(dir / "huge" / "study.json");
+  manifest.replace(manifest.find("\"0/2\""), 5, "\"0/2147483647\"");
+  std::ofstream(dir / "huge" / "study.json") << manifest;
+  EXPECT_EQ(merge_error({"huge"}), "study merge: shard 1/2147483647 is missing");
   EXPECT_EQ(merge_error({"a1", "a0"}), "merged");
   const auto bad = test::run_cli(jerk + " --shard 1/x --out " + (dir / "x").string());
   EXPECT_EQ(bad.exit_code, 1);

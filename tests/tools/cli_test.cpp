@@ -114,6 +114,11 @@ TEST_F(Cli, BadInputNamesFileLineAndExpectation) {
       {"basins --out /dev/null --points", "x,y\n1,2\n",
        ":1: expected the header 'x,y,z', got 'x,y'"},
       {"basins --out /dev/null --points", "x,y,z\n", ": expected at least 1 data rows, got 0"},
+      {"jerk --trajectory",
+       "t,x,y,z\n0,0,0,0\n1e-120,1,0,0\n2e-120,8,0,0\n3e-120,27,0,0\n4e-120,64,0,0\n"
+       "5e-120,125,0,0\n6e-120,216,0,0\n",
+       ": jerk: the positions or their third derivative are not finite (NaN positions, or "
+       "timestamps too close together for the positions' scale)"},
   };
   for (std::size_t i = 0; i < cases.size(); ++i) {
     const std::string path = write("bad" + std::to_string(i) + ".csv", cases[i].file_content);

@@ -108,8 +108,19 @@ void run_info(const InfoOptions& o) {
     for (int p : e.phase) ++phase_frames[p];
     for (int p : e.robot_phase) ++robot_frames[p];
     frames += e.size();
-    for (const auto& ev : nlohmann::json::parse(e.events_json))
+    const nlohmann::json labelled = nlohmann::json::parse(e.events_json, nullptr, false);
+    if (!labelled.is_array()) {
+      throw DataError(
+          fmt::format("{}: /data/{}/events is not a JSON list of events", o.file, demo));
+    }
+    for (const nlohmann::json& ev : labelled) {
+      if (!ev.is_object() || !ev.contains("kind") || !ev["kind"].is_string()) {
+        throw DataError(
+            fmt::format("{}: /data/{}/events: every event must be an object with a string 'kind'",
+                        o.file, demo));
+      }
       ++events[ev["kind"].get<std::string>()];
+    }
     if (!waiting.empty()) leakage += action_leakage(e.robot_phase, waiting, stride, o.t_pred);
   }
   const std::size_t n = dataset.demos().size();

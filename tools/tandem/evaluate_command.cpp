@@ -24,7 +24,8 @@ void add_evaluate_command(CLI::App& app) {
       ->required();
   cmd->add_option("--max-windows", o->max_windows,
                   "evaluate at most this many windows (evenly spaced)")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   cmd->add_option("--seed", o->seed, "sampling seed")->capture_default_str();
   cmd->add_option("--threads", o->threads, "torch intra-op threads")->capture_default_str();
   cmd->callback([o] {

@@ -7,6 +7,7 @@
 #include "commands.hpp"
 #include "tandem/core/atomic_file.hpp"
 #include "tandem/core/csv.hpp"
+#include "tandem/core/error.hpp"
 #include "tandem/core/statistics.hpp"
 #include "tandem/metrics/jerk.hpp"
 
@@ -24,7 +25,12 @@ void add_jerk_command(CLI::App& app) {
   cmd->callback([options] {
     const CsvTable table = read_csv(options->trajectory, {"t", "x", "y", "z"}, 7);
     table.require_strictly_increasing("t");
-    const JerkSeries series = jerk(table.values.rightCols(3), table.column("t"));
+    JerkSeries series;
+    try {
+      series = jerk(table.values.rightCols(3), table.column("t"));
+    } catch (const DataError& e) {
+      throw DataError(fmt::format("{}: {}", options->trajectory, e.what()));
+    }
     if (!options->out.empty()) {
       std::string csv = "t,jerk\n";
       for (Eigen::Index i = 0; i < series.magnitude.size(); ++i) {

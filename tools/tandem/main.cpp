@@ -39,6 +39,11 @@ int main(int argc, char** argv) {
   } catch (const tandem::Error& e) {
     std::cerr << "tandem: error: " << e.what() << "\n";
     return 1;
+  } catch (const std::exception& e) {
+    // a library beneath (torch, HDF5, JSON, the file system) failed where tandem did not check
+    // first: still an error message and exit status 1, not an abort
+    std::cerr << "tandem: error: " << e.what() << "\n";
+    return 1;
   }
   return 0;
 }

@@ -24,6 +24,7 @@ struct RecordOptions {
   std::string cameras;
   int image_size = 96;
   bool idle = false;
+  bool overwrite = false;
 };
 
 std::vector<std::string> split_list(const std::string& list) {
@@ -63,7 +64,7 @@ void run_record(const RecordOptions& o) {
   info.env_config_json = sim::env_config_json(env_options);
   info.phase_codes = sim::collaborator_phase_codes();
   info.robot_phase_codes = sim::teleoperator_phase_codes();
-  DatasetWriter writer(out, info);
+  DatasetWriter writer(out, info, o.overwrite);
 
   std::unique_ptr<sim::Env> env;
   std::unique_ptr<sim::Renderer> renderer;
@@ -108,6 +109,8 @@ void add_record_command(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--seed", options->seed, "base seed")->capture_default_str();
   cmd->add_option("--out", options->out, "dataset file (.h5)")->required();
+  cmd->add_flag("--overwrite", options->overwrite,
+                "replace an existing --out file (and an interrupted <out>.partial)");
   cmd->add_option("--cameras", options->cameras, "cameras to record: scene,wrist (default none)");
   cmd->add_option("--image-size", options->image_size, "camera resolution (square)")
       ->capture_default_str();

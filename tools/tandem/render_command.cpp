@@ -34,11 +34,16 @@ void run_render(const RenderOptions& o) {
   const EpisodeRecord e = dataset.read(demo);
   // replay the recorded actions in the same simulator: it is deterministic for a seed
   sim::EnvOptions options;
-  const nlohmann::json config = nlohmann::json::parse(dataset.info().env_config_json);
-  options.task = config.value("task", dataset.info().task);
-  options.idle = config.value("idle", false);
-  options.control_hz = config.value("control_hz", dataset.info().fps);
-  options.time_limit = config.value("time_limit", 0.0);
+  try {
+    const nlohmann::json config = nlohmann::json::parse(dataset.info().env_config_json);
+    options.task = config.value("task", dataset.info().task);
+    options.idle = config.value("idle", false);
+    options.control_hz = config.value("control_hz", dataset.info().fps);
+    options.time_limit = config.value("time_limit", 0.0);
+  } catch (const nlohmann::json::exception& error) {
+    throw DataError(fmt::format("{}: /data attribute env_args is not the simulator's settings: {}",
+                                o.dataset, error.what()));
+  }
   options.profile = sim::profile_by_name(e.profile);
   options.image_width = options.image_height = o.image_size;
   sim::Env env(options);
@@ -48,7 +53,14 @@ void run_render(const RenderOptions& o) {
   std::vector<sim::Image> frames;
   Progress progress("rendering", static_cast<int>(e.size()));
   double deviation = 0.0;
-  const FrameMatrix& recorded = e.obs.at("eef_pos");
+  const auto eef = e.obs.find("eef_pos");
+  if (eef == e.obs.end() || eef->second.cols() != 3) {
+    throw DataError(
+        fmt::format("{}: /data/{}/obs/eef_pos (N x 3) is missing; the replay is "
+                    "checked against it",
+                    o.dataset, demo));
+  }
+  const FrameMatrix& recorded = eef->second;
   for (std::size_t i = 0; i < e.size(); ++i) {
     const Eigen::Vector3d now = env.observe().robot.pose.position;
     deviation = std::max(

@@ -30,6 +30,7 @@ struct RolloutOptions {
   double latency_ms = 0.0;
   bool blocking = false;
   bool idle = false;
+  bool overwrite = false;
   double time_limit = 0.0;
   std::uint64_t seed = 1000;
   std::string out;
@@ -56,7 +57,7 @@ std::unique_ptr<ChunkPolicy> make_policy(const RolloutOptions& o, double& policy
           "with --remote the server samples and steers: start `tandem serve` with --steer/--pull");
     }
     auto remote = std::make_unique<serve::RemotePolicy>(o.remote);
-    policy_rate_hz = remote->metadata().value("policy_rate_hz", 10.0);
+    policy_rate_hz = remote->policy_rate_hz();
     return remote;
 #endif
   }
@@ -89,7 +90,7 @@ void run_rollouts(const RolloutOptions& o) {
     info.fps = rollout.env().options().control_hz;
     info.env_config_json = sim::env_config_json(rollout.env().options());
     info.phase_codes = sim::collaborator_phase_codes();
-    writer.emplace(o.out, info);
+    writer.emplace(o.out, info, o.overwrite);
   }
   fmt::print("{} on {} with {}: T_a {}, speed {}, {}{}latency {} ms\n",
              o.remote.empty() ? o.policy : o.remote, o.task, o.profile, o.t_exec, o.speed,
@@ -169,6 +170,7 @@ void add_rollout_command(CLI::App& app) {
   cmd->add_option("--time-limit", o->time_limit, "seconds per episode (0: the task's)");
   cmd->add_option("--seed", o->seed, "first episode seed")->capture_default_str();
   cmd->add_option("--out", o->out, "rollout log (.h5)");
+  cmd->add_flag("--overwrite", o->overwrite, "replace an existing --out file");
   cmd->add_option("--threads", o->threads, "torch intra-op threads")->capture_default_str();
   cmd->callback([o] { run_rollouts(*o); });
 }

@@ -3,6 +3,7 @@
 
 #include <chrono>
 #include <cstdio>
+#include <vector>
 
 #include "commands.hpp"
 #include "steering_options.hpp"
@@ -26,6 +27,13 @@ struct ServeOptionsCli {
   double idle_timeout_s = 300.0;
   std::uint64_t seed = 0;
   int threads = 1;
+  serve::ServeOptions defaults;
+  std::vector<double> workspace_min{defaults.limits.workspace_min.begin(),
+                                    defaults.limits.workspace_min.end()};
+  std::vector<double> workspace_max{defaults.limits.workspace_max.begin(),
+                                    defaults.limits.workspace_max.end()};
+  double max_step_m = defaults.limits.max_step_m;
+  double max_gripper_step = defaults.limits.max_gripper_step;
 };
 
 void log_line(const std::string& line) {
@@ -40,6 +48,10 @@ void serve(const ServeOptionsCli& o) {
   if (o.t_exec > 0) options.t_exec = o.t_exec;
   options.speed = o.speed;
   options.seed = o.seed;
+  options.limits.workspace_min = Eigen::Vector3d(o.workspace_min.data());
+  options.limits.workspace_max = Eigen::Vector3d(o.workspace_max.data());
+  options.limits.max_step_m = o.max_step_m;
+  options.limits.max_gripper_step = o.max_gripper_step;
   auto served = std::make_shared<const serve::ServedPolicy>(Policy::load(o.policy),
                                                             make_steering(o.steering), options);
   serve::ServerConfig config;
@@ -64,6 +76,14 @@ void serve(const ServeOptionsCli& o) {
                        o.steering.any()
                            ? fmt::format(", steer {} pull {}", o.steering.steer, o.steering.pull)
                            : std::string()));
+  // the step limit is per command: what it means for the arm is a speed
+  const nlohmann::json& safety = m["safety"];
+  log_line(
+      fmt::format("safety: workspace {} .. {} m, at most {} m per command = {:.2f} m/s at {} "
+                  "Hz, gripper {} per command",
+                  safety["workspace_min"].dump(), safety["workspace_max"].dump(), o.max_step_m,
+                  safety["max_speed_m_s"].get<double>(), m["control_rate_hz"].get<double>(),
+                  o.max_gripper_step));
   log_line(fmt::format("listening on ws://{}:{} (health: http://{}:{}/healthz)", o.host,
                        server.port(), o.host, server.port()));
   server.run();
@@ -97,6 +117,20 @@ void add_serve_command(CLI::App& app) {
   cmd->add_option("--seed", o->seed, "every connection samples from this seed")
       ->capture_default_str();
   cmd->add_option("--threads", o->threads, "torch intra-op threads")->capture_default_str();
+  cmd->add_option("--workspace-min", o->workspace_min,
+                  "safety box, lower corner x,y,z in the robot base frame (m)")
+      ->expected(3)
+      ->delimiter(',')
+      ->capture_default_str();
+  cmd->add_option("--workspace-max", o->workspace_max, "safety box, upper corner x,y,z (m)")
+      ->expected(3)
+      ->delimiter(',')
+      ->capture_default_str();
+  cmd->add_option("--max-step-m", o->max_step_m,
+                  "largest position change per command (m); x control_rate_hz = speed limit")
+      ->capture_default_str();
+  cmd->add_option("--max-gripper-step", o->max_gripper_step, "largest gripper change per command")
+      ->capture_default_str();
   cmd->callback([o] { serve(*o); });
 }
 

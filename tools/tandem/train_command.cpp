@@ -65,6 +65,11 @@ void add_train_command(CLI::App& app) {
                           : fmt::format("loss {:.4f} {:.0f} samples/s", p.loss, p.samples_per_s));
     });
     progress.finish();
+    if (history.empty()) {
+      fmt::print("nothing to train: {} has reached --steps {} already\n", o->out,
+                 config.train.steps);
+      return;
+    }
     const LossRecord& last = history.back();
     fmt::print("step {}: loss {:.5f}, validation loss {:.5f} -> {}\n", last.step, last.loss,
                last.valid_loss, o->out);

@@ -54,18 +54,19 @@ class Executor {
   /// Throws ConfigError when the configuration or limits are invalid.
   Executor(const ExecutorConfig& config, const SafetyLimits& limits);
 
-  /// Starts an episode from the measured state, dropping any queued or pending chunk; throws
-  /// SafetyError if the state is unsafe (the executor then refuses to step until a reset works).
+  /// Starts an episode from the measured state at time `now` (s), dropping any queued or pending
+  /// chunk; throws SafetyError if the state is unsafe or `now` is not finite (the executor then
+  /// refuses to step until a reset works).
   void reset(const RobotState& state, double now);
   /// True when the caller should run the policy on the newest observation and submit the chunk.
   [[nodiscard]] bool needs_chunk() const;
   /// Hands over a chunk predicted from an observation whose state was `reference`; it becomes
   /// usable at `ready_at` (request time + latency). Throws DataError when it has fewer than T_p
-  /// rows.
+  /// rows, SafetyError when `ready_at` is not finite.
   void submit(const ActionChunk& chunk, const ActionMask& mask, const RobotState& reference,
               double ready_at);
   /// One control tick at time `now` with the newest measured state. Throws SafetyError unless
-  /// reset() succeeded.
+  /// reset() succeeded, or when `now` is not finite or earlier than the previous tick's.
   ExecutorStep step(const RobotState& observed, double now);
 
   /// The settings in force.
@@ -93,6 +94,7 @@ class Executor {
   std::optional<Pending> pending_;
   std::deque<Queued> queue_;
   int chunk_count_ = 0;
+  double last_tick_ = 0.0;
 };
 
 }  // namespace tandem

@@ -27,8 +27,10 @@ struct DatasetInfo {
 /// train/valid masks and renames it to `path`.
 class DatasetWriter {
  public:
-  /// Creates `<path>.partial`; throws DataError naming the path when it cannot be created.
-  DatasetWriter(const std::filesystem::path& path, const DatasetInfo& info);
+  /// Creates `<path>.partial`; throws DataError naming the path when it cannot be created, or
+  /// when `path` or `<path>.partial` (an interrupted recording's episodes) already exists and
+  /// `overwrite` is false: a recording is never replaced by accident.
+  DatasetWriter(const std::filesystem::path& path, const DatasetInfo& info, bool overwrite = false);
   ~DatasetWriter();
   DatasetWriter(const DatasetWriter&) = delete;
   DatasetWriter& operator=(const DatasetWriter&) = delete;

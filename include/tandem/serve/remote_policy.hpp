@@ -36,6 +36,8 @@ class RemotePolicy final : public ChunkPolicy {
                                      Rng& rng) override;
   /// The server's metadata.
   [[nodiscard]] const nlohmann::json& metadata() const { return metadata_; }
+  /// The server's policy rate (metadata policy_rate_hz, checked; 10 Hz when absent).
+  [[nodiscard]] double policy_rate_hz() const { return window_.policy_rate_hz; }
   /// The server's last policy_timing/infer_ms (ms), -1 before the first request.
   [[nodiscard]] double last_infer_ms() const { return last_infer_ms_; }
 

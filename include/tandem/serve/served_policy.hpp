@@ -44,6 +44,9 @@ class ServedPolicy {
   /// The metadata frame: action_horizon, action_dim, tandem_version, steering settings,
   /// observation_shapes and what a tandem client needs to build observations.
   [[nodiscard]] nlohmann::json metadata() const;
+  /// The limits every reply is filtered with (metadata "safety"): the workspace box, the step
+  /// limits per command and what the position step means as a speed at control_rate_hz.
+  [[nodiscard]] nlohmann::json safety_metadata() const;
 
  private:
   Policy policy_;
