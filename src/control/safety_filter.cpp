@@ -46,6 +46,10 @@ void SafetyLimits::validate() const {
     throw ConfigError(
         fmt::format("safety.max_gripper_step must be positive, got {}", max_gripper_step));
   }
+  if (!std::isfinite(max_rotation_rad) || max_rotation_rad <= 0.0) {
+    throw ConfigError(fmt::format(
+        "safety.max_rotation_rad must be a positive angle in radians, got {}", max_rotation_rad));
+  }
 }
 
 const char* to_string(SafetyEventKind kind) {
@@ -62,6 +66,8 @@ const char* to_string(SafetyEventKind kind) {
       return "gripper-limit";
     case SafetyEventKind::kDegenerateOrientation:
       return "degenerate-orientation";
+    case SafetyEventKind::kRotationLimit:
+      return "rotation-limit";
   }
   return "unknown";
 }
@@ -133,6 +139,18 @@ FilteredCommand SafetyFilter::filter(const StateVector& target) {
     out.events.push_back({SafetyEventKind::kDegenerateOrientation,
                           fmt::format("quaternion norm {}", c.segment<4>(kQx).norm())});
     c.segment<4>(kQx) = last_.segment<4>(kQx);
+  }
+  // then its rate: at most max_rotation_rad from the last command, along the shorter arc (q and
+  // -q are the same orientation)
+  const Eigen::Quaterniond from_q(last_[kQw], last_[kQx], last_[kQy], last_[kQz]);
+  const Eigen::Quaterniond to_q(c[kQw], c[kQx], c[kQy], c[kQz]);
+  const double angle = from_q.angularDistance(to_q);
+  if (angle > limits_.max_rotation_rad) {
+    const Eigen::Quaterniond limited = from_q.slerp(limits_.max_rotation_rad / angle, to_q);
+    c.segment<4>(kQx) << limited.x(), limited.y(), limited.z(), limited.w();
+    out.events.push_back(
+        {SafetyEventKind::kRotationLimit,
+         fmt::format("rotation {:.4f} rad -> {:.4f} rad", angle, limits_.max_rotation_rad)});
   }
 
   // gripper: range, then rate

@@ -90,6 +90,7 @@ nlohmann::json ServedPolicy::safety_metadata() const {
           {"workspace_max", {l.workspace_max.x(), l.workspace_max.y(), l.workspace_max.z()}},
           {"max_step_m", l.max_step_m},
           {"max_speed_m_s", l.max_step_m * control_hz},
+          {"max_rotation_rad", l.max_rotation_rad},
           {"max_gripper_step", l.max_gripper_step}};
 }
 

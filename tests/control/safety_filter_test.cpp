@@ -2,7 +2,9 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <limits>
+#include <numbers>
 
 #include "tandem/core/error.hpp"
 #include "tandem/core/random.hpp"
@@ -117,13 +119,40 @@ TEST(SafetyFilter, HugeFiniteQuaternionsAreNormalisedNotZeroed) {
 
 TEST(SafetyFilter, HugeFiniteTargetQuaternionsAreNormalisedNotZeroed) {
   SafetyFilter f(limits());
-  f.reset(start());
+  RobotState s = start();
+  s.pose.orientation.coeffs() << 0.5, 0.5, 0.5, 0.5;  // the huge target's orientation
+  f.reset(s);
   constexpr double kHuge = std::numeric_limits<double>::max();
-  StateVector target = start().vector();
+  StateVector target = s.vector();
   target.segment<4>(kQx) << kHuge, kHuge, kHuge, kHuge;  // its norm overflows to Inf
   const FilteredCommand c = f.filter(target);
   for (int i = kQx; i <= kQw; ++i) EXPECT_DOUBLE_EQ(c.command[i], 0.5) << i;
   EXPECT_TRUE(c.events.empty());
+}
+
+TEST(SafetyFilter, RotationIsLimitedPerCommandAlongTheShorterArc) {
+  SafetyFilter f(limits());  // max_rotation_rad 0.5, starting at the identity
+  f.reset(start());
+  const auto about_z = [](double angle) {  // [qx qy qz qw] of a rotation about z
+    return Eigen::Vector4d(0.0, 0.0, std::sin(angle / 2), std::cos(angle / 2));
+  };
+  StateVector target = start().vector();
+  target.segment<4>(kQx) = about_z(std::numbers::pi / 2);  // a 90 degree wrist turn in one tick
+  const FilteredCommand turned = f.filter(target);
+  EXPECT_LT((turned.command.segment<4>(kQx) - about_z(0.5)).cwiseAbs().maxCoeff(), 1e-12);
+  ASSERT_EQ(turned.events.size(), 1u);
+  EXPECT_EQ(turned.events[0].kind, SafetyEventKind::kRotationLimit);
+  // -q is the same orientation as q: no rotation, nothing to limit
+  target.segment<4>(kQx) = -about_z(0.5);
+  EXPECT_TRUE(f.filter(target).events.empty());
+  // 170 degrees written with the "long" sign: the shorter arc is 170 degrees the same way round,
+  // so the filter turns 0.5 rad further along it, not back through 190 degrees
+  target.segment<4>(kQx) = -about_z(0.5 + 170.0 * std::numbers::pi / 180.0);
+  const Eigen::Vector4d q = f.filter(target).command.segment<4>(kQx);
+  EXPECT_LT(
+      std::min((q - about_z(1.0)).cwiseAbs().maxCoeff(), (q + about_z(1.0)).cwiseAbs().maxCoeff()),
+      1e-12)
+      << q.transpose();
 }
 
 TEST(SafetyFilter, RejectsBoxesThatCouldOverflow) {

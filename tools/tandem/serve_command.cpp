@@ -34,6 +34,7 @@ struct ServeOptionsCli {
                                     defaults.limits.workspace_max.end()};
   double max_step_m = defaults.limits.max_step_m;
   double max_gripper_step = defaults.limits.max_gripper_step;
+  double max_rotation_rad = defaults.limits.max_rotation_rad;
 };
 
 void log_line(const std::string& line) {
@@ -52,6 +53,7 @@ void serve(const ServeOptionsCli& o) {
   options.limits.workspace_max = Eigen::Vector3d(o.workspace_max.data());
   options.limits.max_step_m = o.max_step_m;
   options.limits.max_gripper_step = o.max_gripper_step;
+  options.limits.max_rotation_rad = o.max_rotation_rad;
   auto served = std::make_shared<const serve::ServedPolicy>(Policy::load(o.policy),
                                                             make_steering(o.steering), options);
   serve::ServerConfig config;
@@ -80,10 +82,10 @@ void serve(const ServeOptionsCli& o) {
   const nlohmann::json& safety = m["safety"];
   log_line(
       fmt::format("safety: workspace {} .. {} m, at most {} m per command = {:.2f} m/s at {} "
-                  "Hz, gripper {} per command",
+                  "Hz, {} rad and gripper {} per command",
                   safety["workspace_min"].dump(), safety["workspace_max"].dump(), o.max_step_m,
                   safety["max_speed_m_s"].get<double>(), m["control_rate_hz"].get<double>(),
-                  o.max_gripper_step));
+                  o.max_rotation_rad, o.max_gripper_step));
   log_line(fmt::format("listening on ws://{}:{} (health: http://{}:{}/healthz)", o.host,
                        server.port(), o.host, server.port()));
   server.run();
@@ -130,6 +132,9 @@ void add_serve_command(CLI::App& app) {
                   "largest position change per command (m); x control_rate_hz = speed limit")
       ->capture_default_str();
   cmd->add_option("--max-gripper-step", o->max_gripper_step, "largest gripper change per command")
+      ->capture_default_str();
+  cmd->add_option("--max-rotation-rad", o->max_rotation_rad,
+                  "largest orientation change per command (rad)")
       ->capture_default_str();
   cmd->callback([o] { serve(*o); });
 }

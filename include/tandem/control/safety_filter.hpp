@@ -14,6 +14,7 @@ struct SafetyLimits {
   Eigen::Vector3d workspace_max{1.0, 1.0, 1.5};    ///< upper corner of the workspace box (m)
   double max_step_m = 0.05;        ///< largest position change between two commands (m)
   double max_gripper_step = 0.25;  ///< largest gripper change between two commands
+  double max_rotation_rad = 0.5;   ///< largest orientation change between two commands (rad)
 
   /// Throws ConfigError naming the field unless every limit is finite and consistent.
   void validate() const;
@@ -27,6 +28,7 @@ enum class SafetyEventKind {
   kStepLimit,              ///< the position step was shortened to max_step_m
   kGripperLimit,           ///< the gripper target was clamped to [0, 1] or rate-limited
   kDegenerateOrientation,  ///< the quaternion had (near) zero norm: the last orientation was kept
+  kRotationLimit,          ///< the orientation change was shortened to max_rotation_rad
 };
 
 /// The name of an event kind, e.g. "non-finite-action".
@@ -54,7 +56,8 @@ class SafetyFilter {
   /// the workspace box: there is then no safe command to hold, and the filter refuses to filter
   /// or hold until a reset succeeds.
   void reset(const RobotState& state);
-  /// The safe version of `target`: NaN/Inf -> hold, then box clamp, step and gripper limits.
+  /// The safe version of `target`: NaN/Inf -> hold, then box clamp, step, rotation and gripper
+  /// limits.
   /// Throws SafetyError unless reset() succeeded.
   FilteredCommand filter(const StateVector& target);
   /// The last safe command again, reporting why it is held. Throws SafetyError unless reset()
