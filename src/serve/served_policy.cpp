@@ -62,6 +62,16 @@ nlohmann::json ServedPolicy::metadata() const {
                               {"speed", options_.speed},
                               {"max_truncation", options_.max_truncation}};
   if (options_.t_exec) execution["t_exec"] = *options_.t_exec;
+  const double control_hz = options_.speed * c.window.policy_rate_hz;
+  const SafetyLimits& l = options_.limits;
+  // the step limit is per command: what it allows the arm is a speed at the command rate
+  const nlohmann::json safety = {
+      {"workspace_min", {l.workspace_min.x(), l.workspace_min.y(), l.workspace_min.z()}},
+      {"workspace_max", {l.workspace_max.x(), l.workspace_max.y(), l.workspace_max.z()}},
+      {"max_step_m", l.max_step_m},
+      {"max_speed_m_s", l.max_step_m * control_hz},
+      {"max_rotation_rad", l.max_rotation_rad},
+      {"max_gripper_step", l.max_gripper_step}};
   nlohmann::json m = schema_.to_json();
   m.update({{"server", "tandem"},
             {"tandem_version", TANDEM_VERSION},
@@ -76,22 +86,11 @@ nlohmann::json ServedPolicy::metadata() const {
             {"actions", "absolute"},
             {"t_pred", c.window.t_pred},
             {"policy_rate_hz", c.window.policy_rate_hz},
-            {"control_rate_hz", options_.speed * c.window.policy_rate_hz},
+            {"control_rate_hz", control_hz},
             {"execution", execution},
             {"steering", steering},
-            {"safety", safety_metadata()}});
+            {"safety", safety}});
   return m;
-}
-
-nlohmann::json ServedPolicy::safety_metadata() const {
-  const SafetyLimits& l = options_.limits;
-  const double control_hz = options_.speed * policy_.config().window.policy_rate_hz;
-  return {{"workspace_min", {l.workspace_min.x(), l.workspace_min.y(), l.workspace_min.z()}},
-          {"workspace_max", {l.workspace_max.x(), l.workspace_max.y(), l.workspace_max.z()}},
-          {"max_step_m", l.max_step_m},
-          {"max_speed_m_s", l.max_step_m * control_hz},
-          {"max_rotation_rad", l.max_rotation_rad},
-          {"max_gripper_step", l.max_gripper_step}};
 }
 
 }  // namespace tandem::serve

@@ -27,14 +27,9 @@ struct ServeOptionsCli {
   double idle_timeout_s = 300.0;
   std::uint64_t seed = 0;
   int threads = 1;
-  serve::ServeOptions defaults;
-  std::vector<double> workspace_min{defaults.limits.workspace_min.begin(),
-                                    defaults.limits.workspace_min.end()};
-  std::vector<double> workspace_max{defaults.limits.workspace_max.begin(),
-                                    defaults.limits.workspace_max.end()};
-  double max_step_m = defaults.limits.max_step_m;
-  double max_gripper_step = defaults.limits.max_gripper_step;
-  double max_rotation_rad = defaults.limits.max_rotation_rad;
+  SafetyLimits limits = serve::ServeOptions{}.limits;  // the box corners come from the vectors
+  std::vector<double> workspace_min{limits.workspace_min.begin(), limits.workspace_min.end()};
+  std::vector<double> workspace_max{limits.workspace_max.begin(), limits.workspace_max.end()};
 };
 
 void log_line(const std::string& line) {
@@ -49,11 +44,9 @@ void serve(const ServeOptionsCli& o) {
   if (o.t_exec > 0) options.t_exec = o.t_exec;
   options.speed = o.speed;
   options.seed = o.seed;
+  options.limits = o.limits;
   options.limits.workspace_min = Eigen::Vector3d(o.workspace_min.data());
   options.limits.workspace_max = Eigen::Vector3d(o.workspace_max.data());
-  options.limits.max_step_m = o.max_step_m;
-  options.limits.max_gripper_step = o.max_gripper_step;
-  options.limits.max_rotation_rad = o.max_rotation_rad;
   auto served = std::make_shared<const serve::ServedPolicy>(Policy::load(o.policy),
                                                             make_steering(o.steering), options);
   serve::ServerConfig config;
@@ -78,14 +71,14 @@ void serve(const ServeOptionsCli& o) {
                        o.steering.any()
                            ? fmt::format(", steer {} pull {}", o.steering.steer, o.steering.pull)
                            : std::string()));
-  // the step limit is per command: what it means for the arm is a speed
   const nlohmann::json& safety = m["safety"];
-  log_line(
-      fmt::format("safety: workspace {} .. {} m, at most {} m per command = {:.2f} m/s at {} "
-                  "Hz, {} rad and gripper {} per command",
-                  safety["workspace_min"].dump(), safety["workspace_max"].dump(), o.max_step_m,
-                  safety["max_speed_m_s"].get<double>(), m["control_rate_hz"].get<double>(),
-                  o.max_rotation_rad, o.max_gripper_step));
+  log_line(fmt::format(
+      "safety: workspace {} .. {} m, at most {} m per command = {:.2f} m/s at {} Hz, {} rad and "
+      "gripper {} per command",
+      safety["workspace_min"].dump(), safety["workspace_max"].dump(),
+      safety["max_step_m"].get<double>(), safety["max_speed_m_s"].get<double>(),
+      m["control_rate_hz"].get<double>(), safety["max_rotation_rad"].get<double>(),
+      safety["max_gripper_step"].get<double>()));
   log_line(fmt::format("listening on ws://{}:{} (health: http://{}:{}/healthz)", o.host,
                        server.port(), o.host, server.port()));
   server.run();
@@ -128,12 +121,13 @@ void add_serve_command(CLI::App& app) {
       ->expected(3)
       ->delimiter(',')
       ->capture_default_str();
-  cmd->add_option("--max-step-m", o->max_step_m,
+  cmd->add_option("--max-step-m", o->limits.max_step_m,
                   "largest position change per command (m); x control_rate_hz = speed limit")
       ->capture_default_str();
-  cmd->add_option("--max-gripper-step", o->max_gripper_step, "largest gripper change per command")
+  cmd->add_option("--max-gripper-step", o->limits.max_gripper_step,
+                  "largest gripper change per command")
       ->capture_default_str();
-  cmd->add_option("--max-rotation-rad", o->max_rotation_rad,
+  cmd->add_option("--max-rotation-rad", o->limits.max_rotation_rad,
                   "largest orientation change per command (rad)")
       ->capture_default_str();
   cmd->callback([o] { serve(*o); });

@@ -41,12 +41,10 @@ class ServedPolicy {
   [[nodiscard]] const ObservationSchema& schema() const { return schema_; }
   /// Rows of `actions` in every reply: T_p, or T_a when the server executes.
   [[nodiscard]] int reply_rows() const;
-  /// The metadata frame: action_horizon, action_dim, tandem_version, steering settings,
+  /// The metadata frame: action_horizon, action_dim, tandem_version, steering settings, the
+  /// safety limits every reply is filtered with (with the step limit as a speed),
   /// observation_shapes and what a tandem client needs to build observations.
   [[nodiscard]] nlohmann::json metadata() const;
-  /// The limits every reply is filtered with (metadata "safety"): the workspace box, the step
-  /// limits per command and what the position step means as a speed at control_rate_hz.
-  [[nodiscard]] nlohmann::json safety_metadata() const;
 
  private:
   Policy policy_;
