@@ -51,6 +51,7 @@ void Executor::reset(const RobotState& state, double now) {
   pending_.reset();
   queue_.clear();
   chunk_count_ = 0;
+  last_tick_.reset();
   require_finite_time(now, "the reset time");
   filter_.reset(state);
   last_tick_ = now;
@@ -89,15 +90,15 @@ void Executor::install(const Pending& pending, ExecutorStep& out) {
 }
 
 ExecutorStep Executor::step(const RobotState& observed, double now) {
-  if (!filter_.started()) {
+  if (!filter_.started() || !last_tick_) {
     throw SafetyError("executor: reset() must succeed before step(); there is no safe command");
   }
   require_finite_time(now, "the tick time");
   // a clock that jumps back would hold a pending chunk (and the robot) until it caught up
-  if (now < last_tick_) {
+  if (now < *last_tick_) {
     throw SafetyError(fmt::format(
         "executor: the tick time went back from {} s to {} s; reset() starts a new clock",
-        last_tick_, now));
+        *last_tick_, now));
   }
   last_tick_ = now;
   ExecutorStep out;

@@ -190,6 +190,9 @@ TEST(Executor, RefusesAClockThatIsNotFiniteOrRunsBackwards) {
   }
   ex.reset(at(0.4), 0.0);  // a new episode may start its clock again
   EXPECT_TRUE(ex.step(at(0.4), 0.0).holding);
+  // a restart refused for its clock must not resume the old episode either
+  EXPECT_THROW(ex.reset(at(0.4), kNan), SafetyError);
+  EXPECT_THROW((void)ex.step(at(0.4), 0.1), SafetyError);
 }
 
 TEST(Executor, NonFiniteActionIsHeldAndReported) {

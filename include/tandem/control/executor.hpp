@@ -94,7 +94,7 @@ class Executor {
   std::optional<Pending> pending_;
   std::deque<Queued> queue_;
   int chunk_count_ = 0;
-  double last_tick_ = 0.0;
+  std::optional<double> last_tick_;  ///< the newest tick time; none until a reset succeeds
 };
 
 }  // namespace tandem
