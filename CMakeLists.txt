@@ -1,9 +1,8 @@
 cmake_minimum_required(VERSION 3.25)
 project(tandem VERSION 0.1.0 LANGUAGES C CXX)  # C: FindHDF5 probes with a C compiler
 
-# Components. The core library (core, control, steering, metrics) needs only header libraries and
-# fmt, so that a GPU machine with LibTorch alone can build the policy part later; each heavy
-# component (policy, simulator, HDF5 data, server) gets its own TANDEM_WITH_* option when it lands.
+# Components. core, control, steering and metrics need only header libraries and fmt; each heavy
+# component (HDF5 data, LibTorch policy, MuJoCo simulator, server) has its own TANDEM_WITH_* option.
 option(TANDEM_BUILD_TOOLS "Build the tandem command-line tool" ON)
 option(TANDEM_BUILD_TESTS "Build the unit and oracle tests" ON)
 option(TANDEM_BUILD_BENCH "Build the Google Benchmark programs" ON)
@@ -31,124 +30,169 @@ find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(nlohmann_json 3.10 REQUIRED)
 find_package(fmt REQUIRED)
 
-add_library(tandem_core
-  src/core/action.cpp
-  src/core/atomic_file.cpp
-  src/data/episode.cpp
-  src/data/leakage.cpp
-  src/data/normalizer.cpp
-  src/core/csv.cpp
-  src/core/min_jerk.cpp
-  src/core/random.cpp
-  src/core/robot_state.cpp
-  src/core/statistics.cpp
-  src/control/aligner.cpp
-  src/control/executor.cpp
-  src/control/safety_filter.cpp
-  src/metrics/jerk.cpp
-  src/metrics/kde.cpp
-  src/metrics/path.cpp
-  src/policy/chunk_codec.cpp
-  src/policy/ddim_sampler.cpp
-  src/policy/flow_sampler.cpp
-  src/policy/noise_schedule.cpp
-  src/steering/basin_pull.cpp
-  src/steering/basins.cpp
-  src/steering/fk_steering.cpp
-  src/steering/meanshift.cpp
-  src/steering/mixture_flow_sampler.cpp
-  src/steering/reward.cpp
-  src/steering/sampler.cpp
-  src/steering/waiting_frames.cpp
-)
-add_library(tandem::core ALIAS tandem_core)
+# One library per module folder; a module links only the modules below it:
+#   core <- control, metrics, steering <- data (HDF5) <- policy (LibTorch), sim (MuJoCo)
+#   policy <- runtime (controller, Robot interface) <- study (with sim), serve (no sim)
+function(tandem_module name)
+  cmake_parse_arguments(ARG "" "" "SOURCES;PUBLIC;PRIVATE" ${ARGN})
+  add_library(tandem_${name} ${ARG_SOURCES})
+  add_library(tandem::${name} ALIAS tandem_${name})
+  target_link_libraries(tandem_${name} PUBLIC ${ARG_PUBLIC} PRIVATE ${ARG_PRIVATE})
+endfunction()
+
+tandem_module(core
+  SOURCES
+    src/core/action.cpp
+    src/core/atomic_file.cpp
+    src/core/csv.cpp
+    src/core/min_jerk.cpp
+    src/core/random.cpp
+    src/core/robot_state.cpp
+    src/core/statistics.cpp
+  PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json fmt::fmt)
 target_include_directories(tandem_core PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)
-target_link_libraries(tandem_core PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json fmt::fmt)
 target_compile_definitions(tandem_core PUBLIC TANDEM_VERSION="${PROJECT_VERSION}")
+
+tandem_module(control
+  SOURCES src/control/aligner.cpp src/control/executor.cpp src/control/safety_filter.cpp
+  PUBLIC tandem::core)
+tandem_module(metrics
+  SOURCES src/metrics/jerk.cpp src/metrics/kde.cpp src/metrics/path.cpp
+  PUBLIC tandem::core)
+tandem_module(steering
+  SOURCES
+    src/steering/basin_pull.cpp
+    src/steering/basins.cpp
+    src/steering/fk_steering.cpp
+    src/steering/meanshift.cpp
+    src/steering/mixture_flow_sampler.cpp
+    src/steering/reward.cpp
+    src/steering/sampler.cpp
+    src/steering/waiting_frames.cpp
+  PUBLIC tandem::core)
 
 if(TANDEM_WITH_HDF5)
   find_package(HDF5 REQUIRED COMPONENTS C)
-  add_library(tandem_data src/data/dataset.cpp src/data/windows.cpp)
-  add_library(tandem::data ALIAS tandem_data)
-  target_link_libraries(tandem_data PUBLIC tandem::core PRIVATE hdf5::hdf5)
+  tandem_module(data
+    SOURCES
+      src/data/dataset.cpp
+      src/data/episode.cpp
+      src/data/leakage.cpp
+      src/data/normalizer.cpp
+      src/data/windows.cpp
+    PUBLIC tandem::core
+    PRIVATE hdf5::hdf5)
 endif()
 
-if(TANDEM_WITH_SIM)
+if(TANDEM_WITH_SIM AND TARGET tandem::data)
   find_package(mujoco REQUIRED)
   find_package(PNG REQUIRED)
   find_library(OSMESA_LIBRARY OSMesa REQUIRED)
-  add_library(tandem_sim
-    src/sim/abstract_assembly.cpp
-    src/sim/abstract_assembly_teleoperator.cpp
-    src/sim/cartesian_tracker.cpp
-    src/sim/collaborator.cpp
-    src/sim/env.cpp
-    src/sim/events.cpp
-    src/sim/mini_chair.cpp
-    src/sim/handover_teleoperator.cpp
-    src/sim/profile.cpp
-    src/sim/radio.cpp
-    src/sim/recorder.cpp
-    src/sim/renderer.cpp
-    src/sim/scene.cpp
-    src/sim/task.cpp
-    src/sim/teleoperator.cpp
-  )
-  add_library(tandem::sim ALIAS tandem_sim)
-  target_link_libraries(tandem_sim PUBLIC tandem::core mujoco::mujoco PRIVATE PNG::PNG ${OSMESA_LIBRARY})
+  tandem_module(sim
+    SOURCES
+      src/sim/abstract_assembly.cpp
+      src/sim/abstract_assembly_teleoperator.cpp
+      src/sim/cartesian_tracker.cpp
+      src/sim/collaborator.cpp
+      src/sim/env.cpp
+      src/sim/events.cpp
+      src/sim/mini_chair.cpp
+      src/sim/handover_teleoperator.cpp
+      src/sim/profile.cpp
+      src/sim/radio.cpp
+      src/sim/recorder.cpp
+      src/sim/renderer.cpp
+      src/sim/scene.cpp
+      src/sim/task.cpp
+      src/sim/teleoperator.cpp
+    PUBLIC tandem::data mujoco::mujoco
+    PRIVATE PNG::PNG ${OSMESA_LIBRARY})
   target_include_directories(tandem_sim PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 endif()
 
-if(TANDEM_WITH_TORCH AND TANDEM_WITH_HDF5)
+if(TANDEM_WITH_TORCH AND TARGET tandem::data)
   find_package(Torch REQUIRED)
   find_package(yaml-cpp REQUIRED)
-  add_library(tandem_policy
-    src/policy/checkpoint.cpp
-    src/policy/networks.cpp
-    src/policy/policy.cpp
-    src/policy/policy_config.cpp
-    src/policy/threads.cpp
-    src/policy/trainer.cpp
-  )
-  add_library(tandem::policy ALIAS tandem_policy)
-  target_link_libraries(tandem_policy PUBLIC tandem::data ${TORCH_LIBRARIES} PRIVATE yaml-cpp ${CMAKE_DL_LIBS})
+  tandem_module(policy
+    SOURCES
+      src/policy/checkpoint.cpp
+      src/policy/chunk_codec.cpp
+      src/policy/ddim_sampler.cpp
+      src/policy/flow_sampler.cpp
+      src/policy/networks.cpp
+      src/policy/noise_schedule.cpp
+      src/policy/policy.cpp
+      src/policy/policy_config.cpp
+      src/policy/threads.cpp
+      src/policy/trainer.cpp
+    PUBLIC tandem::data tandem::steering ${TORCH_LIBRARIES}
+    PRIVATE yaml-cpp ${CMAKE_DL_LIBS})
+
+  find_package(Threads REQUIRED)
+  tandem_module(runtime
+    SOURCES src/runtime/controller.cpp src/runtime/local_policy.cpp
+    PUBLIC tandem::control tandem::policy Threads::Threads)
 endif()
 
-if(TARGET tandem::policy AND TARGET tandem::sim)
-  add_library(tandem_study
-    src/study/data_budget_study.cpp
-    src/study/false_commitment_study.cpp
-    src/study/jerk_study.cpp
-    src/study/local_policy.cpp
-    src/study/models_speed_study.cpp
-    src/study/report_page.cpp
-    src/study/rollout.cpp
-    src/study/study_shards.cpp
-    src/study/study_trials.cpp
-    src/study/svg_plot.cpp
-    src/study/user_study.cpp
-  )
-  add_library(tandem::study ALIAS tandem_study)
-  target_link_libraries(tandem_study PUBLIC tandem::policy tandem::sim)
+if(TARGET tandem::runtime AND TARGET tandem::sim)
+  tandem_module(study
+    SOURCES
+      src/study/data_budget_study.cpp
+      src/study/false_commitment_study.cpp
+      src/study/jerk_study.cpp
+      src/study/models_speed_study.cpp
+      src/study/report_page.cpp
+      src/study/rollout.cpp
+      src/study/sim_robot.cpp
+      src/study/study_shards.cpp
+      src/study/study_trials.cpp
+      src/study/svg_plot.cpp
+      src/study/user_study.cpp
+    PUBLIC tandem::runtime tandem::sim tandem::metrics)
 endif()
 
-if(TANDEM_WITH_SERVER AND TARGET tandem::study)
+# the server needs neither the simulator nor OSMesa: TANDEM_WITH_SIM=OFF builds it alone
+if(TANDEM_WITH_SERVER AND TARGET tandem::runtime)
   find_package(msgpack REQUIRED CONFIG)
   find_package(Boost 1.74 REQUIRED)
-  find_package(Threads REQUIRED)
-  add_library(tandem_serve
-    src/serve/msgpack_numpy.cpp
-    src/serve/observation_schema.cpp
-    src/serve/policy_server.cpp
-    src/serve/remote_policy.cpp
-    src/serve/served_policy.cpp
-    src/serve/session.cpp
-  )
-  add_library(tandem::serve ALIAS tandem_serve)
-  target_link_libraries(tandem_serve PUBLIC tandem::study PRIVATE msgpackc-cxx Boost::headers Threads::Threads)
+  tandem_module(serve
+    SOURCES
+      src/serve/msgpack_numpy.cpp
+      src/serve/observation_schema.cpp
+      src/serve/policy_server.cpp
+      src/serve/remote_policy.cpp
+      src/serve/served_policy.cpp
+      src/serve/session.cpp
+    PUBLIC tandem::runtime
+    PRIVATE msgpackc-cxx Boost::headers Threads::Threads)
   # msgpack-cxx only for its parser here; Boost.Asio/Beast are header-only in 1.74
   target_compile_definitions(tandem_serve PRIVATE BOOST_ASIO_NO_DEPRECATED)
+
+  # the claim above, checked at configure time: nothing the server links reaches the simulator
+  set(todo tandem_serve)
+  set(seen "")
+  while(todo)
+    list(POP_FRONT todo lib)
+    string(REGEX REPLACE "^\\$<LINK_ONLY:(.*)>$" "\\1" lib "${lib}")
+    if(lib IN_LIST seen)
+      continue()
+    endif()
+    list(APPEND seen "${lib}")
+    if(lib MATCHES "tandem_sim|tandem::sim|mujoco|OSMesa")
+      message(FATAL_ERROR "tandem_serve links ${lib}: the server must not depend on the simulator")
+    endif()
+    if(TARGET ${lib})
+      get_target_property(aliased ${lib} ALIASED_TARGET)
+      get_target_property(direct ${lib} LINK_LIBRARIES)
+      get_target_property(interface ${lib} INTERFACE_LINK_LIBRARIES)
+      foreach(next IN LISTS aliased direct interface)
+        if(next)
+          list(APPEND todo "${next}")
+        endif()
+      endforeach()
+    endif()
+  endwhile()
 endif()
 
 if(TANDEM_BUILD_TOOLS)

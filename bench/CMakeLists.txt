@@ -1,7 +1,7 @@
 find_package(benchmark REQUIRED)
 
 add_executable(tandem_bench core_bench.cpp)
-target_link_libraries(tandem_bench PRIVATE tandem::core benchmark::benchmark)
+target_link_libraries(tandem_bench PRIVATE tandem::control tandem::steering tandem::metrics benchmark::benchmark)
 
 if(TARGET tandem::policy)
   add_executable(tandem_policy_bench policy_bench.cpp)

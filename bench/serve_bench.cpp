@@ -90,7 +90,7 @@ int run(int requests) {
   frame.features["eef_quat"] = Eigen::Vector4f(0, 0, 0, 1);
   frame.features["gripper"] = Eigen::VectorXf::Constant(1, 1.0F);
   for (const char* key : {"front_image", "wrist_image"}) {
-    sim::Image image{kSide, kSide, std::vector<std::uint8_t>(kSide * kSide * 3, 128)};
+    Image image{kSide, kSide, std::vector<std::uint8_t>(kSide * kSide * 3, 128)};
     frame.images[key] = image;
   }
   const std::deque<ObservationFrame> history{frame};

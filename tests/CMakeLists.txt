@@ -17,7 +17,7 @@ function(tandem_test name)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
 endfunction()
 
-tandem_test(tandem_tests LIBRARIES tandem::core SOURCES
+tandem_test(tandem_tests LIBRARIES tandem::control tandem::metrics tandem::steering SOURCES
   core/action_test.cpp
   core/csv_test.cpp
   core/statistics_test.cpp
@@ -27,7 +27,6 @@ tandem_test(tandem_tests LIBRARIES tandem::core SOURCES
   metrics/jerk_test.cpp
   metrics/kde_test.cpp
   metrics/path_test.cpp
-  policy/samplers_test.cpp
   steering/basins_test.cpp
   steering/fk_steering_test.cpp
   steering/meanshift_test.cpp
@@ -40,8 +39,8 @@ if(TANDEM_WITH_HDF5)
   tandem_test(tandem_data_tests LIBRARIES tandem::data SOURCES data/dataset_test.cpp)
 endif()
 
-if(TANDEM_WITH_SIM AND TANDEM_WITH_HDF5)
-  tandem_test(tandem_sim_tests LIBRARIES tandem::sim tandem::data SOURCES
+if(TARGET tandem::sim)
+  tandem_test(tandem_sim_tests LIBRARIES tandem::sim tandem::metrics SOURCES
     sim/env_test.cpp
     sim/record_test.cpp
     sim/teleoperator_test.cpp
@@ -51,9 +50,16 @@ endif()
 if(TARGET tandem::policy)
   tandem_test(tandem_policy_tests LIBRARIES tandem::policy SOURCES
     policy/policy_test.cpp
+    policy/samplers_test.cpp
     policy/synthetic_data.cpp
   )
   target_compile_definitions(tandem_policy_tests PRIVATE TANDEM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+endif()
+
+if(TARGET tandem::runtime)
+  tandem_test(tandem_runtime_tests LIBRARIES tandem::runtime SOURCES
+    runtime/controller_test.cpp
+  )
 endif()
 
 if(TARGET tandem::study)
@@ -61,6 +67,7 @@ if(TARGET tandem::study)
     study/false_commitment_test.cpp
     study/report_render_test.cpp
     study/rollout_test.cpp
+    study/sim_robot_test.cpp
     study/shards_test.cpp
     study/studies_test.cpp
     study/tiny_policy.cpp
@@ -70,8 +77,9 @@ if(TARGET tandem::study)
     TANDEM_RENDER_REPORT="${CMAKE_CURRENT_SOURCE_DIR}/study/render_report.py")
 endif()
 
-if(TARGET tandem::serve)
-  tandem_test(tandem_serve_tests LIBRARIES tandem::serve SOURCES
+if(TARGET tandem::serve AND TARGET tandem::study)
+  # tandem::study only for the rollout over a server; the server library itself never links sim
+  tandem_test(tandem_serve_tests LIBRARIES tandem::serve tandem::study SOURCES
     serve/msgpack_numpy_test.cpp
     serve/server_test.cpp
     policy/synthetic_data.cpp

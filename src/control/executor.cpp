@@ -34,8 +34,13 @@ void ExecutorConfig::validate() const {
 }
 
 Executor::Executor(const ExecutorConfig& config, const SafetyLimits& limits)
-    : config_(config), filter_(limits) {
-  config_.validate();
+    : config_((config.validate(), config)), filter_(limits, config_.control_period()) {}
+
+void Executor::set_expected_latency(double latency_s) {
+  ExecutorConfig c = config_;
+  c.latency_s = latency_s;
+  c.validate();
+  config_ = c;
 }
 
 namespace {
@@ -89,7 +94,20 @@ void Executor::install(const Pending& pending, ExecutorStep& out) {
   ++chunk_count_;
 }
 
-ExecutorStep Executor::step(const RobotState& observed, double now) {
+ExecutorStep Executor::hold(SafetyEventKind reason, std::string detail) {
+  // a chunk predicted before the fault may no longer fit the robot: ask for a fresh one
+  queue_.clear();
+  pending_.reset();
+  FilteredCommand held = filter_.hold(reason, std::move(detail));
+  ExecutorStep out;
+  out.command = held.command;
+  out.holding = true;
+  out.events = std::move(held.events);
+  return out;
+}
+
+ExecutorStep Executor::step(const RobotState& observed, double now,
+                            std::span<const Eigen::Vector3d> hands) {
   if (!filter_.started() || !last_tick_) {
     throw SafetyError("executor: reset() must succeed before step(); there is no safe command");
   }
@@ -101,32 +119,28 @@ ExecutorStep Executor::step(const RobotState& observed, double now) {
         *last_tick_, now));
   }
   last_tick_ = now;
-  ExecutorStep out;
   if (!observed.is_finite()) {
-    // a chunk predicted before the fault may no longer fit the robot: ask for a fresh one
-    queue_.clear();
-    pending_.reset();
-    FilteredCommand held = filter_.hold(
-        SafetyEventKind::kNonFiniteObservation,
-        fmt::format("observed state [{}] has NaN/Inf", fmt::join(observed.vector(), ", ")));
-    out.command = held.command;
-    out.holding = true;
-    out.events = std::move(held.events);
-    return out;
+    return hold(SafetyEventKind::kNonFiniteObservation,
+                fmt::format("observed state [{}] has NaN/Inf", fmt::join(observed.vector(), ", ")));
   }
+  ExecutorStep out;
   // a chunk due exactly on a tick must not miss it by a rounding error in the caller's clock
   if (pending_ && now + 1e-9 >= pending_->ready_at) {
     install(*pending_, out);
     pending_.reset();
   }
+  const MeasuredScene measured{observed.pose.position, hands};
   if (queue_.empty()) {
-    out.command = filter_.last_command();
+    // held targets are checked too: the arm may have been pushed, or a hand come close
+    FilteredCommand held = filter_.filter(filter_.last_command(), measured);
+    out.command = held.command;
+    out.events = std::move(held.events);
     out.holding = true;
     return out;
   }
   const Queued next = queue_.front();
   queue_.pop_front();
-  FilteredCommand filtered = filter_.filter(next.target);
+  FilteredCommand filtered = filter_.filter(next.target, measured);
   out.command = filtered.command;
   out.events = std::move(filtered.events);
   out.chunk = next.chunk;

@@ -26,6 +26,38 @@ std::optional<Eigen::Vector4d> unit_quaternion(const Eigen::Vector4d& q) {
 
 }  // namespace
 
+namespace {
+
+void require_finite_at_least(double value, double least, bool strictly, const char* field,
+                             const char* unit) {
+  if (!std::isfinite(value) || value < least || (strictly && value == least)) {
+    throw ConfigError(fmt::format("{} must be {} {} {}, got {}", field,
+                                  strictly ? ">" : ">=", least, unit, value));
+  }
+}
+
+}  // namespace
+
+void SeparationLimits::validate() const {
+  require_finite_at_least(protective_distance_m, 0.0, false,
+                          "safety.separation.protective_distance_m", "m");
+  require_finite_at_least(reaction_time_s, 0.0, false, "safety.separation.reaction_time_s", "s");
+  require_finite_at_least(max_deceleration_m_s2, 0.0, true,
+                          "safety.separation.max_deceleration_m_s2", "m/s^2");
+  require_finite_at_least(min_hand_speed_m_s, 0.0, false, "safety.separation.min_hand_speed_m_s",
+                          "m/s");
+}
+
+double SeparationLimits::allowed_speed(double distance_m, double hand_speed_m_s) const {
+  const double v_h = std::max(hand_speed_m_s, min_hand_speed_m_s);
+  // room left after the intrusion allowance and the hand's approach during the reaction time
+  const double room = distance_m - protective_distance_m - v_h * reaction_time_s;
+  if (!(room > 0.0)) return 0.0;
+  const double a = max_deceleration_m_s2;
+  const double b = reaction_time_s + v_h / a;
+  return a * (std::sqrt(b * b + 2.0 * room / a) - b);
+}
+
 void SafetyLimits::validate() const {
   // a box beyond 100 m is a typo, and extents near the double range would overflow the step
   if (!workspace_min.allFinite() || !workspace_max.allFinite() ||
@@ -38,18 +70,48 @@ void SafetyLimits::validate() const {
         workspace_min.x(), workspace_min.y(), workspace_min.z(), workspace_max.x(),
         workspace_max.y(), workspace_max.z()));
   }
-  if (!std::isfinite(max_step_m) || max_step_m <= 0.0) {
-    throw ConfigError(
-        fmt::format("safety.max_step_m must be a positive length in metres, got {}", max_step_m));
-  }
-  if (!std::isfinite(max_gripper_step) || max_gripper_step <= 0.0) {
-    throw ConfigError(
-        fmt::format("safety.max_gripper_step must be positive, got {}", max_gripper_step));
-  }
-  if (!std::isfinite(max_rotation_rad) || max_rotation_rad <= 0.0) {
-    throw ConfigError(fmt::format(
-        "safety.max_rotation_rad must be a positive angle in radians, got {}", max_rotation_rad));
-  }
+  require_finite_at_least(max_linear_speed_m_s, 0.0, true, "safety.max_linear_speed_m_s", "m/s");
+  require_finite_at_least(max_angular_speed_rad_s, 0.0, true, "safety.max_angular_speed_rad_s",
+                          "rad/s");
+  require_finite_at_least(max_gripper_speed_per_s, 0.0, true, "safety.max_gripper_speed_per_s",
+                          "per s");
+  require_finite_at_least(tracking_bound_m, 0.0, true, "safety.tracking_bound_m", "m");
+  separation.validate();
+}
+
+nlohmann::json to_json(const SafetyLimits& l, double control_period_s) {
+  const SeparationLimits& s = l.separation;
+  return {{"workspace_min", {l.workspace_min.x(), l.workspace_min.y(), l.workspace_min.z()}},
+          {"workspace_max", {l.workspace_max.x(), l.workspace_max.y(), l.workspace_max.z()}},
+          {"max_linear_speed_m_s", l.max_linear_speed_m_s},
+          {"max_angular_speed_rad_s", l.max_angular_speed_rad_s},
+          {"max_gripper_speed_per_s", l.max_gripper_speed_per_s},
+          {"tracking_bound_m", l.tracking_bound_m},
+          {"separation",
+           {{"enabled", s.enabled},
+            {"protective_distance_m", s.protective_distance_m},
+            {"reaction_time_s", s.reaction_time_s},
+            {"max_deceleration_m_s2", s.max_deceleration_m_s2},
+            {"min_hand_speed_m_s", s.min_hand_speed_m_s}}},
+          {"per_command",
+           {{"control_period_s", control_period_s},
+            {"max_step_m", l.max_linear_speed_m_s * control_period_s},
+            {"max_rotation_rad", l.max_angular_speed_rad_s * control_period_s},
+            {"max_gripper_step", l.max_gripper_speed_per_s * control_period_s}}}};
+}
+
+std::string describe(const SafetyLimits& l, double control_period_s) {
+  const SeparationLimits& s = l.separation;
+  return fmt::format(
+      "workspace [{}, {}, {}] .. [{}, {}, {}] m; {} m/s ({:.4f} m per command at {:.3g} Hz), "
+      "{} rad/s, gripper {}/s; target at most {} m ahead of the measured arm; separation {}",
+      l.workspace_min.x(), l.workspace_min.y(), l.workspace_min.z(), l.workspace_max.x(),
+      l.workspace_max.y(), l.workspace_max.z(), l.max_linear_speed_m_s,
+      l.max_linear_speed_m_s * control_period_s, 1.0 / control_period_s, l.max_angular_speed_rad_s,
+      l.max_gripper_speed_per_s, l.tracking_bound_m,
+      s.enabled ? fmt::format("on (stop {} m from a hand, T_r {} s, {} m/s^2)",
+                              s.protective_distance_m, s.reaction_time_s, s.max_deceleration_m_s2)
+                : std::string("off"));
 }
 
 const char* to_string(SafetyEventKind kind) {
@@ -68,11 +130,21 @@ const char* to_string(SafetyEventKind kind) {
       return "degenerate-orientation";
     case SafetyEventKind::kRotationLimit:
       return "rotation-limit";
+    case SafetyEventKind::kTrackingBound:
+      return "tracking-bound";
+    case SafetyEventKind::kSeparation:
+      return "separation";
+    case SafetyEventKind::kHold:
+      return "hold";
   }
   return "unknown";
 }
 
-SafetyFilter::SafetyFilter(const SafetyLimits& limits) : limits_(limits) { limits_.validate(); }
+SafetyFilter::SafetyFilter(const SafetyLimits& limits, double control_period_s)
+    : limits_(limits), period_(control_period_s) {
+  limits_.validate();
+  require_finite_at_least(period_, 0.0, true, "safety filter: the control period", "s");
+}
 
 void SafetyFilter::reset(const RobotState& state) {
   // nothing is committed until the whole state is known to be safe
@@ -94,6 +166,7 @@ void SafetyFilter::reset(const RobotState& state) {
   v.segment<4>(kQx) = *q;
   v[kGripper] = std::clamp(v[kGripper], 0.0, 1.0);
   last_ = v;
+  previous_hands_.clear();
   started_ = true;
 }
 
@@ -104,6 +177,20 @@ FilteredCommand SafetyFilter::hold(SafetyEventKind reason, std::string detail) {
 
 FilteredCommand SafetyFilter::filter(const StateVector& target) {
   if (!started_) throw SafetyError("safety filter: reset() must succeed before filter()");
+  FilteredCommand out = limit_rates(target);
+  last_ = out.command;
+  return out;
+}
+
+FilteredCommand SafetyFilter::filter(const StateVector& target, const MeasuredScene& measured) {
+  if (!started_) throw SafetyError("safety filter: reset() must succeed before filter()");
+  FilteredCommand out = limit_rates(target);
+  bound_to_measurement(out.command, measured, out.events);
+  last_ = out.command;
+  return out;
+}
+
+FilteredCommand SafetyFilter::limit_rates(const StateVector& target) {
   if (!target.allFinite()) {
     return hold(SafetyEventKind::kNonFiniteAction,
                 fmt::format("action [{}] has NaN/Inf", fmt::join(target, ", ")));
@@ -124,10 +211,11 @@ FilteredCommand SafetyFilter::filter(const StateVector& target) {
   const Eigen::Vector3d from = last_.head<3>();
   Eigen::Vector3d step = boxed - from;
   const double length = step.norm();
-  if (length > limits_.max_step_m) {
-    step *= limits_.max_step_m / length;
-    out.events.push_back({SafetyEventKind::kStepLimit,
-                          fmt::format("step {:.4f} m -> {:.4f} m", length, limits_.max_step_m)});
+  const double max_step = max_step_m();
+  if (length > max_step) {
+    step *= max_step / length;
+    out.events.push_back(
+        {SafetyEventKind::kStepLimit, fmt::format("step {:.4f} m -> {:.4f} m", length, max_step)});
   }
   // clamp again: rounding in from + step may land one ulp outside the box
   c.head<3>() = (from + step).cwiseMax(limits_.workspace_min).cwiseMin(limits_.workspace_max);
@@ -145,19 +233,20 @@ FilteredCommand SafetyFilter::filter(const StateVector& target) {
   const Eigen::Quaterniond from_q(last_[kQw], last_[kQx], last_[kQy], last_[kQz]);
   const Eigen::Quaterniond to_q(c[kQw], c[kQx], c[kQy], c[kQz]);
   const double angle = from_q.angularDistance(to_q);
-  if (angle > limits_.max_rotation_rad) {
-    const Eigen::Quaterniond limited = from_q.slerp(limits_.max_rotation_rad / angle, to_q);
+  const double max_rotation = limits_.max_angular_speed_rad_s * period_;
+  if (angle > max_rotation) {
+    const Eigen::Quaterniond limited = from_q.slerp(max_rotation / angle, to_q);
     c.segment<4>(kQx) << limited.x(), limited.y(), limited.z(), limited.w();
-    out.events.push_back(
-        {SafetyEventKind::kRotationLimit,
-         fmt::format("rotation {:.4f} rad -> {:.4f} rad", angle, limits_.max_rotation_rad)});
+    out.events.push_back({SafetyEventKind::kRotationLimit,
+                          fmt::format("rotation {:.4f} rad -> {:.4f} rad", angle, max_rotation)});
   }
 
   // gripper: range, then rate
   const double g_wanted = c[kGripper];
   const double g_range = std::clamp(g_wanted, 0.0, 1.0);
-  const double g = std::clamp(g_range, last_[kGripper] - limits_.max_gripper_step,
-                              last_[kGripper] + limits_.max_gripper_step);
+  const double max_gripper_step = limits_.max_gripper_speed_per_s * period_;
+  const double g =
+      std::clamp(g_range, last_[kGripper] - max_gripper_step, last_[kGripper] + max_gripper_step);
   if (g != g_wanted) {
     out.events.push_back(
         {SafetyEventKind::kGripperLimit, fmt::format("gripper {} -> {}", g_wanted, g)});
@@ -168,8 +257,80 @@ FilteredCommand SafetyFilter::filter(const StateVector& target) {
     // unreachable with validated limits; a last line of defence all the same
     return hold(SafetyEventKind::kNonFiniteAction, "the filtered command was not finite");
   }
-  last_ = c;
   return out;
+}
+
+void SafetyFilter::bound_to_measurement(StateVector& command, const MeasuredScene& measured,
+                                        std::vector<SafetyEvent>& events) {
+  const Eigen::Vector3d& p = measured.position;
+  if (!p.allFinite()) {
+    // no measurement to compare with: stay where the last command was
+    command.head<3>() = last_.head<3>();
+    events.push_back({SafetyEventKind::kNonFiniteObservation, "measured position has NaN/Inf"});
+    return;
+  }
+  const double bound = limits_.tracking_bound_m;
+  const Eigen::Vector3d from = last_.head<3>();
+  Eigen::Vector3d c = command.head<3>();
+  if ((from - p).norm() > bound) {
+    // the arm was displaced (or never followed): bring the target back toward the bound
+    c = p + (from - p) * (bound / (from - p).norm());
+    events.push_back({SafetyEventKind::kTrackingBound,
+                      fmt::format("the last command led the arm by {:.4f} m > {:.4f} m",
+                                  (from - p).norm(), bound)});
+  } else if ((c - p).norm() > bound) {
+    // go along the step only as far as the bound allows: |from + s (c - from) - p| = bound
+    const Eigen::Vector3d a = c - from;
+    const Eigen::Vector3d b = from - p;
+    const double aa = a.squaredNorm();
+    const double ab = a.dot(b);
+    const double s =
+        (-ab + std::sqrt(std::max(0.0, ab * ab - aa * (b.squaredNorm() - bound * bound)))) / aa;
+    events.push_back(
+        {SafetyEventKind::kTrackingBound,
+         fmt::format("target {:.4f} m ahead of the arm -> {:.4f} m", (c - p).norm(), bound)});
+    c = from + std::clamp(s, 0.0, 1.0) * a;
+  }
+  if ((c - p).norm() > bound) c = p + (c - p) * (bound / (c - p).norm());  // rounding
+  // a re-anchor moves the target toward the arm, but no faster than the speed limit (a
+  // measurement glitch must not become a jump); the segment from the last command stays in the
+  // box and, when both ends are within the tracking bound, within it too
+  const Eigen::Vector3d step = c - from;
+  if (step.norm() > max_step_m()) c = from + step * (max_step_m() / step.norm());
+
+  // the separation limit shrinks the target's lead over the arm (along the segment to the arm, so
+  // the box and the tracking bound still hold) until its part toward every hand is allowed; it is
+  // strict, so its brake may be a larger step than the speed limit, never one away from the arm
+  if (limits_.separation.enabled && !measured.hands.empty()) {
+    const bool speeds_known = previous_hands_.size() == measured.hands.size();
+    double scale = 1.0;
+    for (std::size_t i = 0; i < measured.hands.size(); ++i) {
+      const Eigen::Vector3d& hand = measured.hands[i];
+      if (!hand.allFinite()) continue;  // a lost hand: the other checks still run
+      const double distance = (hand - p).norm();
+      if (distance <= 1e-9) {
+        scale = 0.0;
+        events.push_back({SafetyEventKind::kSeparation, fmt::format("hand {} at the arm", i)});
+        continue;
+      }
+      const Eigen::Vector3d u = (hand - p) / distance;
+      double approach = 0.0;
+      if (speeds_known && previous_hands_[i].allFinite())
+        approach = -(hand - previous_hands_[i]).dot(u) / period_;
+      const double allowed = limits_.separation.allowed_speed(distance, approach) * period_;
+      const double lead = (c - p).dot(u);
+      if (lead > allowed) {
+        scale = std::min(scale, allowed / lead);
+        events.push_back({SafetyEventKind::kSeparation,
+                          fmt::format("hand {} at {:.3f} m approaching at {:.2f} m/s: lead toward "
+                                      "it {:.4f} m -> {:.4f} m",
+                                      i, distance, approach, lead, allowed)});
+      }
+    }
+    c = p + scale * (c - p);
+  }
+  previous_hands_.assign(measured.hands.begin(), measured.hands.end());
+  command.head<3>() = c.cwiseMax(limits_.workspace_min).cwiseMin(limits_.workspace_max);
 }
 
 }  // namespace tandem

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <optional>
 
 #include "tandem/core/error.hpp"
 
@@ -63,6 +64,20 @@ const NdArray& require_array(const WireMessage& message, const WireField& f, int
   return *a;
 }
 
+// observation/eef_quat: one unit quaternion [qx, qy, qz, qw] as float32 or float64
+Eigen::Vector4d measured_orientation(const WireMessage& message, const WireField& f) {
+  const NdArray& a = require_array(message, f, 1, {"<f4", "<f8"});
+  const std::vector<double> v = a.to_doubles(f.key);
+  const Eigen::Vector4d q(v[0], v[1], v[2], v[3]);
+  if (!q.allFinite() || !(q.norm() > 1e-6) || q.norm() > 1e6) {
+    throw ProtocolError(fmt::format(
+        "\"{}\" must be the robot's measured orientation as a unit quaternion [qx, qy, qz, qw] "
+        "(the rotation limit starts from it), got [{}]",
+        f.key, fmt::join(v, ", ")));
+  }
+  return q.normalized();
+}
+
 }  // namespace
 
 ObservationSchema ObservationSchema::from_policy(const Policy& policy) {
@@ -117,6 +132,11 @@ ObservationSchema ObservationSchema::from_policy(const Policy& policy) {
       f.dtype = "|u1";
     }
     s.fields_.push_back(std::move(f));
+  }
+  if (!s.has_orientation()) {
+    // the safety filter's rotation limit starts from the measured orientation, never from the
+    // chunk itself: a policy that does not read it still needs it sent
+    s.fields_.push_back({"observation/eef_quat", "eef_quat", {4}, "<f4"});
   }
   for (const auto& [wire, input] : keys) {
     if (input == "prompt") {
@@ -191,12 +211,17 @@ int ObservationSchema::offset(const std::string& state_key) const {
 
 PolicyObservation ObservationSchema::decode(const WireMessage& message) const {
   PolicyObservation o;
+  std::optional<Eigen::Vector4d> measured_quat;
   std::map<std::string, ImageSeries> images;
   for (const WireField& f : fields_) {
     if (f.input == "prompt") {
       const auto it = message.find(f.key);
       if (it != message.end() && !std::holds_alternative<std::string>(it->second))
         throw ProtocolError(fmt::format("\"{}\" must be a string", f.key));
+      continue;
+    }
+    if (f.input == "eef_quat") {
+      measured_quat = measured_orientation(message, f);
       continue;
     }
     if (f.input == "state") {
@@ -232,7 +257,7 @@ PolicyObservation ObservationSchema::decode(const WireMessage& message) const {
   StateVector ref;
   const int pos = offset("eef_pos"), quat = offset("eef_quat"), grip = offset("gripper");
   for (int i = 0; i < 3; ++i) ref(i) = newest(pos, i);
-  for (int i = 0; i < 4; ++i) ref(3 + i) = newest(quat, i);
+  for (int i = 0; i < 4; ++i) ref(3 + i) = measured_quat ? (*measured_quat)(i) : newest(quat, i);
   ref(7) = newest(grip, 0);
   o.reference = RobotState::from_vector(ref);
   return o;
@@ -260,6 +285,11 @@ void ObservationSchema::encode(const PolicyObservation& observation, const std::
           std::span<const float>(observation.states.data(),
                                  static_cast<std::size_t>(observation.states.size())),
           f.shape));
+    } else if (f.input == "eef_quat") {
+      const Eigen::Quaterniond& q = observation.reference.pose.orientation;
+      const double xyzw[4] = {q.x(), q.y(), q.z(), q.w()};
+      writer.key(f.key);
+      writer.array(NdArray::from_doubles(std::span<const double>(xyzw, 4), {4}));
     } else {
       const auto at = std::find(image_keys_.begin(), image_keys_.end(), f.input);
       const auto i = static_cast<std::size_t>(at - image_keys_.begin());

@@ -9,7 +9,7 @@
 #include <regex>
 
 #include "tandem/core/error.hpp"
-#include "tandem/study/local_policy.hpp"
+#include "tandem/runtime/local_policy.hpp"
 
 namespace tandem::serve {
 
@@ -123,7 +123,8 @@ RemotePolicy::RemotePolicy(const std::string& url, double timeout_s)
     window_.policy_rate_hz = rate.get<double>();
   }
   for (const WireField& f : schema_.fields()) {
-    if (f.input != "state" && f.input != "prompt") window_.image_keys.push_back(f.input);
+    if (f.input != "state" && f.input != "prompt" && f.input != "eef_quat")
+      window_.image_keys.push_back(f.input);
   }
   if (!metadata_.contains("action_horizon") || !metadata_["action_horizon"].is_number_integer())
     throw ProtocolError(fmt::format("remote policy {}: metadata has no action_horizon", url));

@@ -62,16 +62,13 @@ nlohmann::json ServedPolicy::metadata() const {
                               {"speed", options_.speed},
                               {"max_truncation", options_.max_truncation}};
   if (options_.t_exec) execution["t_exec"] = *options_.t_exec;
-  const double control_hz = options_.speed * c.window.policy_rate_hz;
-  const SafetyLimits& l = options_.limits;
-  // the step limit is per command: what it allows the arm is a speed at the command rate
-  const nlohmann::json safety = {
-      {"workspace_min", {l.workspace_min.x(), l.workspace_min.y(), l.workspace_min.z()}},
-      {"workspace_max", {l.workspace_max.x(), l.workspace_max.y(), l.workspace_max.z()}},
-      {"max_step_m", l.max_step_m},
-      {"max_speed_m_s", l.max_step_m * control_hz},
-      {"max_rotation_rad", l.max_rotation_rad},
-      {"max_gripper_step", l.max_gripper_step}};
+  const double period = options_.control_period(c.window.policy_rate_hz);
+  nlohmann::json safety = to_json(options_.limits, period);
+  // the reply's rows are future targets: the limits that compare with a measurement of the arm
+  // at each command belong to the robot-side controller
+  safety["server_applies"] = {"workspace", "linear_speed", "angular_speed", "gripper_speed"};
+  safety["orientation_from"] =
+      schema_.has_orientation() ? "observation/state eef_quat" : "observation/eef_quat";
   nlohmann::json m = schema_.to_json();
   m.update({{"server", "tandem"},
             {"tandem_version", TANDEM_VERSION},
@@ -86,7 +83,7 @@ nlohmann::json ServedPolicy::metadata() const {
             {"actions", "absolute"},
             {"t_pred", c.window.t_pred},
             {"policy_rate_hz", c.window.policy_rate_hz},
-            {"control_rate_hz", control_hz},
+            {"control_rate_hz", 1.0 / period},
             {"execution", execution},
             {"steering", steering},
             {"safety", safety}});

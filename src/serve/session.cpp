@@ -4,12 +4,15 @@
 #include <cmath>
 
 #include "tandem/control/aligner.hpp"
-#include "tandem/study/local_policy.hpp"
+#include "tandem/runtime/local_policy.hpp"
 
 namespace tandem::serve {
 
 Session::Session(const ServedPolicy& served)
-    : served_(served), rng_(served.options().seed), filter_(served.options().limits) {}
+    : served_(served),
+      rng_(served.options().seed),
+      filter_(served.options().limits,
+              served.options().control_period(served.policy().config().window.policy_rate_hz)) {}
 
 SessionReply Session::infer(const WireMessage& observation) {
   const PolicyObservation obs = served_.schema().decode(observation);
@@ -21,11 +24,10 @@ SessionReply Session::infer(const WireMessage& observation) {
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
   const ActionMask& mask = served_.policy().mask();
   const ActionChunk absolute = to_absolute(d.chunk, mask, obs.reference);
-  // a state without eef_quat or gripper: the robot is taken to be where the chunk starts
+  // the orientation is always measured (the state's eef_quat or observation/eef_quat); a state
+  // without the gripper: the gripper is taken to be where the chunk starts
   StateVector current = obs.reference.vector();
-  for (int i = 3; i < kStateDim; ++i) {
-    if (std::isnan(current(i))) current(i) = absolute(0, i);
-  }
+  if (std::isnan(current(kGripper))) current(kGripper) = absolute(0, kGripper);
   const ServeOptions& o = served_.options();
   const int t_pred = static_cast<int>(absolute.rows());
   reply.actions.resize(served_.reply_rows(), kStateDim);
@@ -36,7 +38,7 @@ SessionReply Session::infer(const WireMessage& observation) {
   const RobotState observed = RobotState::from_vector(current);
   filter_.reset(observed);
   const bool continues =
-      started_ && (previous_target - observed.pose.position).norm() <= o.limits.max_step_m;
+      started_ && (previous_target - observed.pose.position).norm() <= filter_.max_step_m();
   if (o.t_exec && continues) {
     reply.aligned_start =
         align_chunk(absolute.topRows(*o.t_exec), previous_target, o.max_truncation);

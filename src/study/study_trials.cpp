@@ -11,8 +11,8 @@
 
 #include "tandem/core/error.hpp"
 #include "tandem/policy/checkpoint.hpp"
+#include "tandem/runtime/local_policy.hpp"
 #include "tandem/steering/basins.hpp"
-#include "tandem/study/local_policy.hpp"
 
 namespace tandem {
 

@@ -263,7 +263,8 @@ TEST(Executor, PropertyEveryCommandIsFiniteAndInTheBox) {
     ASSERT_TRUE(s.command.allFinite());
     ASSERT_TRUE((s.command.head<3>().array() >= limits.workspace_min.array()).all());
     ASSERT_TRUE((s.command.head<3>().array() <= limits.workspace_max.array()).all());
-    ASSERT_LE((s.command.head<3>() - previous.head<3>()).norm(), limits.max_step_m * (1 + 1e-12));
+    ASSERT_LE((s.command.head<3>() - previous.head<3>()).norm(),
+              ex.safety().max_step_m() * (1 + 1e-12));
     previous = s.command;
     tracked = RobotState::from_vector(s.command);  // a robot that tracks perfectly
   }

@@ -59,7 +59,9 @@ def observation(req, state=None, **extra):
     """The request's state as float32, or `state` as given (any dtype)."""
     obs = {"observation/state": np.asarray(req["state"], dtype=np.float32) if state is None
            else state,
-           "prompt": "hand over the screwdriver"}
+           "prompt": "hand over the screwdriver",
+           # the measured orientation [qx, qy, qz, qw] the rotation limit starts from
+           "observation/eef_quat": np.array([0.0, 0.0, 0.0, 1.0])}
     obs.update(extra)
     return obs
 

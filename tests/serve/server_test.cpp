@@ -20,10 +20,10 @@
 #include "tandem/control/safety_filter.hpp"
 #include "tandem/core/error.hpp"
 #include "tandem/policy/trainer.hpp"
+#include "tandem/runtime/local_policy.hpp"
 #include "tandem/serve/policy_server.hpp"
 #include "tandem/serve/remote_policy.hpp"
 #include "tandem/serve/session.hpp"
-#include "tandem/study/local_policy.hpp"
 
 extern char** environ;
 
@@ -68,6 +68,8 @@ WireMessage message(const PolicyObservation& obs, std::int64_t frames, std::int6
       std::span<const float>(obs.states.data(), static_cast<std::size_t>(obs.states.size())),
       {frames, dim});
   m["prompt"] = std::string("hand over");
+  const double identity[4] = {0.0, 0.0, 0.0, 1.0};  // the measured orientation [qx qy qz qw]
+  m["observation/eef_quat"] = NdArray::from_doubles(std::span<const double>(identity, 4), {4});
   return m;
 }
 
@@ -83,7 +85,7 @@ nlohmann::json state_rows(const PolicyObservation& obs, int frames) {
 
 // what the server's safety filter makes of an absolute chunk for a robot at `from`
 ActionChunk filtered(const ActionChunk& absolute, const RobotState& from) {
-  SafetyFilter filter(ServeOptions{}.limits);
+  SafetyFilter filter(ServeOptions{}.limits, ServeOptions{}.control_period(10.0));
   filter.reset(from);
   ActionChunk out = absolute;
   for (Eigen::Index h = 0; h < absolute.rows(); ++h)
@@ -160,9 +162,9 @@ TEST(Session, ServeKeysFromTheCheckpointMapWireKeysToStateAndCameras) {
   options.seed = 2;
   const ServedPolicy s(Policy::load(dir / "run"), std::nullopt, options);
   const nlohmann::json shapes = s.metadata()["observation_shapes"];
-  EXPECT_EQ(shapes,
-            (nlohmann::json{{"robot/state", {{"shape", {2, 7}}, {"dtype", "<f4"}}},
-                            {"robot/camera", {{"shape", {2, 12, 12, 3}}, {"dtype", "|u1"}}}}))
+  EXPECT_EQ(shapes, (nlohmann::json{{"robot/state", {{"shape", {2, 7}}, {"dtype", "<f4"}}},
+                                    {"robot/camera", {{"shape", {2, 12, 12, 3}}, {"dtype", "|u1"}}},
+                                    {"observation/eef_quat", {{"shape", {4}}, {"dtype", "<f4"}}}}))
       << shapes;
   const Dataset dataset(file);
   const WindowSet w = make_windows(dataset, dataset.demos(), policy.config().window, file.string());
@@ -172,6 +174,8 @@ TEST(Session, ServeKeysFromTheCheckpointMapWireKeysToStateAndCameras) {
       std::span<const float>(obs.states.data(), static_cast<std::size_t>(obs.states.size())),
       {2, 7});
   m["robot/camera"] = NdArray{"|u1", {2, 12, 12, 3}, obs.images[0].pixels};
+  const float identity[4] = {0.0F, 0.0F, 0.0F, 1.0F};
+  m["observation/eef_quat"] = NdArray::from_floats(std::span<const float>(identity, 4), {4});
   Session session(s);
   const SessionReply r = session.infer(m);
   Rng rng(2);
@@ -228,9 +232,12 @@ TEST(Session, ExecutorRepliesAreLimitedFromTheObservedRobotAtEveryRequest) {
   options.t_exec = 4;
   options.speed = 1.5;
   const ServedPolicy s(Policy::load(t.run), std::nullopt, options);
-  // announced: the per-command step limit as a speed at 1.5 x 10 Hz
-  EXPECT_DOUBLE_EQ(s.metadata()["safety"]["max_speed_m_s"].get<double>(), 0.08 * 15.0);
-  EXPECT_EQ(s.metadata()["safety"]["workspace_max"], nlohmann::json::array({1.0, 1.0, 1.5}));
+  // announced: the speed limit and what it allows per command at 1.5 x 10 Hz
+  const nlohmann::json safety = s.metadata()["safety"];
+  EXPECT_DOUBLE_EQ(safety["max_linear_speed_m_s"].get<double>(), 1.0);
+  EXPECT_DOUBLE_EQ(safety["per_command"]["max_step_m"].get<double>(), 1.0 / 15.0);
+  EXPECT_EQ(safety["orientation_from"], "observation/eef_quat");
+  EXPECT_EQ(safety["workspace_max"], nlohmann::json::array({1.0, 1.0, 1.5}));
   Session session(s);
   (void)session.infer(message(obs, 2, 7));
   // the robot was put back 0.5 m away (both frames of the observation: x is entry 0 of 7)
@@ -241,11 +248,43 @@ TEST(Session, ExecutorRepliesAreLimitedFromTheObservedRobotAtEveryRequest) {
   const SessionReply after_reset = session.infer(message(moved, 2, 7));
   EXPECT_EQ(after_reset.aligned_start, 1);  // a first chunk: nothing to align with
   EXPECT_LE((after_reset.actions.row(0).head<3>().transpose() - observed).norm(),
-            options.limits.max_step_m + 1e-9);
+            options.limits.max_linear_speed_m_s / 15.0 + 1e-9);
   // and an observed state outside the box is refused on any request, not only the first
   PolicyObservation outside = obs;
   outside.states(0, 7) = 5.0F;
   EXPECT_THROW((void)session.infer(message(outside, 2, 7)), SafetyError);
+}
+
+// a policy whose state has no eef_quat: the rotation limit starts from the orientation the
+// client measured (observation/eef_quat), never from the chunk's own first row
+TEST(Session, TheRotationLimitStartsFromTheMeasuredOrientation) {
+  const Trained& t = trained();
+  const Policy policy = Policy::load(t.run);
+  const PolicyObservation obs = window(policy, t.file, 9);
+  const ServedPolicy s(Policy::load(t.run), std::nullopt, ServeOptions{});
+  Session session(s);
+  WireMessage m = message(obs, 2, 7);
+  const Eigen::Quaterniond measured(Eigen::AngleAxisd(1.2, Eigen::Vector3d::UnitZ()));
+  const double xyzw[4] = {measured.x(), measured.y(), measured.z(), measured.w()};
+  m["observation/eef_quat"] = NdArray::from_doubles(std::span<const double>(xyzw, 4), {4});
+  const SessionReply r = session.infer(m);
+  const double per_command = SafetyLimits{}.max_angular_speed_rad_s / 10.0;
+  for (Eigen::Index h = 0; h < r.actions.rows(); ++h) {
+    const Eigen::Quaterniond q(r.actions(h, kQw), r.actions(h, kQx), r.actions(h, kQy),
+                               r.actions(h, kQz));
+    // row h is at most h + 1 commands' rotation from the measurement
+    EXPECT_LE(q.angularDistance(measured), per_command * static_cast<double>(h + 1) + 1e-9) << h;
+  }
+  m.erase("observation/eef_quat");
+  try {
+    (void)session.infer(m);
+    ADD_FAILURE() << "a request without the measured orientation was served";
+  } catch (const ProtocolError& e) {
+    EXPECT_NE(std::string(e.what()).find("observation/eef_quat"), std::string::npos) << e.what();
+  }
+  const double zero[4] = {0.0, 0.0, 0.0, 0.0};
+  m["observation/eef_quat"] = NdArray::from_doubles(std::span<const double>(zero, 4), {4});
+  EXPECT_THROW((void)session.infer(m), ProtocolError);
 }
 
 TEST(Session, ObservationsThatDoNotFitNameTheKeyAndTheExpectedShape) {

@@ -1,9 +1,11 @@
 // The closed loop with scripted stand-in policies: exact executed trajectories and event labels.
 
+#include "tandem/study/rollout.hpp"
+
 #include <gtest/gtest.h>
 
 #include "tandem/control/aligner.hpp"
-#include "tandem/study/local_policy.hpp"
+#include "tandem/runtime/local_policy.hpp"
 
 namespace tandem {
 namespace {

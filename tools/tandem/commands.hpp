@@ -28,6 +28,8 @@ void add_sample_command(CLI::App& app);
 void add_evaluate_command(CLI::App& app);
 /// `tandem rollout`: closed-loop episodes of a policy in the simulator.
 void add_rollout_command(CLI::App& app);
+/// `tandem run`: the Controller on a robot in real time (today: the simulator, --robot sim).
+void add_run_command(CLI::App& app);
 /// `tandem study`: closed-loop studies (false-commitments) and `study merge` for shards.
 void add_study_command(CLI::App& app);
 /// `tandem serve`: a policy behind the openpi websocket protocol.

@@ -27,6 +27,7 @@ int main(int argc, char** argv) {
 #endif
 #if defined(TANDEM_WITH_TORCH) && defined(TANDEM_WITH_SIM)
   tandem::cli::add_rollout_command(app);
+  tandem::cli::add_run_command(app);
   tandem::cli::add_study_command(app);
 #endif
 #ifdef TANDEM_WITH_SERVER

@@ -50,7 +50,7 @@ void run_render(const RenderOptions& o) {
   sim::Renderer renderer(env.scene());
   env.reset(e.seed);
   const std::filesystem::path out(o.out);
-  std::vector<sim::Image> frames;
+  std::vector<Image> frames;
   Progress progress("rendering", static_cast<int>(e.size()));
   double deviation = 0.0;
   const auto eef = e.obs.find("eef_pos");
@@ -67,7 +67,7 @@ void run_render(const RenderOptions& o) {
         deviation,
         (now - recorded.row(static_cast<Eigen::Index>(i)).transpose().cast<double>()).norm());
     if (i % static_cast<std::size_t>(o.every) == 0) {
-      sim::Image image = renderer.render(env, o.camera);
+      Image image = renderer.render(env, o.camera);
       sim::write_png(out / fmt::format("frame_{:05d}.png", i), image);
       frames.push_back(std::move(image));
     }
@@ -75,7 +75,7 @@ void run_render(const RenderOptions& o) {
     progress.update(static_cast<int>(i + 1));
   }
   progress.finish();
-  std::vector<sim::Image> sheet;
+  std::vector<Image> sheet;
   const std::size_t tiles = std::min<std::size_t>(16, frames.size());
   for (std::size_t k = 0; k < tiles; ++k) sheet.push_back(frames[k * frames.size() / tiles]);
   sim::write_png(out / "contact_sheet.png", sim::contact_sheet(sheet, 4));

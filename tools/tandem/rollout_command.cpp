@@ -3,30 +3,25 @@
 #include <numeric>
 
 #include "commands.hpp"
+#include "policy_source.hpp"
 #include "progress.hpp"
-#include "steering_options.hpp"
-#include "tandem/core/error.hpp"
+#include "safety_options.hpp"
 #include "tandem/data/dataset.hpp"
-#include "tandem/policy/threads.hpp"
 #include "tandem/sim/recorder.hpp"
-#ifdef TANDEM_WITH_SERVER
-#include "tandem/serve/remote_policy.hpp"
-#endif
-#include "tandem/study/local_policy.hpp"
+#include "tandem/study/rollout.hpp"
 
 namespace tandem::cli {
 
 namespace {
 
 struct RolloutOptions {
-  std::string policy;
+  PolicySource source;
   std::string task = "mini-chair";
   std::string profile = "held-out-1";
   int episodes = 10;
-  std::string remote;
   int t_exec = 8;
   double speed = 1.0;
-  SteeringOptions steering;
+  SafetyOptions safety;
   double latency_ms = 0.0;
   bool blocking = false;
   bool idle = false;
@@ -34,7 +29,6 @@ struct RolloutOptions {
   double time_limit = 0.0;
   std::uint64_t seed = 1000;
   std::string out;
-  int threads = 1;
 };
 
 void print_stats_row(const std::string& label, const sim::EpisodeStats& s, int chunks) {
@@ -44,32 +38,9 @@ void print_stats_row(const std::string& label, const sim::EpisodeStats& s, int c
              s.success ? "yes" : "no");
 }
 
-// the policy the options name: a checkpoint run in-process, or a remote openpi server
-std::unique_ptr<ChunkPolicy> make_policy(const RolloutOptions& o, double& policy_rate_hz) {
-  if (o.policy.empty() == o.remote.empty())
-    throw ConfigError("give either --policy runs/NAME or --remote ws://host:port");
-  if (!o.remote.empty()) {
-#ifndef TANDEM_WITH_SERVER
-    throw ConfigError("--remote: this tandem was built without the server (TANDEM_WITH_SERVER)");
-#else
-    if (o.steering.any()) {
-      throw ConfigError(
-          "with --remote the server samples and steers: start `tandem serve` with --steer/--pull");
-    }
-    auto remote = std::make_unique<serve::RemotePolicy>(o.remote);
-    policy_rate_hz = remote->policy_rate_hz();
-    return remote;
-#endif
-  }
-  set_compute_threads(o.threads);
-  Policy policy = Policy::load(o.policy);
-  policy_rate_hz = policy.config().window.policy_rate_hz;
-  return std::make_unique<LocalPolicy>(std::move(policy), make_steering(o.steering));
-}
-
 void run_rollouts(const RolloutOptions& o) {
   double policy_rate_hz = 10.0;
-  const std::unique_ptr<ChunkPolicy> policy = make_policy(o, policy_rate_hz);
+  const std::unique_ptr<ChunkPolicy> policy = make_policy(o.source, policy_rate_hz);
   RolloutConfig config;
   config.env.task = o.task;
   config.env.profile = sim::profile_by_name(o.profile);
@@ -82,6 +53,7 @@ void run_rollouts(const RolloutOptions& o) {
   config.executor.latency_s = o.latency_ms / 1000.0;
   config.executor.mode =
       o.blocking || o.latency_ms == 0.0 ? InferenceMode::kBlocking : InferenceMode::kAsync;
+  config.limits = o.safety.apply();
   Rollout rollout(config, *policy);
   std::optional<DatasetWriter> writer;
   if (!o.out.empty()) {
@@ -93,8 +65,10 @@ void run_rollouts(const RolloutOptions& o) {
     writer.emplace(o.out, info, o.overwrite);
   }
   fmt::print("{} on {} with {}: T_a {}, speed {}, {}{}latency {} ms\n",
-             o.remote.empty() ? o.policy : o.remote, o.task, o.profile, o.t_exec, o.speed,
-             o.steering.steer ? "steer " : "", o.steering.pull ? "pull " : "", o.latency_ms);
+             o.source.remote.empty() ? o.source.policy : o.source.remote, o.task, o.profile,
+             o.t_exec, o.speed, o.source.steering.steer ? "steer " : "",
+             o.source.steering.pull ? "pull " : "", o.latency_ms);
+  fmt::print("safety: {}\n", describe(config.limits, config.executor.control_period()));
   std::vector<sim::EpisodeStats> all;
   std::vector<int> chunks;
   double policy_s = 0.0;
@@ -138,10 +112,10 @@ void run_rollouts(const RolloutOptions& o) {
   print_stats_row("all", total, std::accumulate(chunks.begin(), chunks.end(), 0));
   fmt::print("{} of {} episodes completed{}\n", successes, all.size(),
              o.out.empty() ? "" : " -> " + o.out);
-  fmt::print(
-      "wall time: policy {:.1f} s (network{}), simulator {:.1f} s\n", policy_s,
-      o.remote.empty() ? (o.steering.any() ? " and steering" : "") : ", steering and network",
-      simulator_s);
+  fmt::print("wall time: policy {:.1f} s (network{}), simulator {:.1f} s\n", policy_s,
+             o.source.remote.empty() ? (o.source.steering.any() ? " and steering" : "")
+                                     : ", steering and network",
+             simulator_s);
 }
 
 }  // namespace
@@ -150,9 +124,7 @@ void add_rollout_command(CLI::App& app) {
   auto o = std::make_shared<RolloutOptions>();
   CLI::App* cmd =
       app.add_subcommand("rollout", "Closed-loop episodes of a policy in the simulator");
-  cmd->add_option("--policy", o->policy, "run directory or checkpoint");
-  cmd->add_option("--remote", o->remote,
-                  "an openpi-protocol server (tandem serve) instead: ws://host:port");
+  add_policy_source_options(*cmd, o->source);
   cmd->add_option("--task", o->task, "mini-chair, abstract-assembly or radio")
       ->capture_default_str();
   cmd->add_option("--profile", o->profile, "collaborator profile")->capture_default_str();
@@ -161,7 +133,7 @@ void add_rollout_command(CLI::App& app) {
       ->check(CLI::PositiveNumber);
   cmd->add_option("--t-exec", o->t_exec, "T_a: actions executed per chunk")->capture_default_str();
   cmd->add_option("--speed", o->speed, "execution rate / training rate")->capture_default_str();
-  add_steering_options(*cmd, o->steering);
+  add_safety_options(*cmd, o->safety);
   cmd->add_option("--latency-ms", o->latency_ms, "simulated inference latency")
       ->capture_default_str();
   cmd->add_flag("--blocking", o->blocking,
@@ -171,7 +143,6 @@ void add_rollout_command(CLI::App& app) {
   cmd->add_option("--seed", o->seed, "first episode seed")->capture_default_str();
   cmd->add_option("--out", o->out, "rollout log (.h5)");
   cmd->add_flag("--overwrite", o->overwrite, "replace an existing --out file");
-  cmd->add_option("--threads", o->threads, "torch intra-op threads")->capture_default_str();
   cmd->callback([o] { run_rollouts(*o); });
 }
 

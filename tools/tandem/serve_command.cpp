@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "commands.hpp"
+#include "safety_options.hpp"
 #include "steering_options.hpp"
 #include "tandem/core/error.hpp"
 #include "tandem/policy/threads.hpp"
@@ -27,9 +28,7 @@ struct ServeOptionsCli {
   double idle_timeout_s = 300.0;
   std::uint64_t seed = 0;
   int threads = 1;
-  SafetyLimits limits = serve::ServeOptions{}.limits;  // the box corners come from the vectors
-  std::vector<double> workspace_min{limits.workspace_min.begin(), limits.workspace_min.end()};
-  std::vector<double> workspace_max{limits.workspace_max.begin(), limits.workspace_max.end()};
+  SafetyOptions safety;
 };
 
 void log_line(const std::string& line) {
@@ -44,9 +43,7 @@ void serve(const ServeOptionsCli& o) {
   if (o.t_exec > 0) options.t_exec = o.t_exec;
   options.speed = o.speed;
   options.seed = o.seed;
-  options.limits = o.limits;
-  options.limits.workspace_min = Eigen::Vector3d(o.workspace_min.data());
-  options.limits.workspace_max = Eigen::Vector3d(o.workspace_max.data());
+  options.limits = o.safety.apply();
   auto served = std::make_shared<const serve::ServedPolicy>(Policy::load(o.policy),
                                                             make_steering(o.steering), options);
   serve::ServerConfig config;
@@ -71,14 +68,8 @@ void serve(const ServeOptionsCli& o) {
                        o.steering.any()
                            ? fmt::format(", steer {} pull {}", o.steering.steer, o.steering.pull)
                            : std::string()));
-  const nlohmann::json& safety = m["safety"];
-  log_line(fmt::format(
-      "safety: workspace {} .. {} m, at most {} m per command = {:.2f} m/s at {} Hz, {} rad and "
-      "gripper {} per command",
-      safety["workspace_min"].dump(), safety["workspace_max"].dump(),
-      safety["max_step_m"].get<double>(), safety["max_speed_m_s"].get<double>(),
-      m["control_rate_hz"].get<double>(), safety["max_rotation_rad"].get<double>(),
-      safety["max_gripper_step"].get<double>()));
+  log_line("safety: " + describe(options.limits, 1.0 / m["control_rate_hz"].get<double>()) +
+           " (the tracking bound and separation are applied by the robot-side controller)");
   log_line(fmt::format("listening on ws://{}:{} (health: http://{}:{}/healthz)", o.host,
                        server.port(), o.host, server.port()));
   server.run();
@@ -112,24 +103,7 @@ void add_serve_command(CLI::App& app) {
   cmd->add_option("--seed", o->seed, "every connection samples from this seed")
       ->capture_default_str();
   cmd->add_option("--threads", o->threads, "torch intra-op threads")->capture_default_str();
-  cmd->add_option("--workspace-min", o->workspace_min,
-                  "safety box, lower corner x,y,z in the robot base frame (m)")
-      ->expected(3)
-      ->delimiter(',')
-      ->capture_default_str();
-  cmd->add_option("--workspace-max", o->workspace_max, "safety box, upper corner x,y,z (m)")
-      ->expected(3)
-      ->delimiter(',')
-      ->capture_default_str();
-  cmd->add_option("--max-step-m", o->limits.max_step_m,
-                  "largest position change per command (m); x control_rate_hz = speed limit")
-      ->capture_default_str();
-  cmd->add_option("--max-gripper-step", o->limits.max_gripper_step,
-                  "largest gripper change per command")
-      ->capture_default_str();
-  cmd->add_option("--max-rotation-rad", o->limits.max_rotation_rad,
-                  "largest orientation change per command (rad)")
-      ->capture_default_str();
+  add_safety_options(*cmd, o->safety);
   cmd->callback([o] { serve(*o); });
 }
 

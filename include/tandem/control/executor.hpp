@@ -3,6 +3,8 @@
 
 #include <deque>
 #include <optional>
+#include <span>
+#include <string>
 #include <vector>
 
 #include "tandem/control/safety_filter.hpp"
@@ -25,7 +27,7 @@ struct ExecutorConfig {
   double policy_rate_hz = 10.0;  ///< rate of the actions in the training data
   double speed = 1.0;            ///< execution rate = speed x policy_rate_hz
   InferenceMode mode = InferenceMode::kBlocking;
-  double latency_s = 0.0;  ///< expected inference latency, for kAsync's request time
+  double latency_s = 0.0;  ///< expected inference latency, for kAsync's request time (s)
 
   /// Throws ConfigError naming the field unless 1 <= T_a <= T_p, k >= 1, rates > 0 and
   /// latency >= 0.
@@ -65,9 +67,19 @@ class Executor {
   /// rows, SafetyError when `ready_at` is not finite.
   void submit(const ActionChunk& chunk, const ActionMask& mask, const RobotState& reference,
               double ready_at);
-  /// One control tick at time `now` with the newest measured state. Throws SafetyError unless
-  /// reset() succeeded, or when `now` is not finite or earlier than the previous tick's.
-  ExecutorStep step(const RobotState& observed, double now);
+  /// One control tick at time `now` with the newest measured state and, where a tracker reports
+  /// them, the person's hands (for the separation limit). Every command, held ones included,
+  /// passes the safety filter against this measurement. Throws SafetyError unless reset()
+  /// succeeded, or when `now` is not finite or earlier than the previous tick's.
+  ExecutorStep step(const RobotState& observed, double now,
+                    std::span<const Eigen::Vector3d> hands = {});
+  /// Holds the last safe command for `reason` and drops every queued or pending chunk (one
+  /// predicted before a fault may no longer fit the robot). Throws SafetyError unless reset()
+  /// succeeded.
+  ExecutorStep hold(SafetyEventKind reason, std::string detail);
+  /// Replaces the expected inference latency (s) that kAsync requests ahead by, e.g. with the
+  /// measured one; throws ConfigError unless finite and >= 0.
+  void set_expected_latency(double latency_s);
 
   /// The settings in force.
   [[nodiscard]] const ExecutorConfig& config() const { return config_; }
@@ -75,6 +87,8 @@ class Executor {
   [[nodiscard]] int chunks_executed() const { return chunk_count_; }
   /// The last command that left the executor.
   [[nodiscard]] const StateVector& last_command() const { return filter_.last_command(); }
+  /// The safety filter (its limits and per-tick steps).
+  [[nodiscard]] const SafetyFilter& safety() const { return filter_; }
 
  private:
   struct Pending {

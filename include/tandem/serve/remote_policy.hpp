@@ -1,21 +1,22 @@
 #pragma once
 // A policy behind an openpi-protocol websocket server (`tandem serve`, or any server that
-// announces tandem's observation layout) as a ChunkPolicy, so that tandem's executor, rollouts
-// and metrics run over it unchanged.
+// announces tandem's observation layout) as a ChunkPolicy, so that tandem's Controller, rollouts
+// and metrics run over it unchanged. It lives with the wire codec it shares with the server; the
+// runtime module holds the ChunkPolicy interface it implements.
 
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
 
+#include "tandem/runtime/chunk_policy.hpp"
 #include "tandem/serve/observation_schema.hpp"
-#include "tandem/study/rollout.hpp"
 
 namespace tandem::serve {
 
 /// A remote policy:
 ///
 ///   RemotePolicy remote("ws://127.0.0.1:8000");
-///   Rollout rollout(config, remote);
+///   Controller controller(config, remote, robot, rng);
 class RemotePolicy final : public ChunkPolicy {
  public:
   /// Connects to ws://host:port[/path] and reads the metadata frame. Throws Error when the server

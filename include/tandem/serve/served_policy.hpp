@@ -21,11 +21,17 @@ struct ServeOptions {
   std::optional<int> t_exec;
   int max_truncation = 3;  ///< k of Eq. 3
   double speed = 1.0;      ///< the client should run targets at speed x policy rate (metadata)
-  /// Every reply passes the safety filter (the same defaults as tandem rollout's).
-  SafetyLimits limits{Eigen::Vector3d(-1.0, -1.0, 0.0), Eigen::Vector3d(1.0, 1.0, 1.5), 0.08, 0.5};
+  /// Every reply passes the safety filter's box and speed limits at the control rate (the one
+  /// default set); the tracking bound and the separation limit need the robot's measurement at
+  /// each command, so the robot-side Controller applies them (docs/serve.md).
+  SafetyLimits limits;
   std::uint64_t seed = 0;  ///< every connection's sampling starts from Rng(seed)
   /// Throws ConfigError naming the field when a value is out of range for a policy with T_p.
   void validate(int t_pred) const;
+  /// Seconds between two commands for a policy at `policy_rate_hz`: 1 / (speed x rate).
+  [[nodiscard]] double control_period(double policy_rate_hz) const {
+    return 1.0 / (speed * policy_rate_hz);
+  }
 };
 
 /// The shared, read-only part of every connection's session.

@@ -7,17 +7,12 @@
 #include <string>
 #include <vector>
 
+#include "tandem/core/image.hpp"
+
 namespace tandem::sim {
 
 class Env;
 class Scene;
-
-/// An RGB image, rows top to bottom.
-struct Image {
-  int width = 0;
-  int height = 0;
-  std::vector<std::uint8_t> pixels;  ///< width * height * 3
-};
 
 /// Writes `image` as a PNG file, atomically; throws tandem::Error naming the path on failure.
 void write_png(const std::filesystem::path& path, const Image& image);

@@ -1,6 +1,6 @@
 #pragma once
-// Closed-loop rollouts: simulator -> policy (sampler, steering, pull) -> executor (alignment, T_a,
-// speed, latency, safety filter) -> simulator, logged in the dataset layout (SPEC §1, §3).
+// Closed-loop rollouts: the runtime's Controller drives a SimRobot (simulator -> policy -> executor
+// -> simulator, in simulated time), logged in the dataset layout (SPEC §1, §3).
 
 #include <cstdint>
 #include <deque>
@@ -11,52 +11,24 @@
 
 #include "tandem/control/executor.hpp"
 #include "tandem/data/episode.hpp"
+#include "tandem/runtime/chunk_policy.hpp"
+#include "tandem/runtime/controller.hpp"
 #include "tandem/sim/env.hpp"
 
 namespace tandem {
 
-/// One observation as a policy sees it: the dataset's low-dimensional keys and camera images.
-struct ObservationFrame {
-  double time = 0.0;
-  RobotState robot;
-  std::map<std::string, Eigen::VectorXf> features;  ///< eef_pos, hand_left_pos, <object>_pos, ...
-  std::map<std::string, sim::Image> images;         ///< <camera>_image
-};
-
-/// What a policy returned for one request, and why.
-struct ChunkDecision {
-  ActionChunk chunk;     ///< T_p x 8 in the policy's action space
-  double reward = -1.0;  ///< steering reward of the chosen particle (-1: not steered)
-  int active_basin = -1;
-  double pull_weight = 0.0;
-};
-
-/// Anything that maps an observation history to an action chunk: a trained policy with optional
-/// steering, a remote openpi server, or a scripted stand-in in tests.
-class ChunkPolicy {
- public:
-  virtual ~ChunkPolicy() = default;
-  /// The delta/absolute mask of the returned chunks.
-  [[nodiscard]] virtual ActionMask mask() const = 0;
-  /// T_p.
-  [[nodiscard]] virtual int horizon() const = 0;
-  /// Cameras (e.g. "scene") whose images the policy needs in every frame.
-  [[nodiscard]] virtual std::vector<std::string> cameras() const { return {}; }
-  /// A chunk for `history` (oldest first, newest = the current observation).
-  [[nodiscard]] virtual ChunkDecision decide(const std::deque<ObservationFrame>& history,
-                                             Rng& rng) = 0;
-};
-
 /// Rollout settings.
 struct RolloutConfig {
-  sim::EnvOptions env;      ///< task, collaborator profile, idle trial, time limit
-  ExecutorConfig executor;  ///< T_p, T_a, speed, alignment, latency and inference mode
-  SafetyLimits limits{Eigen::Vector3d(-1.0, -1.0, 0.0), Eigen::Vector3d(1.0, 1.0, 1.5), 0.08, 0.5};
+  sim::EnvOptions env;       ///< task, collaborator profile, idle trial, time limit
+  ExecutorConfig executor;   ///< T_p, T_a, speed, alignment, latency and inference mode
+  SafetyLimits limits;       ///< the one default set (docs/robot.md)
   int ticks_per_action = 2;  ///< simulator steps per executed action (20 Hz at speed 1)
   double history_s = 1.0;    ///< how much observation history to keep for the policy
   int stop_after_steps = 0;  ///< end the episode once this many task steps are done (0: all)
   /// Throws ConfigError naming the field when a value is out of range.
   void validate() const;
+  /// The Controller's settings for these (inline inference, one observation per simulator step).
+  [[nodiscard]] ControllerConfig controller() const;
 };
 
 /// One closed-loop episode.
@@ -66,16 +38,17 @@ struct RolloutEpisode {
   int chunks = 0;                     ///< policy calls
   int resets = 0;                     ///< experimenter resets (the executor restarts after each)
   std::vector<StateVector> executed;  ///< every command that left the executor, in order
-  std::vector<double> executed_time;  ///< simulated time of each executed command
+  std::vector<double> executed_time;  ///< simulated (physics) time of each executed command
   double policy_wall_s = 0.0;         ///< wall time inside the policy (network and steering)
   double simulator_wall_s = 0.0;      ///< wall time inside the simulator's step and render
 };
 
-/// Runs episodes of a ChunkPolicy in the simulator. The simulator steps at ticks_per_action x
-/// speed x policy rate; the executor runs one action every ticks_per_action steps and the target is
-/// held in between. A request at time t uses the observation at t and its chunk becomes usable
-/// at t + latency; the robot keeps executing (async) or holds (blocking) meanwhile. When the
-/// simulator reports an experimenter reset, the executor restarts from the restored state.
+/// Runs episodes of a ChunkPolicy in the simulator through the Controller. The simulator steps at
+/// ticks_per_action x speed x policy rate; the executor runs one action every ticks_per_action
+/// steps and the target is held in between. A request at time t uses the observation at t and its
+/// chunk becomes usable at t + latency; the robot keeps executing (async) or holds (blocking)
+/// meanwhile. When the simulator reports an experimenter reset, the controller restarts from the
+/// restored state.
 class Rollout {
  public:
   /// Throws ConfigError for invalid settings.

@@ -1,4 +1,4 @@
-#include "tandem/study/local_policy.hpp"
+#include "tandem/runtime/local_policy.hpp"
 
 #include <fmt/format.h>
 

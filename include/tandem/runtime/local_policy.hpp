@@ -5,7 +5,7 @@
 
 #include "tandem/policy/policy.hpp"
 #include "tandem/steering/fk_steering.hpp"
-#include "tandem/study/rollout.hpp"
+#include "tandem/runtime/chunk_policy.hpp"
 
 namespace tandem {
 

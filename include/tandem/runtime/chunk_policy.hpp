@@ -1,0 +1,51 @@
+#pragma once
+// What a robot observes and what a chunking policy answers, independent of where either runs.
+
+#include <Eigen/Core>
+#include <deque>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "tandem/core/action.hpp"
+#include "tandem/core/image.hpp"
+#include "tandem/core/random.hpp"
+#include "tandem/core/robot_state.hpp"
+
+namespace tandem {
+
+/// One observation: the robot's measured state, the dataset's low-dimensional keys, camera images
+/// and, where a tracker reports them, the person's hands.
+struct ObservationFrame {
+  double time = 0.0;  ///< when it was measured, on the robot's clock (s)
+  RobotState robot;
+  std::map<std::string, Eigen::VectorXf> features;  ///< eef_pos, hand_left_pos, <object>_pos, ...
+  std::map<std::string, Image> images;              ///< <camera>_image
+  std::vector<Eigen::Vector3d> hands;  ///< the person's hands (m); empty without a tracker
+};
+
+/// What a policy returned for one request, and why.
+struct ChunkDecision {
+  ActionChunk chunk;     ///< T_p x 8 in the policy's action space
+  double reward = -1.0;  ///< steering reward of the chosen particle (-1: not steered)
+  int active_basin = -1;
+  double pull_weight = 0.0;
+};
+
+/// Anything that maps an observation history to an action chunk: a trained policy with optional
+/// steering, a remote openpi server, or a scripted stand-in in tests.
+class ChunkPolicy {
+ public:
+  virtual ~ChunkPolicy() = default;
+  /// The delta/absolute mask of the returned chunks.
+  [[nodiscard]] virtual ActionMask mask() const = 0;
+  /// T_p.
+  [[nodiscard]] virtual int horizon() const = 0;
+  /// Cameras (e.g. "scene") whose images the policy needs in every frame.
+  [[nodiscard]] virtual std::vector<std::string> cameras() const { return {}; }
+  /// A chunk for `history` (oldest first, newest = the current observation).
+  [[nodiscard]] virtual ChunkDecision decide(const std::deque<ObservationFrame>& history,
+                                             Rng& rng) = 0;
+};
+
+}  // namespace tandem

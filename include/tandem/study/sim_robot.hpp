@@ -1,0 +1,73 @@
+#pragma once
+// The simulator behind the Robot interface, so that the Controller that drives a real arm drives
+// the studies' rollouts too.
+
+#include <chrono>
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "tandem/runtime/robot.hpp"
+#include "tandem/sim/env.hpp"
+
+namespace tandem {
+
+/// SimRobot settings.
+struct SimRobotOptions {
+  /// Pace the simulation by the wall clock (`tandem run --robot sim`): now() is wall time since
+  /// start() and the physics catches up with it. Otherwise now() is simulated time, counted in
+  /// steps of 1 / control_hz, and wait_until() steps at once.
+  bool real_time = false;
+  int stop_after_steps = 0;  ///< report kFinished once this many task steps are done (0: all)
+};
+
+/// A sim::Env as a Robot: observe() renders the cameras a policy asked for and reports the
+/// person's hands; command() sets the target the simulated arm tracks; wait_until() steps.
+class SimRobot final : public Robot {
+ public:
+  /// The Env must outlive the SimRobot.
+  explicit SimRobot(sim::Env& env, SimRobotOptions options = {});
+
+  /// Starts an episode of the Env with `seed` (the arm holds its measured pose).
+  void start(std::uint64_t seed);
+  [[nodiscard]] ObservationFrame observe() override;
+  void command(const StateVector& target) override { target_ = target; }
+  [[nodiscard]] double now() override;
+  RobotStatus wait_until(double time) override;
+  void emergency_stop(const std::string& reason) noexcept override;
+  void set_cameras(const std::vector<std::string>& cameras) override { cameras_ = cameras; }
+
+  /// Called after every simulator step with its result (events, observation).
+  void on_step(std::function<void(const sim::StepResult&)> observer) {
+    observer_ = std::move(observer);
+  }
+  /// The simulator's current observation (what observe() turned into a frame).
+  [[nodiscard]] const sim::Observation& observation() const { return observation_; }
+  /// The camera images of the last observe(), by camera name.
+  [[nodiscard]] const std::map<std::string, Image>& views() const { return views_; }
+  /// Why the robot stopped, if emergency_stop() was called.
+  [[nodiscard]] const std::optional<std::string>& stop_reason() const { return stop_reason_; }
+  /// Wall time spent rendering and stepping (s).
+  [[nodiscard]] double simulator_wall_s() const { return simulator_wall_s_; }
+
+ private:
+  RobotStatus step_once();
+
+  sim::Env& env_;
+  SimRobotOptions options_;
+  std::vector<std::string> cameras_;
+  sim::Observation observation_;
+  std::optional<ObservationFrame> frame_;  ///< observe()'s result for the current step
+  std::map<std::string, Image> views_;
+  StateVector target_ = StateVector::Zero();
+  std::function<void(const sim::StepResult&)> observer_;
+  std::optional<std::string> stop_reason_;
+  std::chrono::steady_clock::time_point started_{};
+  long steps_ = 0;  ///< simulator steps since start()
+  double simulator_wall_s_ = 0.0;
+};
+
+}  // namespace tandem

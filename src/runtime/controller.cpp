@@ -1,0 +1,313 @@
+#include "tandem/runtime/controller.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <condition_variable>
+#include <exception>
+#include <mutex>
+#include <thread>
+
+#include "tandem/core/error.hpp"
+
+namespace tandem {
+
+void ControllerConfig::validate() const {
+  executor.validate();
+  limits.validate();
+  if (observations_per_command < 1) {
+    throw ConfigError(fmt::format("controller.observations_per_command must be >= 1, got {}",
+                                  observations_per_command));
+  }
+  if (!std::isfinite(history_s) || history_s < 0.0)
+    throw ConfigError(fmt::format("controller.history_s must be >= 0 s, got {}", history_s));
+  if (!std::isfinite(max_observation_age_s) || max_observation_age_s <= 0.0) {
+    throw ConfigError(fmt::format("controller.max_observation_age_s must be > 0 s, got {}",
+                                  max_observation_age_s));
+  }
+  if (!std::isfinite(max_tick_gap_s) || max_tick_gap_s < tick_period()) {
+    throw ConfigError(
+        fmt::format("controller.max_tick_gap_s must be at least one tick period ({} s), got {}",
+                    tick_period(), max_tick_gap_s));
+  }
+}
+
+// One request at a time on a thread of its own; a reply to a request older than the newest
+// reset or hold is dropped (its observation may no longer fit the robot).
+struct Controller::Worker {
+  struct Request {
+    std::deque<ObservationFrame> history;
+    RobotState reference;
+    double requested_at = 0.0;
+    int generation = 0;
+  };
+  struct Reply {
+    ChunkDecision decision;
+    RobotState reference;
+    double requested_at = 0.0;
+    int generation = 0;
+    double wall_s = 0.0;
+    std::exception_ptr error;
+  };
+
+  Worker(ChunkPolicy& policy, Rng& rng) : thread([this, &policy, &rng] { loop(policy, rng); }) {}
+  ~Worker() {
+    {
+      std::lock_guard lock(mutex);
+      stopping = true;
+    }
+    wake.notify_all();
+    thread.join();
+  }
+
+  void loop(ChunkPolicy& policy, Rng& rng) {
+    std::unique_lock lock(mutex);
+    while (true) {
+      wake.wait(lock, [&] { return stopping || request.has_value(); });
+      if (stopping) return;
+      Request r = std::move(*request);
+      request.reset();
+      lock.unlock();
+      Reply out{{}, r.reference, r.requested_at, r.generation, 0.0, nullptr};
+      const auto start = std::chrono::steady_clock::now();
+      try {
+        out.decision = policy.decide(r.history, rng);
+      } catch (...) {
+        out.error = std::current_exception();
+      }
+      out.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+      lock.lock();
+      reply = std::move(out);
+    }
+  }
+
+  std::mutex mutex;
+  std::condition_variable wake;
+  std::optional<Request> request;
+  std::optional<Reply> reply;
+  bool in_flight = false;  // touched by the control thread only
+  int generation = 0;      // likewise
+  bool stopping = false;
+  std::thread thread;  // last: starts after the members above exist
+};
+
+namespace {
+
+Executor make_executor(const ControllerConfig& c) {
+  c.validate();
+  return Executor(c.executor, c.limits);
+}
+
+}  // namespace
+
+Controller::Controller(const ControllerConfig& config, ChunkPolicy& policy, Robot& robot, Rng& rng)
+    : config_(config), policy_(policy), robot_(robot), rng_(rng), executor_(make_executor(config)) {
+  if (policy_.horizon() < config_.executor.t_pred) {
+    throw ConfigError(
+        fmt::format("controller: the policy predicts {} actions, the executor needs T_p = {}",
+                    policy_.horizon(), config_.executor.t_pred));
+  }
+  robot_.set_cameras(policy_.cameras());
+  if (config_.inference == InferenceThread::kWorker)
+    worker_ = std::make_unique<Worker>(policy_, rng_);
+}
+
+Controller::~Controller() = default;
+
+void Controller::reset() {
+  if (worker_) ++worker_->generation;  // whatever is in flight belongs to the old episode
+  history_.clear();
+  current_ = {};
+  pending_ = {};
+  has_pending_ = false;
+  chunk_ = -1;
+  tick_in_episode_ = 0;
+  const double now = robot_.now();
+  const ObservationFrame frame = robot_.observe();
+  last_tick_ = now;
+  deadline_ = now;
+  executor_.reset(frame.robot, now);
+}
+
+void Controller::count(const std::vector<SafetyEvent>& events) {
+  for (const SafetyEvent& e : events) ++stats_.events[e.kind];
+}
+
+ControlTick Controller::hold_tick(ControlTick t, SafetyEventKind reason, std::string detail) {
+  if (worker_) ++worker_->generation;
+  has_pending_ = false;
+  if (!executor_.safety().started()) {
+    // no safe command exists (the last re-anchor failed): send nothing, the arm keeps its target
+    t.events.push_back({reason, std::move(detail) + "; no safe command to send"});
+    t.holding = true;
+    count(t.events);
+    return t;
+  }
+  const ExecutorStep held = executor_.hold(reason, std::move(detail));
+  t.command = held.command;
+  t.holding = true;
+  t.chunk = chunk_;
+  t.decision = current_;
+  t.events = held.events;
+  t.command_tick = tick_in_episode_++ % config_.observations_per_command == 0;
+  if (t.command_tick) {
+    chunk_ = -1;
+    t.chunk = -1;
+    robot_.command(held.command);
+    ++stats_.commands;
+  }
+  count(t.events);
+  return t;
+}
+
+void Controller::request(const RobotState& reference, double now) {
+  if (!worker_) {
+    const auto start = std::chrono::steady_clock::now();
+    try {
+      pending_ = policy_.decide(history_, rng_);
+    } catch (...) {
+      robot_.emergency_stop("the policy failed");
+      throw;
+    }
+    stats_.policy_wall_s +=
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    executor_.submit(pending_.chunk, policy_.mask(), reference, now + config_.executor.latency_s);
+    has_pending_ = true;
+    ++stats_.chunks;
+    stats_.inference_latency_s.push_back(config_.executor.latency_s);
+    return;
+  }
+  {
+    std::lock_guard lock(worker_->mutex);
+    worker_->request = Worker::Request{history_, reference, now, worker_->generation};
+  }
+  worker_->in_flight = true;
+  worker_->wake.notify_one();
+}
+
+void Controller::collect(double now) {
+  if (!worker_ || !worker_->in_flight) return;
+  std::optional<Worker::Reply> reply;
+  {
+    std::lock_guard lock(worker_->mutex);
+    reply.swap(worker_->reply);
+  }
+  if (!reply) return;
+  worker_->in_flight = false;
+  stats_.policy_wall_s += reply->wall_s;
+  if (reply->error) {
+    robot_.emergency_stop("the policy failed");
+    std::rethrow_exception(reply->error);
+  }
+  if (reply->generation != worker_->generation) return;  // asked before a reset or a hold
+  const double latency = now - reply->requested_at;
+  stats_.inference_latency_s.push_back(latency);
+  // kAsync asks ahead by the slowest of the recent replies
+  recent_latency_s_.push_back(latency);
+  if (recent_latency_s_.size() > 8) recent_latency_s_.pop_front();
+  executor_.set_expected_latency(
+      *std::max_element(recent_latency_s_.begin(), recent_latency_s_.end()));
+  pending_ = std::move(reply->decision);
+  executor_.submit(pending_.chunk, policy_.mask(), reply->reference, now);
+  has_pending_ = true;
+  ++stats_.chunks;
+}
+
+ControlTick Controller::tick() {
+  ControlTick t;
+  const double now = robot_.now();
+  t.time = now;
+  ++stats_.ticks;
+  t.lateness_s = std::isfinite(now) ? std::max(0.0, now - deadline_) : 0.0;
+  stats_.lateness_s.push_back(t.lateness_s);
+  if (t.lateness_s >= config_.tick_period()) ++stats_.deadline_misses;
+  t.frame = robot_.observe();
+  t.command = executor_.last_command();
+
+  if (!std::isfinite(now)) {
+    return hold_tick(std::move(t), SafetyEventKind::kHold,
+                     fmt::format("the robot clock reads {}", now));
+  }
+  if (last_tick_ && (now < *last_tick_ || now - *last_tick_ > config_.max_tick_gap_s)) {
+    const double previous = *last_tick_;
+    ControlTick held = hold_tick(std::move(t), SafetyEventKind::kHold,
+                                 fmt::format("the robot clock jumped from {} s to {} s; "
+                                             "re-anchoring at the measured pose",
+                                             previous, now));
+    // a new clock: start over from the measurement (a failed start sends nothing until one works)
+    try {
+      history_.clear();
+      executor_.reset(held.frame.robot, now);
+    } catch (const SafetyError& e) {
+      held.events.push_back({SafetyEventKind::kHold, e.what()});
+      count({held.events.back()});
+    }
+    last_tick_ = now;
+    deadline_ = now;
+    return held;
+  }
+  last_tick_ = now;
+  if (!executor_.safety().started()) {
+    try {
+      executor_.reset(t.frame.robot, now);
+    } catch (const SafetyError& e) {
+      return hold_tick(std::move(t), SafetyEventKind::kHold, e.what());
+    }
+  }
+  if (!t.frame.robot.is_finite() || !std::isfinite(t.frame.time)) {
+    return hold_tick(std::move(t), SafetyEventKind::kNonFiniteObservation,
+                     "the robot reported a non-finite state or time");
+  }
+  const double age = now - t.frame.time;
+  if (!(std::abs(age) <= config_.max_observation_age_s)) {
+    return hold_tick(std::move(t), SafetyEventKind::kHold,
+                     fmt::format("the observation is {:.3f} s old (at most {} s)", age,
+                                 config_.max_observation_age_s));
+  }
+
+  history_.push_back(t.frame);
+  while (history_.front().time < now - config_.history_s - 1e-9) history_.pop_front();
+  t.command_tick = tick_in_episode_++ % config_.observations_per_command == 0;
+  if (t.command_tick) {
+    collect(now);
+    if (executor_.needs_chunk() && !(worker_ && worker_->in_flight)) request(t.frame.robot, now);
+    const ExecutorStep step = executor_.step(t.frame.robot, now, t.frame.hands);
+    if (step.aligned_start && has_pending_) {
+      current_ = pending_;
+      has_pending_ = false;
+    }
+    chunk_ = step.chunk;
+    t.command = step.command;
+    t.holding = step.holding;
+    t.events = step.events;
+    robot_.command(step.command);
+    ++stats_.commands;
+  } else {
+    t.holding = true;
+  }
+  t.chunk = chunk_;
+  t.decision = current_;
+  count(t.events);
+  return t;
+}
+
+bool Controller::inference_pending() const {
+  if (!worker_ || !worker_->in_flight) return false;
+  std::lock_guard lock(worker_->mutex);
+  return !worker_->reply.has_value();
+}
+
+void Controller::run(const std::function<bool(const ControlTick&)>& on_tick) {
+  while (true) {
+    const ControlTick t = tick();
+    if (!on_tick(t)) return;
+    deadline_ += config_.tick_period();
+    const RobotStatus status = robot_.wait_until(deadline_);
+    if (status == RobotStatus::kFinished) return;
+    if (status == RobotStatus::kRestarted) reset();
+  }
+}
+
+}  // namespace tandem

@@ -1,0 +1,97 @@
+#include "tandem/study/sim_robot.hpp"
+
+#include <thread>
+
+#include "tandem/sim/recorder.hpp"
+
+namespace tandem {
+
+namespace {
+
+double seconds_since(std::chrono::steady_clock::time_point start) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+}  // namespace
+
+SimRobot::SimRobot(sim::Env& env, SimRobotOptions options) : env_(env), options_(options) {}
+
+void SimRobot::start(std::uint64_t seed) {
+  observation_ = env_.reset(seed);
+  target_ = observation_.robot.vector();
+  steps_ = 0;
+  frame_.reset();
+  stop_reason_.reset();
+  started_ = std::chrono::steady_clock::now();
+}
+
+ObservationFrame SimRobot::observe() {
+  if (!frame_) {
+    const auto start = std::chrono::steady_clock::now();
+    views_.clear();
+    for (const std::string& camera : cameras_) views_[camera] = env_.render(camera);
+    simulator_wall_s_ += seconds_since(start);
+    ObservationFrame f{options_.real_time ? observation_.time : now(),
+                       observation_.robot,
+                       sim::observation_features(env_, observation_),
+                       {},
+                       {}};
+    for (const auto& [camera, image] : views_) f.images[camera + "_image"] = image;
+    for (const EePose& hand : observation_.hands) f.hands.push_back(hand.position);
+    frame_ = std::move(f);
+  }
+  return *frame_;
+}
+
+double SimRobot::now() {
+  // simulated time counts whole steps of the nominal period: the physics advances in multiples
+  // of its timestep, which can differ from 1 / control_hz by a few percent, and a clock that
+  // drifted from the controller's ticks would turn every tick late
+  return options_.real_time ? seconds_since(started_)
+                            : static_cast<double>(steps_) * env_.control_period();
+}
+
+RobotStatus SimRobot::step_once() {
+  const auto start = std::chrono::steady_clock::now();
+  const sim::StepResult r = env_.step(target_);
+  simulator_wall_s_ += seconds_since(start);
+  observation_ = r.observation;
+  ++steps_;
+  frame_.reset();
+  if (observer_) observer_(r);
+  if (r.done || stop_reason_ ||
+      (options_.stop_after_steps > 0 && env_.stats().steps_done >= options_.stop_after_steps)) {
+    return RobotStatus::kFinished;
+  }
+  for (const sim::Event& e : r.events) {
+    if (e.kind == sim::EventKind::kReset) return RobotStatus::kRestarted;
+  }
+  return RobotStatus::kRunning;
+}
+
+RobotStatus SimRobot::wait_until(double time) {
+  // half a step of slack: the deadlines and the step counter add their periods in other orders
+  const double slack = 0.5 * env_.control_period();
+  if (options_.real_time) {
+    std::this_thread::sleep_until(started_ +
+                                  std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                                      std::chrono::duration<double>(time)));
+  }
+  // in real time the physics catches up with the wall clock, whatever the ticks did meanwhile
+  const double until = options_.real_time ? now() : time;
+  const auto physics_now = [&] { return options_.real_time ? observation_.time : now(); };
+  RobotStatus status = RobotStatus::kRunning;
+  while (status == RobotStatus::kRunning && physics_now() < until - slack) status = step_once();
+  return status;
+}
+
+void SimRobot::emergency_stop(const std::string& reason) noexcept {
+  try {
+    target_ = observation_.robot.vector();  // brake where the arm is
+    stop_reason_ = reason;
+  } catch (...) {
+    // a string copy failed: the target is already the measured pose
+  }
+}
+
+}  // namespace tandem
