@@ -171,8 +171,10 @@ void Controller::request(const RobotState& reference, double now) {
       robot_.emergency_stop("the policy failed");
       throw;
     }
-    stats_.policy_wall_s +=
+    const double wall =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    stats_.policy_wall_s += wall;
+    stats_.policy_compute_s.push_back(wall);
     executor_.submit(pending_.chunk, policy_.mask(), reference, now + config_.executor.latency_s);
     has_pending_ = true;
     ++stats_.chunks;
@@ -197,6 +199,7 @@ void Controller::collect(double now) {
   if (!reply) return;
   worker_->in_flight = false;
   stats_.policy_wall_s += reply->wall_s;
+  stats_.policy_compute_s.push_back(reply->wall_s);
   if (reply->error) {
     robot_.emergency_stop("the policy failed");
     std::rethrow_exception(reply->error);
@@ -269,9 +272,9 @@ ControlTick Controller::tick() {
 
   history_.push_back(t.frame);
   while (history_.front().time < now - config_.history_s - 1e-9) history_.pop_front();
+  collect(now);  // at every tick: a reply is usable from the tick it arrived at
   t.command_tick = tick_in_episode_++ % config_.observations_per_command == 0;
   if (t.command_tick) {
-    collect(now);
     if (executor_.needs_chunk() && !(worker_ && worker_->in_flight)) request(t.frame.robot, now);
     const ExecutorStep step = executor_.step(t.frame.robot, now, t.frame.hands);
     if (step.aligned_start && has_pending_) {

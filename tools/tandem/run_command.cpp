@@ -121,8 +121,8 @@ void run(const RunOptions& o) {
              s.ticks, wall, s.ticks / wall, 1.0 / config.tick_period(), s.commands);
   fmt::print("tick lateness: {}; deadline misses {} ({:.1f} per minute)\n",
              ms_summary(s.lateness_s), s.deadline_misses, 60.0 * s.deadline_misses / wall);
-  fmt::print("inference: {} chunks, latency {}; policy wall time {:.1f} s\n", s.chunks,
-             ms_summary(s.inference_latency_s), s.policy_wall_s);
+  fmt::print("inference: {} chunks; request to usable {}; inside the policy {}\n", s.chunks,
+             ms_summary(s.inference_latency_s), ms_summary(s.policy_compute_s));
   std::string events;
   for (const auto& [kind, n] : s.events) events += fmt::format(" {} {}", to_string(kind), n);
   fmt::print("safety events:{}\n", events.empty() ? " none" : events);

@@ -18,7 +18,7 @@ namespace tandem {
 /// speed toward that hand is zero.
 struct SeparationLimits {
   bool enabled = true;
-  double protective_distance_m = 0.08;  ///< C + Z_d + Z_r: intrusion and position uncertainties (m)
+  double protective_distance_m = 0.04;  ///< C + Z_d + Z_r: intrusion and position uncertainties (m)
   double reaction_time_s = 0.1;         ///< T_r: from a hand's measurement to the arm braking (s)
   double max_deceleration_m_s2 = 2.0;   ///< a: the arm's braking deceleration (m/s^2)
   double min_hand_speed_m_s = 0.0;      ///< floor under a hand's measured approach speed (m/s)

@@ -59,7 +59,8 @@ struct ControllerStats {
   int chunks = 0;                           ///< policy replies submitted to the executor
   int deadline_misses = 0;                  ///< ticks that started a whole tick period late or more
   std::vector<double> lateness_s;           ///< per tick
-  std::vector<double> inference_latency_s;  ///< per chunk: request to usable
+  std::vector<double> inference_latency_s;  ///< per chunk: request to usable, robot clock
+  std::vector<double> policy_compute_s;     ///< per chunk: wall time inside the policy
   std::map<SafetyEventKind, int> events;    ///< interventions by kind
   double policy_wall_s = 0.0;               ///< wall time inside the policy
 };

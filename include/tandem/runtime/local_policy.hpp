@@ -4,8 +4,8 @@
 #include <optional>
 
 #include "tandem/policy/policy.hpp"
-#include "tandem/steering/fk_steering.hpp"
 #include "tandem/runtime/chunk_policy.hpp"
+#include "tandem/steering/fk_steering.hpp"
 
 namespace tandem {
 
