@@ -94,11 +94,18 @@ void Executor::install(const Pending& pending, ExecutorStep& out) {
   ++chunk_count_;
 }
 
-ExecutorStep Executor::hold(SafetyEventKind reason, std::string detail) {
+ExecutorStep Executor::hold(SafetyEventKind reason, std::string detail,
+                            const std::optional<MeasuredScene>& measured) {
   // a chunk predicted before the fault may no longer fit the robot: ask for a fresh one
   queue_.clear();
   pending_.reset();
   FilteredCommand held = filter_.hold(reason, std::move(detail));
+  if (measured) {
+    // a sound measurement: the held target still keeps the tracking bound and the separation
+    FilteredCommand checked = filter_.filter(held.command, *measured);
+    held.command = checked.command;
+    held.events.insert(held.events.end(), checked.events.begin(), checked.events.end());
+  }
   ExecutorStep out;
   out.command = held.command;
   out.holding = true;
@@ -129,7 +136,7 @@ ExecutorStep Executor::step(const RobotState& observed, double now,
     install(*pending_, out);
     pending_.reset();
   }
-  const MeasuredScene measured{observed.pose.position, hands};
+  const MeasuredScene measured{observed.pose.position, hands, now};
   if (queue_.empty()) {
     // held targets are checked too: the arm may have been pushed, or a hand come close
     FilteredCommand held = filter_.filter(filter_.last_command(), measured);

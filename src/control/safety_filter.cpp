@@ -46,6 +46,8 @@ void SeparationLimits::validate() const {
                           "safety.separation.max_deceleration_m_s2", "m/s^2");
   require_finite_at_least(min_hand_speed_m_s, 0.0, false, "safety.separation.min_hand_speed_m_s",
                           "m/s");
+  require_finite_at_least(unknown_hand_speed_m_s, 0.0, false,
+                          "safety.separation.unknown_hand_speed_m_s", "m/s");
 }
 
 double SeparationLimits::allowed_speed(double distance_m, double hand_speed_m_s) const {
@@ -302,7 +304,11 @@ void SafetyFilter::bound_to_measurement(StateVector& command, const MeasuredScen
   // the box and the tracking bound still hold) until its part toward every hand is allowed; it is
   // strict, so its brake may be a larger step than the speed limit, never one away from the arm
   if (limits_.separation.enabled && !measured.hands.empty()) {
-    const bool speeds_known = previous_hands_.size() == measured.hands.size();
+    // speeds over the time that really passed (late ticks come in bursts); unknown ones are
+    // assumed fast
+    const double elapsed = measured.time - previous_hands_time_;
+    const bool speeds_known =
+        previous_hands_.size() == measured.hands.size() && std::isfinite(elapsed) && elapsed > 1e-6;
     double scale = 1.0;
     for (std::size_t i = 0; i < measured.hands.size(); ++i) {
       const Eigen::Vector3d& hand = measured.hands[i];
@@ -314,9 +320,9 @@ void SafetyFilter::bound_to_measurement(StateVector& command, const MeasuredScen
         continue;
       }
       const Eigen::Vector3d u = (hand - p) / distance;
-      double approach = 0.0;
+      double approach = limits_.separation.unknown_hand_speed_m_s;
       if (speeds_known && previous_hands_[i].allFinite())
-        approach = -(hand - previous_hands_[i]).dot(u) / period_;
+        approach = -(hand - previous_hands_[i]).dot(u) / elapsed;
       const double allowed = limits_.separation.allowed_speed(distance, approach) * period_;
       const double lead = (c - p).dot(u);
       if (lead > allowed) {
@@ -330,6 +336,7 @@ void SafetyFilter::bound_to_measurement(StateVector& command, const MeasuredScen
     c = p + scale * (c - p);
   }
   previous_hands_.assign(measured.hands.begin(), measured.hands.end());
+  previous_hands_time_ = measured.time;
   command.head<3>() = c.cwiseMax(limits_.workspace_min).cwiseMin(limits_.workspace_max);
 }
 

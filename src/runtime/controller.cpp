@@ -126,26 +126,31 @@ void Controller::reset() {
   tick_in_episode_ = 0;
   const double now = robot_.now();
   const ObservationFrame frame = robot_.observe();
+  // the executor refuses a non-finite time or state (SafetyError) before anything is kept
+  executor_.reset(frame.robot, now);
   last_tick_ = now;
   deadline_ = now;
-  executor_.reset(frame.robot, now);
 }
 
 void Controller::count(const std::vector<SafetyEvent>& events) {
   for (const SafetyEvent& e : events) ++stats_.events[e.kind];
 }
 
-ControlTick Controller::hold_tick(ControlTick t, SafetyEventKind reason, std::string detail) {
+ControlTick Controller::hold_tick(ControlTick t, SafetyEventKind reason, std::string detail,
+                                  bool measurement_sound) {
   if (worker_) ++worker_->generation;
   has_pending_ = false;
-  if (!executor_.safety().started()) {
+  if (!executor_.started()) {
     // no safe command exists (the last re-anchor failed): send nothing, the arm keeps its target
     t.events.push_back({reason, std::move(detail) + "; no safe command to send"});
     t.holding = true;
     count(t.events);
     return t;
   }
-  const ExecutorStep held = executor_.hold(reason, std::move(detail));
+  std::optional<MeasuredScene> measured;
+  if (measurement_sound)
+    measured = MeasuredScene{t.frame.robot.pose.position, t.frame.hands, t.time};
+  const ExecutorStep held = executor_.hold(reason, std::move(detail), measured);
   t.command = held.command;
   t.holding = true;
   t.chunk = chunk_;
@@ -167,6 +172,7 @@ void Controller::request(const RobotState& reference, double now) {
     const auto start = std::chrono::steady_clock::now();
     try {
       pending_ = policy_.decide(history_, rng_);
+      executor_.submit(pending_.chunk, policy_.mask(), reference, now + config_.executor.latency_s);
     } catch (...) {
       robot_.emergency_stop("the policy failed");
       throw;
@@ -175,7 +181,6 @@ void Controller::request(const RobotState& reference, double now) {
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     stats_.policy_wall_s += wall;
     stats_.policy_compute_s.push_back(wall);
-    executor_.submit(pending_.chunk, policy_.mask(), reference, now + config_.executor.latency_s);
     has_pending_ = true;
     ++stats_.chunks;
     stats_.inference_latency_s.push_back(config_.executor.latency_s);
@@ -213,7 +218,12 @@ void Controller::collect(double now) {
   executor_.set_expected_latency(
       *std::max_element(recent_latency_s_.begin(), recent_latency_s_.end()));
   pending_ = std::move(reply->decision);
-  executor_.submit(pending_.chunk, policy_.mask(), reply->reference, now);
+  try {
+    executor_.submit(pending_.chunk, policy_.mask(), reply->reference, now);  // e.g. too short
+  } catch (...) {
+    robot_.emergency_stop("the policy's chunk was refused");
+    throw;
+  }
   has_pending_ = true;
   ++stats_.chunks;
 }
@@ -229,49 +239,55 @@ ControlTick Controller::tick() {
   t.frame = robot_.observe();
   t.command = executor_.last_command();
 
-  if (!std::isfinite(now)) {
-    return hold_tick(std::move(t), SafetyEventKind::kHold,
-                     fmt::format("the robot clock reads {}", now));
-  }
-  if (last_tick_ && (now < *last_tick_ || now - *last_tick_ > config_.max_tick_gap_s)) {
-    const double previous = *last_tick_;
-    ControlTick held = hold_tick(std::move(t), SafetyEventKind::kHold,
-                                 fmt::format("the robot clock jumped from {} s to {} s; "
-                                             "re-anchoring at the measured pose",
-                                             previous, now));
-    // a new clock: start over from the measurement (a failed start sends nothing until one works)
-    try {
-      history_.clear();
-      executor_.reset(held.frame.robot, now);
-    } catch (const SafetyError& e) {
-      held.events.push_back({SafetyEventKind::kHold, e.what()});
-      count({held.events.back()});
+  const bool frame_finite = t.frame.robot.is_finite() && std::isfinite(t.frame.time);
+  const double age = now - t.frame.time;
+  const bool frame_fresh = std::abs(age) <= config_.max_observation_age_s;
+  const bool sound = std::isfinite(now) && frame_finite && frame_fresh;
+  if (!std::isfinite(now) ||
+      (last_tick_ && (now < *last_tick_ || now - *last_tick_ > config_.max_tick_gap_s))) {
+    const std::string why =
+        std::isfinite(now) && last_tick_
+            ? fmt::format("the robot clock jumped from {} s to {} s", *last_tick_, now)
+            : fmt::format("the robot clock reads {}", now);
+    if (!sound) {
+      // nothing to re-anchor at: hold the last command and wait for a sound tick
+      return hold_tick(std::move(t), SafetyEventKind::kHold,
+                       why + "; waiting for a sound measurement", false);
     }
-    last_tick_ = now;
-    deadline_ = now;
-    return held;
-  }
-  last_tick_ = now;
-  if (!executor_.safety().started()) {
+    // a new clock: start over from the measurement, then hold there
+    history_.clear();
     try {
       executor_.reset(t.frame.robot, now);
     } catch (const SafetyError& e) {
-      return hold_tick(std::move(t), SafetyEventKind::kHold, e.what());
+      return hold_tick(std::move(t), SafetyEventKind::kHold, why + "; " + e.what(), false);
     }
+    last_tick_ = now;
+    deadline_ = now;
+    return hold_tick(std::move(t), SafetyEventKind::kHold,
+                     why + "; re-anchored at the measured pose", true);
   }
-  if (!t.frame.robot.is_finite() || !std::isfinite(t.frame.time)) {
+  last_tick_ = now;
+  if (!frame_finite) {
     return hold_tick(std::move(t), SafetyEventKind::kNonFiniteObservation,
-                     "the robot reported a non-finite state or time");
+                     "the robot reported a non-finite state or time", false);
   }
-  const double age = now - t.frame.time;
-  if (!(std::abs(age) <= config_.max_observation_age_s)) {
+  if (!frame_fresh) {
     return hold_tick(std::move(t), SafetyEventKind::kHold,
                      fmt::format("the observation is {:.3f} s old (at most {} s)", age,
-                                 config_.max_observation_age_s));
+                                 config_.max_observation_age_s),
+                     false);
+  }
+  if (!executor_.started()) {
+    try {
+      executor_.reset(t.frame.robot, now);
+    } catch (const SafetyError& e) {
+      return hold_tick(std::move(t), SafetyEventKind::kHold, e.what(), false);
+    }
   }
 
   history_.push_back(t.frame);
-  while (history_.front().time < now - config_.history_s - 1e-9) history_.pop_front();
+  while (history_.size() > 1 && history_.front().time < now - config_.history_s - 1e-9)
+    history_.pop_front();
   collect(now);  // at every tick: a reply is usable from the tick it arrived at
   t.command_tick = tick_in_episode_++ % config_.observations_per_command == 0;
   if (t.command_tick) {
@@ -306,10 +322,20 @@ void Controller::run(const std::function<bool(const ControlTick&)>& on_tick) {
   while (true) {
     const ControlTick t = tick();
     if (!on_tick(t)) return;
-    deadline_ += config_.tick_period();
+    const double period = config_.tick_period();
+    deadline_ += period;
+    // a late tick skips the deadlines it missed (counted as misses) instead of bursting through
+    // them: a burst would send several speed-limit steps within milliseconds
+    if (std::isfinite(t.time) && deadline_ < t.time + 0.5 * period) deadline_ = t.time + period;
     const RobotStatus status = robot_.wait_until(deadline_);
     if (status == RobotStatus::kFinished) return;
-    if (status == RobotStatus::kRestarted) reset();
+    if (status == RobotStatus::kRestarted) {
+      try {
+        reset();
+      } catch (const SafetyError&) {
+        // an unsafe restored state: the next ticks hold and re-anchor once it is sound
+      }
+    }
   }
 }
 

@@ -67,6 +67,10 @@ const NdArray& require_array(const WireMessage& message, const WireField& f, int
 // observation/eef_quat: one unit quaternion [qx, qy, qz, qw] as float32 or float64
 Eigen::Vector4d measured_orientation(const WireMessage& message, const WireField& f) {
   const NdArray& a = require_array(message, f, 1, {"<f4", "<f8"});
+  if (a.shape != f.shape) {  // require_array lets a one-frame field drop its frame axis
+    throw ProtocolError(
+        fmt::format("\"{}\" has shape {}, expected [4] (qx, qy, qz, qw)", f.key, a.shape_text()));
+  }
   const std::vector<double> v = a.to_doubles(f.key);
   const Eigen::Vector4d q(v[0], v[1], v[2], v[3]);
   if (!q.allFinite() || !(q.norm() > 1e-6) || q.norm() > 1e6) {

@@ -303,10 +303,12 @@ TEST(SafetyFilter, MotionTowardAHandSlowsToAStopAtTheProtectiveDistance) {
   toward.head<3>() = hand;  // the chunk goes straight into the hand
   double previous_distance = 0.4;
   for (int i = 0; i < 60; ++i) {
-    const FilteredCommand out = f.filter(toward, MeasuredScene{arm, hands});
+    const FilteredCommand out = f.filter(toward, MeasuredScene{arm, hands, 0.1 * i});
     const double distance = (hand - arm).norm();
     const double lead = (out.command.head<3>() - arm).dot((hand - arm) / distance);
-    ASSERT_LE(lead, l.separation.allowed_speed(distance, 0.0) * kPeriod + 1e-12) << i;
+    // the first measurement has no speed yet: the hand is taken to approach at 1.6 m/s
+    const double hand_speed = i == 0 ? l.separation.unknown_hand_speed_m_s : 0.0;
+    ASSERT_LE(lead, l.separation.allowed_speed(distance, hand_speed) * kPeriod + 1e-12) << i;
     arm = out.command.head<3>();  // an arm that tracks perfectly
     ASSERT_LE((hand - arm).norm(), previous_distance + 1e-12);
     previous_distance = (hand - arm).norm();
@@ -315,17 +317,18 @@ TEST(SafetyFilter, MotionTowardAHandSlowsToAStopAtTheProtectiveDistance) {
   // moving away from the hand is not limited
   StateVector away = start().vector();
   away.head<3>() = arm - Eigen::Vector3d(0.0, 0.05, 0.0);
-  const FilteredCommand back = f.filter(away, MeasuredScene{arm, hands});
+  const FilteredCommand back = f.filter(away, MeasuredScene{arm, hands, 6.0});
   EXPECT_NEAR((back.command.head<3>() - away.head<3>()).norm(), 0.0, 1e-12);
   // a hand approaching the arm at 1 m/s makes the allowed lead smaller than a still one
   SafetyFilter g(l, kPeriod);
   RobotState s = start();
   g.reset(s);
-  (void)g.filter(s.vector(), MeasuredScene{s.pose.position, std::vector{hand}});
+  const std::vector<Eigen::Vector3d> far{hand};
+  (void)g.filter(s.vector(), MeasuredScene{s.pose.position, far, 0.0});
   const std::vector<Eigen::Vector3d> closer{hand - Eigen::Vector3d(0.0, 0.1, 0.0)};
   StateVector near = s.vector();
   near.head<3>() = closer[0];
-  const FilteredCommand slow = g.filter(near, MeasuredScene{s.pose.position, closer});
+  const FilteredCommand slow = g.filter(near, MeasuredScene{s.pose.position, closer, 0.1});
   EXPECT_NEAR(slow.command[kY] - s.pose.position.y(),
               l.separation.allowed_speed(0.3, 1.0) * kPeriod, 1e-12);
 }

@@ -52,8 +52,8 @@ class FakeRobot final : public Robot {
   }
   double now() override { return time; }
   RobotStatus wait_until(double t) override {
-    const double dt = t - time;
-    time = t;
+    const double dt = std::max(0.0, t - time);
+    time = std::max(time, t);
     const Eigen::Vector3d to_go = target.head<3>() - arm;
     const double reach = arm_speed * dt;
     arm += to_go.norm() <= reach ? to_go : Eigen::Vector3d(to_go * (reach / to_go.norm()));
@@ -208,6 +208,25 @@ TEST(Controller, OnAWorkerTheLatencyIsMeasuredOnTheRobotClockAndTheNextRequestCo
   EXPECT_NEAR(policy.request_times[1], 0.4, 1e-12);
 }
 
+TEST(Controller, ALateTickSkipsTheDeadlinesItMissedInsteadOfBurstingThroughThem) {
+  FakeRobot robot;
+  ScriptedPolicy policy([](int, const ObservationFrame&) { return ramp(); });
+  Rng rng(0);
+  Controller controller(config(8), policy, robot, rng);
+  controller.reset();
+  std::vector<double> times;
+  controller.run([&](const ControlTick& t) {
+    times.push_back(t.time);
+    if (times.size() == 4) robot.time += 0.35;  // the loop stalls for 0.35 s after t = 0.3
+    return times.size() < 7;
+  });
+  const std::vector<double> expected{0.0, 0.1, 0.2, 0.3, 0.65, 0.75, 0.85};
+  ASSERT_EQ(times.size(), expected.size());
+  for (std::size_t i = 0; i < times.size(); ++i) EXPECT_NEAR(times[i], expected[i], 1e-9) << i;
+  EXPECT_EQ(controller.stats().deadline_misses, 1);
+  EXPECT_NEAR(controller.stats().lateness_s[4], 0.25, 1e-9);
+}
+
 TEST(Controller, NonFiniteStaleOrJumpingInputHoldsTheLastCommandAndSaysWhy) {
   FakeRobot robot;
   ScriptedPolicy policy([](int, const ObservationFrame&) { return ramp(); });
@@ -226,7 +245,9 @@ TEST(Controller, NonFiniteStaleOrJumpingInputHoldsTheLastCommandAndSaysWhy) {
     ASSERT_FALSE(t.events.empty());
     EXPECT_EQ(t.events.front().kind, kind);
     EXPECT_NE(t.events.front().detail.find(words), std::string::npos) << t.events.front().detail;
-    EXPECT_EQ(robot.commands.back(), before);
+    // the last command, or (after a clock jump) the measured pose it re-anchored at, which a
+    // perfect arm has reached
+    EXPECT_LT((robot.commands.back() - before).norm(), 1e-12);
   };
   robot.report_nan = true;
   expect_hold(next(0.1), SafetyEventKind::kNonFiniteObservation, "non-finite");

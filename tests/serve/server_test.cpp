@@ -282,6 +282,9 @@ TEST(Session, TheRotationLimitStartsFromTheMeasuredOrientation) {
   } catch (const ProtocolError& e) {
     EXPECT_NE(std::string(e.what()).find("observation/eef_quat"), std::string::npos) << e.what();
   }
+  // a numpy scalar is not a quaternion
+  m["observation/eef_quat"] = NdArray::from_doubles(std::span<const double>(xyzw, 1), {});
+  EXPECT_THROW((void)session.infer(m), ProtocolError);
   const double zero[4] = {0.0, 0.0, 0.0, 0.0};
   m["observation/eef_quat"] = NdArray::from_doubles(std::span<const double>(zero, 4), {4});
   EXPECT_THROW((void)session.infer(m), ProtocolError);

@@ -74,9 +74,13 @@ class Executor {
   ExecutorStep step(const RobotState& observed, double now,
                     std::span<const Eigen::Vector3d> hands = {});
   /// Holds the last safe command for `reason` and drops every queued or pending chunk (one
-  /// predicted before a fault may no longer fit the robot). Throws SafetyError unless reset()
-  /// succeeded.
-  ExecutorStep hold(SafetyEventKind reason, std::string detail);
+  /// predicted before a fault may no longer fit the robot); with a sound `measured` scene the
+  /// held target also passes the tracking bound and the separation limit. Throws SafetyError
+  /// unless reset() succeeded.
+  ExecutorStep hold(SafetyEventKind reason, std::string detail,
+                    const std::optional<MeasuredScene>& measured = std::nullopt);
+  /// True once reset() succeeded: step() and hold() have a safe command to start from.
+  [[nodiscard]] bool started() const { return filter_.started() && last_tick_.has_value(); }
   /// Replaces the expected inference latency (s) that kAsync requests ahead by, e.g. with the
   /// measured one; throws ConfigError unless finite and >= 0.
   void set_expected_latency(double latency_s);

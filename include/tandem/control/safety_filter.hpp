@@ -22,6 +22,9 @@ struct SeparationLimits {
   double reaction_time_s = 0.1;         ///< T_r: from a hand's measurement to the arm braking (s)
   double max_deceleration_m_s2 = 2.0;   ///< a: the arm's braking deceleration (m/s^2)
   double min_hand_speed_m_s = 0.0;      ///< floor under a hand's measured approach speed (m/s)
+  /// Assumed approach speed while a hand's speed is unknown (the first measurement after a
+  /// reset, or when the number of hands changed): ISO 13855's 1.6 m/s walking speed.
+  double unknown_hand_speed_m_s = 1.6;
 
   /// Throws ConfigError naming the field unless every value is finite and in range.
   void validate() const;
@@ -88,7 +91,9 @@ struct FilteredCommand {
 /// What the robot measured at this tick, for the limits that compare with it.
 struct MeasuredScene {
   Eigen::Vector3d position = Eigen::Vector3d::Zero();  ///< measured tool centre point (m)
-  std::span<const Eigen::Vector3d> hands;  ///< the person's hands (empty: no tracker reports any)
+  /// The person's hands (empty: no tracker reports any), in the same order at every tick.
+  std::span<const Eigen::Vector3d> hands;
+  double time = 0.0;  ///< when it was measured (s); the hands' speeds come from its differences
 };
 
 /// Makes absolute targets safe: never emits a non-finite value or a position outside the box,
@@ -134,6 +139,7 @@ class SafetyFilter {
   StateVector last_ = StateVector::Zero();
   bool started_ = false;
   std::vector<Eigen::Vector3d> previous_hands_;  ///< for the hands' approach speed
+  double previous_hands_time_ = 0.0;
 };
 
 }  // namespace tandem

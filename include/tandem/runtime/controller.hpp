@@ -102,7 +102,9 @@ class Controller {
   struct Worker;
   void request(const RobotState& reference, double now);
   void collect(double now);
-  ControlTick hold_tick(ControlTick t, SafetyEventKind reason, std::string detail);
+  /// Holds the last command; with `measurement_sound` it still passes the checks against t.frame.
+  ControlTick hold_tick(ControlTick t, SafetyEventKind reason, std::string detail,
+                        bool measurement_sound);
   void count(const std::vector<SafetyEvent>& events);
 
   ControllerConfig config_;
