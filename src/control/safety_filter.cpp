@@ -36,6 +36,13 @@ void require_finite_at_least(double value, double least, bool strictly, const ch
   }
 }
 
+// `point`, or where the segment from `centre` to it leaves the ball of `radius` around `centre`
+Eigen::Vector3d within(const Eigen::Vector3d& point, const Eigen::Vector3d& centre, double radius) {
+  const double distance = (point - centre).norm();
+  return distance > radius ? Eigen::Vector3d(centre + (point - centre) * (radius / distance))
+                           : point;
+}
+
 }  // namespace
 
 void SeparationLimits::validate() const {
@@ -274,12 +281,13 @@ void SafetyFilter::bound_to_measurement(StateVector& command, const MeasuredScen
   const double bound = limits_.tracking_bound_m;
   const Eigen::Vector3d from = last_.head<3>();
   Eigen::Vector3d c = command.head<3>();
-  if ((from - p).norm() > bound) {
+  const double last_lead = (from - p).norm();
+  if (last_lead > bound) {
     // the arm was displaced (or never followed): bring the target back toward the bound
-    c = p + (from - p) * (bound / (from - p).norm());
-    events.push_back({SafetyEventKind::kTrackingBound,
-                      fmt::format("the last command led the arm by {:.4f} m > {:.4f} m",
-                                  (from - p).norm(), bound)});
+    c = within(from, p, bound);
+    events.push_back(
+        {SafetyEventKind::kTrackingBound,
+         fmt::format("the last command led the arm by {:.4f} m > {:.4f} m", last_lead, bound)});
   } else if ((c - p).norm() > bound) {
     // go along the step only as far as the bound allows: |from + s (c - from) - p| = bound
     const Eigen::Vector3d a = c - from;
@@ -293,12 +301,11 @@ void SafetyFilter::bound_to_measurement(StateVector& command, const MeasuredScen
          fmt::format("target {:.4f} m ahead of the arm -> {:.4f} m", (c - p).norm(), bound)});
     c = from + std::clamp(s, 0.0, 1.0) * a;
   }
-  if ((c - p).norm() > bound) c = p + (c - p) * (bound / (c - p).norm());  // rounding
+  c = within(c, p, bound);  // rounding
   // a re-anchor moves the target toward the arm, but no faster than the speed limit (a
   // measurement glitch must not become a jump); the segment from the last command stays in the
   // box and, when both ends are within the tracking bound, within it too
-  const Eigen::Vector3d step = c - from;
-  if (step.norm() > max_step_m()) c = from + step * (max_step_m() / step.norm());
+  c = within(c, from, max_step_m());
 
   // the separation limit shrinks the target's lead over the arm (along the segment to the arm, so
   // the box and the tracking bound still hold) until its part toward every hand is allowed; it is

@@ -8,6 +8,7 @@
 #include <condition_variable>
 #include <exception>
 #include <mutex>
+#include <numeric>
 #include <thread>
 
 #include "tandem/core/error.hpp"
@@ -132,6 +133,10 @@ void Controller::reset() {
   deadline_ = now;
 }
 
+double ControllerStats::policy_wall_s() const {
+  return std::accumulate(policy_compute_s.begin(), policy_compute_s.end(), 0.0);
+}
+
 void Controller::count(const std::vector<SafetyEvent>& events) {
   for (const SafetyEvent& e : events) ++stats_.events[e.kind];
 }
@@ -179,7 +184,6 @@ void Controller::request(const RobotState& reference, double now) {
     }
     const double wall =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-    stats_.policy_wall_s += wall;
     stats_.policy_compute_s.push_back(wall);
     has_pending_ = true;
     ++stats_.chunks;
@@ -203,7 +207,6 @@ void Controller::collect(double now) {
   }
   if (!reply) return;
   worker_->in_flight = false;
-  stats_.policy_wall_s += reply->wall_s;
   stats_.policy_compute_s.push_back(reply->wall_s);
   if (reply->error) {
     robot_.emergency_stop("the policy failed");
@@ -211,12 +214,12 @@ void Controller::collect(double now) {
   }
   if (reply->generation != worker_->generation) return;  // asked before a reset or a hold
   const double latency = now - reply->requested_at;
-  stats_.inference_latency_s.push_back(latency);
-  // kAsync asks ahead by the slowest of the recent replies
-  recent_latency_s_.push_back(latency);
-  if (recent_latency_s_.size() > 8) recent_latency_s_.pop_front();
-  executor_.set_expected_latency(
-      *std::max_element(recent_latency_s_.begin(), recent_latency_s_.end()));
+  // kAsync asks ahead by the slowest of the last 8 replies
+  std::vector<double>& latencies = stats_.inference_latency_s;
+  latencies.push_back(latency);
+  executor_.set_expected_latency(*std::max_element(
+      latencies.end() - static_cast<std::ptrdiff_t>(std::min<std::size_t>(latencies.size(), 8)),
+      latencies.end()));
   pending_ = std::move(reply->decision);
   try {
     executor_.submit(pending_.chunk, policy_.mask(), reply->reference, now);  // e.g. too short

@@ -36,6 +36,15 @@ std::string env_config_json(const EnvOptions& o) {
   return j.dump();
 }
 
+DatasetInfo dataset_info(const EnvOptions& options) {
+  DatasetInfo info;
+  info.task = options.task;
+  info.fps = options.control_hz;
+  info.env_config_json = env_config_json(options);
+  info.phase_codes = collaborator_phase_codes();
+  return info;
+}
+
 namespace {
 
 Eigen::VectorXf pose_position(const EePose& p) { return p.position.cast<float>(); }

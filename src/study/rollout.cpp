@@ -80,7 +80,7 @@ RolloutEpisode Rollout::run(std::uint64_t seed, Rng& rng,
     return true;
   });
   out.chunks = controller.stats().chunks;
-  out.policy_wall_s = controller.stats().policy_wall_s;
+  out.policy_wall_s = controller.stats().policy_wall_s();
   out.simulator_wall_s = robot.simulator_wall_s();
   out.record = builder.finish();
   out.stats = env_.stats();

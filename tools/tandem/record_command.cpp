@@ -58,11 +58,7 @@ void run_record(const RecordOptions& o) {
         fmt::format("{}: the folder {} does not exist", o.out, out.parent_path().string()));
   }
 
-  DatasetInfo info;
-  info.task = o.task;
-  info.fps = env_options.control_hz;
-  info.env_config_json = sim::env_config_json(env_options);
-  info.phase_codes = sim::collaborator_phase_codes();
+  DatasetInfo info = sim::dataset_info(env_options);
   info.robot_phase_codes = sim::teleoperator_phase_codes();
   DatasetWriter writer(out, info, o.overwrite);
 

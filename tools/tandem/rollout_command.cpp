@@ -56,14 +56,8 @@ void run_rollouts(const RolloutOptions& o) {
   config.limits = o.safety.apply();
   Rollout rollout(config, *policy);
   std::optional<DatasetWriter> writer;
-  if (!o.out.empty()) {
-    DatasetInfo info;
-    info.task = o.task;
-    info.fps = rollout.env().options().control_hz;
-    info.env_config_json = sim::env_config_json(rollout.env().options());
-    info.phase_codes = sim::collaborator_phase_codes();
-    writer.emplace(o.out, info, o.overwrite);
-  }
+  if (!o.out.empty())
+    writer.emplace(o.out, sim::dataset_info(rollout.env().options()), o.overwrite);
   fmt::print("{} on {} with {}: T_a {}, speed {}, {}{}latency {} ms\n",
              o.source.remote.empty() ? o.source.policy : o.source.remote, o.task, o.profile,
              o.t_exec, o.speed, o.source.steering.steer ? "steer " : "",

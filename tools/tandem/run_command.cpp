@@ -75,14 +75,7 @@ void run(const RunOptions& o) {
   SimRobot robot(env, {.real_time = true});
 
   std::optional<DatasetWriter> writer;
-  if (!o.out.empty()) {
-    DatasetInfo info;
-    info.task = o.task;
-    info.fps = env_options.control_hz;
-    info.env_config_json = sim::env_config_json(env.options());
-    info.phase_codes = sim::collaborator_phase_codes();
-    writer.emplace(o.out, info, o.overwrite);
-  }
+  if (!o.out.empty()) writer.emplace(o.out, sim::dataset_info(env.options()), o.overwrite);
   fmt::print("tandem run --robot sim: {} on {} with {}, T_a {}, speed {}, {} s in real time\n",
              o.source.remote.empty() ? o.source.policy : o.source.remote, o.task, o.profile,
              o.t_exec, o.speed, o.duration_s);

@@ -62,7 +62,8 @@ struct ControllerStats {
   std::vector<double> inference_latency_s;  ///< per chunk: request to usable, robot clock
   std::vector<double> policy_compute_s;     ///< per chunk: wall time inside the policy
   std::map<SafetyEventKind, int> events;    ///< interventions by kind
-  double policy_wall_s = 0.0;               ///< wall time inside the policy
+  /// Wall time inside the policy in all (s).
+  [[nodiscard]] double policy_wall_s() const;
 };
 
 /// Runs a ChunkPolicy on a Robot:
@@ -121,7 +122,6 @@ class Controller {
   ChunkDecision current_;
   ChunkDecision pending_;
   bool has_pending_ = false;
-  std::deque<double> recent_latency_s_;
   ControllerStats stats_;
 };
 

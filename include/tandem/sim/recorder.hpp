@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "tandem/data/dataset.hpp"
 #include "tandem/data/episode.hpp"
 #include "tandem/sim/env.hpp"
 
@@ -21,6 +22,10 @@ class Renderer;
 
 /// The simulator settings as JSON (the dataset's env config).
 [[nodiscard]] std::string env_config_json(const EnvOptions& options);
+
+/// The header of a dataset of episodes from an Env with `options`: task, fps (its control rate),
+/// env config and collaborator phase codes (robot phase codes are the recorder's to add).
+[[nodiscard]] DatasetInfo dataset_info(const EnvOptions& options);
 
 /// The low-dimensional observation keys of the dataset layout for one observation: eef_pos,
 /// eef_quat, gripper, hand_{left,right}_{pos,quat} and <object>_{pos,quat}.
