@@ -10,7 +10,7 @@ option(TANDEM_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitiz
 option(TANDEM_WITH_SIM "Build the MuJoCo simulator (libmujoco-dev, libosmesa6-dev, libpng-dev)" ON)
 option(TANDEM_WITH_HDF5 "Build HDF5 dataset reading and writing (libhdf5-dev)" ON)
 option(TANDEM_WITH_TORCH "Build the LibTorch policies (libtorch-dev; CPU or CUDA builds)" ON)
-option(TANDEM_WITH_SERVER "Build the openpi-protocol server and client (libmsgpack-cxx-dev, libboost-dev)" ON)
+option(TANDEM_WITH_SERVER "Build the openpi-protocol server, tandem serve" ON)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -32,7 +32,8 @@ find_package(fmt REQUIRED)
 
 # One library per module folder; a module links only the modules below it:
 #   core <- control, metrics, steering <- data (HDF5) <- policy (LibTorch), sim (MuJoCo)
-#   policy <- runtime (controller, Robot interface) <- study (with sim), serve (no sim)
+#   policy <- wire (openpi protocol) <- runtime (controller, Robot, RemotePolicy) <- study (with sim),
+#   serve (no sim)
 function(tandem_module name)
   cmake_parse_arguments(ARG "" "" "SOURCES;PUBLIC;PRIVATE" ${ARGN})
   add_library(tandem_${name} ${ARG_SOURCES})
@@ -120,6 +121,7 @@ if(TANDEM_WITH_TORCH AND TARGET tandem::data)
       src/policy/chunk_codec.cpp
       src/policy/ddim_sampler.cpp
       src/policy/flow_sampler.cpp
+      src/policy/forward_batch.cpp
       src/policy/networks.cpp
       src/policy/noise_schedule.cpp
       src/policy/policy.cpp
@@ -129,10 +131,20 @@ if(TANDEM_WITH_TORCH AND TARGET tandem::data)
     PUBLIC tandem::data tandem::steering ${TORCH_LIBRARIES}
     PRIVATE yaml-cpp ${CMAKE_DL_LIBS})
 
+  # the wire protocol and RemotePolicy: msgpack-cxx for its parser, Boost.Asio/Beast (header-only
+  # in 1.74) for the websocket client
+  find_package(msgpack REQUIRED CONFIG)
+  find_package(Boost 1.74 REQUIRED)
   find_package(Threads REQUIRED)
+  tandem_module(wire
+    SOURCES src/wire/msgpack_numpy.cpp src/wire/observation_schema.cpp
+    PUBLIC tandem::policy
+    PRIVATE msgpackc-cxx)
   tandem_module(runtime
-    SOURCES src/runtime/controller.cpp src/runtime/local_policy.cpp
-    PUBLIC tandem::control tandem::policy Threads::Threads)
+    SOURCES src/runtime/controller.cpp src/runtime/local_policy.cpp src/runtime/remote_policy.cpp
+    PUBLIC tandem::control tandem::policy tandem::wire Threads::Threads
+    PRIVATE Boost::headers)
+  target_compile_definitions(tandem_runtime PRIVATE BOOST_ASIO_NO_DEPRECATED)
 endif()
 
 if(TARGET tandem::runtime AND TARGET tandem::sim)
@@ -154,19 +166,14 @@ endif()
 
 # the server needs neither the simulator nor OSMesa: TANDEM_WITH_SIM=OFF builds it alone
 if(TANDEM_WITH_SERVER AND TARGET tandem::runtime)
-  find_package(msgpack REQUIRED CONFIG)
-  find_package(Boost 1.74 REQUIRED)
   tandem_module(serve
     SOURCES
-      src/serve/msgpack_numpy.cpp
-      src/serve/observation_schema.cpp
+      src/serve/inference_queue.cpp
       src/serve/policy_server.cpp
-      src/serve/remote_policy.cpp
       src/serve/served_policy.cpp
       src/serve/session.cpp
     PUBLIC tandem::runtime
-    PRIVATE msgpackc-cxx Boost::headers Threads::Threads)
-  # msgpack-cxx only for its parser here; Boost.Asio/Beast are header-only in 1.74
+    PRIVATE Boost::headers Threads::Threads)
   target_compile_definitions(tandem_serve PRIVATE BOOST_ASIO_NO_DEPRECATED)
 
   # the claim above, checked at configure time: nothing the server links reaches the simulator

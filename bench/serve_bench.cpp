@@ -1,8 +1,17 @@
-// tandem serve on loopback: round-trip overhead (client wall time minus the policy's own
-// inference) for an 8-D state plus two 224 x 224 x 3 images, from tandem's C++ RemotePolicy and
-// from an openpi-style Python client, and requests/s with 4 Python clients at once.
+// tandem serve on loopback, with dit-small-sized DiTs (one training step: speed does not depend
+// on training):
+//   roundtrip [requests]  round-trip overhead (client wall time minus the policy's own inference)
+//                         for an 8-D state plus two 224 x 224 x 3 images, from tandem's C++
+//                         RemotePolicy and an openpi-style Python client; requests/s with 4
+//                         Python clients at once
+//   batching [requests]   requests/s of 1 and 4 concurrent clients with --max-batch 1 and 4, side
+//                         by side, unsteered and steered (M = 16 + pull), state policy
+//   hostile               a 50 MB list frame and a 64 MiB array against a state policy: time to
+//                         refusal and the server's peak memory, at the policy's frame size and
+//                         with the frame limit raised to 128 MiB (the decoder's own bounds)
+//   fuzz [seconds]        mutated frames for `seconds` (and at least 100 000): crashes, RSS
 //
-//   build/default/bench/tandem_serve_bench [requests]
+//   build/default/bench/tandem_serve_bench MODE [N]
 
 #include <fmt/format.h>
 
@@ -14,10 +23,12 @@
 #include <nlohmann/json.hpp>
 #include <thread>
 
+#include "tandem/core/error.hpp"
 #include "tandem/policy/threads.hpp"
 #include "tandem/policy/trainer.hpp"
+#include "tandem/runtime/remote_policy.hpp"
 #include "tandem/serve/policy_server.hpp"
-#include "tandem/serve/remote_policy.hpp"
+#include "tandem/steering/fk_steering.hpp"
 
 namespace tandem {
 namespace {
@@ -51,6 +62,152 @@ WindowSet camera_windows(int count) {
   return w;
 }
 
+// dit-small-sized: the preset's network, an 8-D state (eef_pos, eef_quat, gripper), no camera
+Policy state_policy() {
+  RunConfig c = run_config_from_json(
+      read_config_file(std::filesystem::path(TANDEM_SOURCE_DIR) / "configs" / "dit-small.yaml"));
+  c.policy.window.obs_horizon = 1;
+  c.policy.window.state_keys = {"eef_pos", "eef_quat", "gripper"};
+  c.policy.window.image_keys = {};
+  c.train.steps = 1;
+  c.train.batch_size = 4;
+  WindowSet w = camera_windows(8);
+  w.images.clear();
+  w.image_frames.clear();
+  Trainer trainer(c, w, {}, {});
+  return trainer.policy();
+}
+
+// this process's resident memory now and at its peak (bytes)
+std::pair<std::size_t, std::size_t> rss_bytes() {
+  std::ifstream in("/proc/self/status");
+  std::string line;
+  std::size_t now = 0, peak = 0;
+  while (std::getline(in, line)) {
+    if (line.rfind("VmRSS:", 0) == 0) now = std::stoul(line.substr(6)) * 1024;
+    if (line.rfind("VmHWM:", 0) == 0) peak = std::stoul(line.substr(6)) * 1024;
+  }
+  return {now, peak};
+}
+
+serve::ServerConfig any_port(serve::ServerConfig config) {
+  config.port = 0;
+  return config;
+}
+
+// a server for `served` on a free port, run on its own thread for the object's lifetime
+class Serving {
+ public:
+  Serving(std::shared_ptr<const serve::ServedPolicy> served, serve::ServerConfig config)
+      : server_(std::move(served), any_port(std::move(config))),
+        thread_([this] { server_.run(); }) {}
+  ~Serving() {
+    server_.stop();
+    thread_.join();
+  }
+  Serving(const Serving&) = delete;
+  Serving& operator=(const Serving&) = delete;
+  [[nodiscard]] unsigned short port() const { return server_.port(); }
+  [[nodiscard]] serve::ServerStats stats() const { return server_.stats(); }
+
+ private:
+  serve::PolicyServer server_;
+  std::thread thread_;
+};
+
+// bench/serve_hardening.py's answer
+nlohmann::json client(const std::string& arguments) {
+  const std::string out = std::filesystem::temp_directory_path() / "tandem-serve-hardening.json";
+  const std::string command = fmt::format("{} {}/bench/serve_hardening.py {} > {}", TANDEM_PYTHON,
+                                          TANDEM_SOURCE_DIR, arguments, out);
+  if (std::system(command.c_str()) != 0) throw Error("serve_hardening.py " + arguments + " failed");
+  std::ifstream in(out);
+  return nlohmann::json::parse(in);
+}
+
+int batching(int requests) {
+  set_compute_threads(1);
+  const Policy policy = state_policy();
+  SteeringConfig steer;  // M = 16, pull on; inside the basin for every request below
+  steer.base_outside_basin = false;
+  const FkSteering steering(Basins(0.05, {Basin{Eigen::Vector3d(0.3, 0.0, 0.4), 0.5, 50}}), steer);
+  fmt::print(
+      "| steering | clients | --max-batch 1 (requests/s) | --max-batch 4 (requests/s) | "
+      "ratio | batched |\n|---|---|---|---|---|---|\n");
+  for (const bool steered : {false, true}) {
+    auto served = std::make_shared<const serve::ServedPolicy>(
+        policy, steered ? std::optional<FkSteering>(steering) : std::nullopt,
+        serve::ServeOptions{});
+    for (const int clients : {1, 4}) {
+      double rate[2] = {0, 0};
+      std::uint64_t batched = 0;
+      for (const int b : {0, 1}) {
+        serve::ServerConfig config;
+        config.max_batch = b == 0 ? 1 : 4;
+        const Serving serving(served, config);
+        rate[b] = client(fmt::format("throughput {} {} {}", serving.port(), clients,
+                                     steered ? requests / 4 : requests))["requests_per_s"]
+                      .get<double>();
+        if (b == 1) batched = serving.stats().batched;
+      }
+      fmt::print("| {} | {} | {:.1f} | {:.1f} | {:.2f} | {} |\n",
+                 steered ? "M = 16 + pull" : "none", clients, rate[0], rate[1], rate[1] / rate[0],
+                 batched);
+      std::fflush(stdout);
+    }
+  }
+  return 0;
+}
+
+int hostile() {
+  set_compute_threads(1);
+  auto served = std::make_shared<const serve::ServedPolicy>(state_policy(), std::nullopt,
+                                                            serve::ServeOptions{});
+  fmt::print(
+      "| frame | server frame limit | refused after (ms) | client send (ms) | peak RSS "
+      "before -> after (MB) | answer |\n|---|---|---|---|---|---|\n");
+  for (const std::size_t limit : {std::size_t{0}, std::size_t{128} << 20}) {
+    serve::ServerConfig config;
+    config.max_frame_bytes = limit;
+    const Serving serving(served, config);
+    for (const char* kind : {"list", "bin"}) {
+      const auto before = rss_bytes().second;
+      const nlohmann::json r = client(fmt::format("hostile {} {}", serving.port(), kind));
+      const auto after = rss_bytes().second;
+      fmt::print("| {} ({:.1f} MB) | {} | {:.1f} | {:.1f} | {:.0f} -> {:.0f} | {} |\n",
+                 kind == std::string("list") ? "50 M-item list" : "64 MiB array",
+                 r["bytes"].get<double>() / 1e6,
+                 limit ? fmt::format("{} MiB", limit >> 20)
+                       : fmt::format("policy's ({} bytes)", served->schema().frame_bytes()),
+                 r["refused_after_ms"].get<double>(), r["send_ms"].get<double>(), before / 1e6,
+                 after / 1e6, r["text"].is_string() ? r["text"].get<std::string>() : "-");
+      std::fflush(stdout);
+    }
+  }
+  return 0;
+}
+
+int fuzz(double seconds) {
+  set_compute_threads(1);
+  auto served = std::make_shared<const serve::ServedPolicy>(state_policy(), std::nullopt,
+                                                            serve::ServeOptions{});
+  serve::ServerConfig config;
+  config.max_connections = 64;
+  const Serving serving(served, config);
+  const auto before = rss_bytes();
+  const nlohmann::json r = client(fmt::format("fuzz {} {} 100000", serving.port(), seconds));
+  const auto after = rss_bytes();
+  const serve::ServerStats s = serving.stats();
+  fmt::print(
+      "fuzz: {} mutated frames in {:.0f} s: {} replies, {} error frames, {} dropped connections; "
+      "server: {} connections, {} replies, {} errors (no crash); RSS {:.0f} -> {:.0f} MB, peak "
+      "{:.0f} -> {:.0f} MB\n",
+      r["frames"].get<int>(), r["seconds"].get<double>(), r["replies"].get<int>(),
+      r["errors"].get<int>(), r["closed"].get<int>(), s.connections, s.requests, s.errors,
+      before.first / 1e6, after.first / 1e6, before.second / 1e6, after.second / 1e6);
+  return 0;
+}
+
 double median(std::vector<double> v) {
   std::sort(v.begin(), v.end());
   return v.empty() ? -1.0 : v[v.size() / 2];
@@ -61,7 +218,7 @@ double percentile(std::vector<double> v, double q) {
   return v.empty() ? -1.0 : v[static_cast<std::size_t>(q * (v.size() - 1))];
 }
 
-int run(int requests) {
+int roundtrip(int requests) {
   set_compute_threads(1);
   RunConfig c = run_config_from_json(
       read_config_file(std::filesystem::path(TANDEM_SOURCE_DIR) / "configs" / "dit-small.yaml"));
@@ -84,7 +241,7 @@ int run(int requests) {
   const std::string url = fmt::format("ws://127.0.0.1:{}", server.port());
 
   // tandem's own client
-  serve::RemotePolicy remote(url);
+  RemotePolicy remote(url);
   ObservationFrame frame;
   frame.features["eef_pos"] = Eigen::Vector3f(0.3F, 0.0F, 0.4F);
   frame.features["eef_quat"] = Eigen::Vector4f(0, 0, 0, 1);
@@ -143,4 +300,18 @@ int run(int requests) {
 }  // namespace
 }  // namespace tandem
 
-int main(int argc, char** argv) { return tandem::run(argc > 1 ? std::atoi(argv[1]) : 200); }
+int main(int argc, char** argv) {
+  const std::string mode = argc > 1 ? argv[1] : "roundtrip";
+  const double n = argc > 2 ? std::atof(argv[2]) : 0.0;
+  try {
+    if (mode == "roundtrip") return tandem::roundtrip(n > 0 ? static_cast<int>(n) : 200);
+    if (mode == "batching") return tandem::batching(n > 0 ? static_cast<int>(n) : 200);
+    if (mode == "hostile") return tandem::hostile();
+    if (mode == "fuzz") return tandem::fuzz(n > 0 ? n : 600.0);
+  } catch (const std::exception& e) {
+    fmt::print(stderr, "tandem_serve_bench: {}\n", e.what());
+    return 1;
+  }
+  fmt::print(stderr, "usage: tandem_serve_bench roundtrip|batching|hostile|fuzz [N]\n");
+  return 2;
+}

@@ -24,7 +24,10 @@ def make_observation(metadata, rng):
         elif spec["dtype"] == "|u1":
             obs[key] = rng.integers(0, 255, size=spec["shape"], dtype=np.uint8)
         else:
-            obs[key] = np.asarray([0.3, 0.0, 0.4, 0, 0, 0, 1, 1], dtype=np.float32).reshape(spec["shape"])
+            # a robot at rest: position, identity orientation, gripper open (a measured
+            # orientation field of its own is the identity quaternion)
+            base = [0, 0, 0, 1] if spec["shape"] == [4] else [0.3, 0.0, 0.4, 0, 0, 0, 1, 1]
+            obs[key] = np.resize(np.asarray(base, dtype=np.float32), spec["shape"])
     return obs
 
 

@@ -59,7 +59,11 @@ endif()
 if(TARGET tandem::runtime)
   tandem_test(tandem_runtime_tests LIBRARIES tandem::runtime SOURCES
     runtime/controller_test.cpp
+    wire/msgpack_numpy_test.cpp
   )
+  # the codec is checked against an openpi-style packer in Python
+  target_compile_definitions(tandem_runtime_tests PRIVATE
+    TANDEM_SERVE_CLIENT="${CMAKE_CURRENT_SOURCE_DIR}/serve/openpi_client.py")
 endif()
 
 if(TARGET tandem::study)
@@ -80,7 +84,6 @@ endif()
 if(TARGET tandem::serve AND TARGET tandem::study)
   # tandem::study only for the rollout over a server; the server library itself never links sim
   tandem_test(tandem_serve_tests LIBRARIES tandem::serve tandem::study SOURCES
-    serve/msgpack_numpy_test.cpp
     serve/server_test.cpp
     policy/synthetic_data.cpp
   )

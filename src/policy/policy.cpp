@@ -80,7 +80,22 @@ ChunkCodec chunk_codec(const PolicyConfig& config, const Normalizer& actions) {
 
 ChunkCodec Policy::codec() const { return chunk_codec(config(), meta_->actions); }
 
+torch::Tensor Policy::forward(const torch::Tensor& x, const torch::Tensor& t,
+                              const torch::Tensor& memory) const {
+  PolicyNetwork network = network_;  // shares the weights; ModuleHolder's -> is non-const
+  return network->forward(x, t, memory);
+}
+
 std::unique_ptr<Sampler> Policy::bind(const PolicyObservation& observation) const {
+  // the call holds the weights itself, so that a sampler never refers back to this Policy
+  return bind(observation, [network = network_](const torch::Tensor& x, const torch::Tensor& t,
+                                                const torch::Tensor& memory) mutable {
+    return network->forward(x, t, memory);
+  });
+}
+
+std::unique_ptr<Sampler> Policy::bind(const PolicyObservation& observation,
+                                      NetworkCall call) const {
   const PolicyConfig& c = config();
   if (observation.images.size() != c.window.image_keys.size()) {
     throw DataError(fmt::format("policy: expected {} camera images per observation, got {}",
@@ -92,14 +107,15 @@ std::unique_ptr<Sampler> Policy::bind(const PolicyObservation& observation) cons
   PolicyNetwork network = network_;  // shares the weights; ModuleHolder's -> is non-const
   const torch::Tensor memory = network->encode(obs);
   const int horizon = c.window.t_pred;
-  Denoiser denoiser = [network, memory, horizon](const ParticleBatch& x, double time) mutable {
+  Denoiser denoiser = [call = std::move(call), memory, horizon](const ParticleBatch& x,
+                                                                double time) {
     torch::InferenceMode inference;
     const auto m = x.rows();
     const torch::Tensor input =
         torch::from_blob(const_cast<double*>(x.data()), {m, horizon, kStateDim}, torch::kFloat64)
             .to(torch::kFloat32);
     const torch::Tensor t = torch::full({m}, time, torch::kFloat32);
-    const torch::Tensor out = network->forward(input, t, memory).to(torch::kFloat64).contiguous();
+    const torch::Tensor out = call(input, t, memory).to(torch::kFloat64).contiguous();
     ParticleBatch result(m, horizon * kStateDim);
     std::memcpy(result.data(), out.data_ptr<double>(),
                 sizeof(double) * static_cast<std::size_t>(result.size()));

@@ -6,14 +6,14 @@
 #include <boost/asio.hpp>
 #include <boost/beast.hpp>
 #include <chrono>
-#include <condition_variable>
-#include <deque>
+#include <cmath>
 #include <list>
 #include <mutex>
 #include <optional>
 #include <thread>
 
 #include "tandem/core/error.hpp"
+#include "tandem/serve/inference_queue.hpp"
 #include "tandem/serve/session.hpp"
 
 namespace tandem::serve {
@@ -25,9 +25,10 @@ namespace websocket = beast::websocket;
 using tcp = net::ip::tcp;
 
 void ServerConfig::validate() const {
-  if (max_frame_bytes < 1024) {
+  if (max_frame_bytes != 0 && max_frame_bytes < 1024) {
     throw ConfigError(
-        fmt::format("serve: max_frame_bytes must be at least 1024, got {}", max_frame_bytes));
+        fmt::format("serve: max_frame_bytes must be 0 (the policy's size) or at least 1024, got {}",
+                    max_frame_bytes));
   }
   if (!(request_timeout_s > 0.0)) {
     throw ConfigError(
@@ -38,6 +39,22 @@ void ServerConfig::validate() const {
         fmt::format("serve: idle_timeout_s must be positive, got {}", idle_timeout_s));
   if (io_threads < 1)
     throw ConfigError(fmt::format("serve: io_threads must be >= 1, got {}", io_threads));
+  if (max_connections < 1) {
+    throw ConfigError(fmt::format("serve: max_connections must be >= 1, got {}", max_connections));
+  }
+  if (max_queue < 1)
+    throw ConfigError(fmt::format("serve: max_queue must be >= 1, got {}", max_queue));
+  if (!(max_staleness_ms >= 0.0) || !std::isfinite(max_staleness_ms)) {
+    throw ConfigError(fmt::format("serve: max_staleness_ms must be 0 (off) or positive, got {}",
+                                  max_staleness_ms));
+  }
+  for (const char c : api_key) {
+    if (c <= ' ' || c == 127) {
+      throw ConfigError(
+          "serve: the API key must be printable ASCII without spaces (it travels in an HTTP "
+          "header)");
+    }
+  }
 }
 
 namespace {
@@ -51,60 +68,68 @@ std::chrono::steady_clock::duration seconds(double s) {
       std::chrono::duration<double>(s));
 }
 
-// One thread that runs inference jobs in order: the policy and torch see one caller at a time.
-class InferenceWorker {
- public:
-  InferenceWorker() : thread_([this] { loop(); }) {}
-  ~InferenceWorker() {
-    {
-      std::lock_guard lock(mutex_);
-      stopping_ = true;
-    }
-    ready_.notify_one();
-    thread_.join();
+// compares in time that depends on the expected key's length only, not on where they differ
+bool same_key(std::string_view given, std::string_view expected) {
+  unsigned diff = given.size() == expected.size() ? 0u : 1u;
+  for (std::size_t i = 0; i < expected.size(); ++i) {
+    const char g = i < given.size() ? given[i] : '\0';
+    diff |= static_cast<unsigned char>(g ^ expected[i]);
   }
-  void post(std::function<void()> job) {
-    {
-      std::lock_guard lock(mutex_);
-      jobs_.push_back(std::move(job));
-    }
-    ready_.notify_one();
-  }
+  return diff == 0;
+}
 
- private:
-  void loop() {
-    for (;;) {
-      std::function<void()> job;
-      {
-        std::unique_lock lock(mutex_);
-        ready_.wait(lock, [this] { return stopping_ || !jobs_.empty(); });
-        if (jobs_.empty()) return;
-        job = std::move(jobs_.front());
-        jobs_.pop_front();
-      }
-      job();
-    }
-  }
-  std::mutex mutex_;
-  std::condition_variable ready_;
-  std::deque<std::function<void()>> jobs_;
-  bool stopping_ = false;
-  std::thread thread_;
-};
+double unix_time_s() {
+  return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+}
 
 struct Shared {
   Shared(std::shared_ptr<const ServedPolicy> p, ServerConfig c)
-      : policy(std::move(p)), config(std::move(c)) {}
+      : policy(std::move(p)),
+        config(std::move(c)),
+        limits(policy->schema().decode_limits()),
+        inference(static_cast<std::size_t>(config.max_queue), policy->policy(),
+                  {config.max_batch, config.batch_window_ms}) {
+    if (config.max_frame_bytes == 0) config.max_frame_bytes = policy->schema().frame_bytes();
+    // the observation time is read too, when the staleness check is on
+    if (config.max_staleness_ms > 0.0) {
+      limits.keep_key = [keep = limits.keep_key](const std::string& key) {
+        return key == kObservationTimeKey || keep(key);
+      };
+    }
+  }
 
   std::shared_ptr<const ServedPolicy> policy;
   ServerConfig config;
+  wire::DecodeLimits limits;
   std::string metadata;  // the packed metadata frame
-  std::atomic<std::uint64_t> connections{0}, requests{0}, errors{0};
+  std::atomic<std::uint64_t> connections{0}, requests{0}, errors{0}, refused{0};
+  std::atomic<int> open{0};  // websocket sessions now
   std::atomic<bool> stopping{false};
-  InferenceWorker inference;
+  InferenceQueue inference;
 
   void log(const std::string& line) const {
     if (config.log) config.log(line);
+  }
+
+  // throws ProtocolError for an observation measured too long ago (or, by unsynchronised
+  // clocks, too far ahead)
+  void check_staleness(const wire::Message& message) const {
+    if (config.max_staleness_ms <= 0.0) return;
+    const auto it = message.find(kObservationTimeKey);
+    if (it == message.end()) return;
+    const double* t = std::get_if<double>(&it->second);
+    const std::int64_t* n = std::get_if<std::int64_t>(&it->second);
+    if (!t && !n) {
+      throw ProtocolError(fmt::format("\"{}\" must be a number: seconds since the Unix epoch",
+                                      kObservationTimeKey));
+    }
+    const double age_ms = 1000.0 * (unix_time_s() - (t ? *t : static_cast<double>(*n)));
+    if (!std::isfinite(age_ms) || std::abs(age_ms) > config.max_staleness_ms) {
+      throw ProtocolError(fmt::format(
+          "stale observation: measured {:.0f} ms {} the server's clock, the limit is {:.0f} ms "
+          "(--max-staleness-ms; are the clocks synchronised?)",
+          std::abs(age_ms), age_ms >= 0 ? "before" : "ahead of", config.max_staleness_ms));
+    }
   }
 };
 
@@ -121,6 +146,12 @@ class Connection : public std::enable_shared_from_this<Connection> {
     peer_ = ec ? std::string("?") : fmt::format("{}:{}", peer.address().to_string(), peer.port());
   }
 
+  ~Connection() {
+    if (counted_) --shared_.open;
+  }
+  Connection(const Connection&) = delete;
+  Connection& operator=(const Connection&) = delete;
+
   void start() {
     net::dispatch(stream_.get_executor(), [self = shared_from_this()] { self->read_http(); });
   }
@@ -135,7 +166,7 @@ class Connection : public std::enable_shared_from_this<Connection> {
       }
       if (self->closing_) return;
       self->closing_ = true;
-      self->timer_.cancel();
+      self->disarm_timer();
       self->ws_->async_close(websocket::close_code::going_away, [self](beast::error_code) {});
     });
   }
@@ -155,6 +186,34 @@ class Connection : public std::enable_shared_from_this<Connection> {
     if (ec) return;  // not HTTP, or gone: nothing to answer
     http::request<http::string_body> request = parser_->release();
     if (websocket::is_upgrade(request)) {
+      if (!shared_.config.api_key.empty()) {
+        const auto header = request.find(http::field::authorization);
+        const std::string_view given =
+            header == request.end()
+                ? std::string_view()
+                : std::string_view(header->value().data(), header->value().size());
+        constexpr std::string_view scheme = "Api-Key ";
+        const bool ok =
+            given.substr(0, scheme.size()) == scheme &&
+            same_key(given.substr(std::min(given.size(), scheme.size())), shared_.config.api_key);
+        if (!ok) {
+          refuse(request, http::status::unauthorized,
+                 header == request.end() ? "no API key" : "wrong API key",
+                 "tandem serve needs an API key: send the header Authorization: Api-Key <key> "
+                 "(openpi: WebsocketClientPolicy(..., api_key=KEY))\n");
+          return;
+        }
+      }
+      // counted from the upgrade on, so that the cap holds while handshakes are in flight
+      if (++shared_.open > shared_.config.max_connections) {
+        --shared_.open;
+        refuse(request, http::status::service_unavailable, "full",
+               fmt::format("tandem serve is at its limit of {} connections "
+                           "(--max-connections); retry later\n",
+                           shared_.config.max_connections));
+        return;
+      }
+      counted_ = true;
       stream_.expires_never();
       ws_.emplace(std::move(stream_));
       websocket::stream_base::timeout timeouts;
@@ -172,20 +231,34 @@ class Connection : public std::enable_shared_from_this<Connection> {
                         [self = shared_from_this()](beast::error_code e) { self->on_accept(e); });
       return;
     }
+    if (request.target() == "/healthz") {
+      respond(request, http::status::ok, "OK\n");
+    } else {
+      respond(request, http::status::upgrade_required,
+              "tandem serve speaks the openpi websocket protocol; GET /healthz checks health\n");
+    }
+  }
+
+  void refuse(const http::request<http::string_body>& request, http::status status, const char* why,
+              const std::string& body) {
+    ++shared_.refused;
+    shared_.log(fmt::format("connection from {} refused ({}): {}", peer_,
+                            static_cast<unsigned>(status), why));
+    respond(request, status, body);
+  }
+
+  // a plain HTTP answer, then the connection ends
+  void respond(const http::request<http::string_body>& request, http::status status,
+               std::string body) {
     auto response = std::make_shared<http::response<http::string_body>>();
     response->version(request.version());
     response->set(http::field::server, "tandem/" TANDEM_VERSION);
     response->set(http::field::content_type, "text/plain");
-    if (request.target() == "/healthz") {
-      response->result(http::status::ok);
-      response->body() = "OK\n";
-    } else {
-      response->result(http::status::upgrade_required);
-      response->body() =
-          "tandem serve speaks the openpi websocket protocol; GET /healthz checks health\n";
-    }
+    response->result(status);
+    response->body() = std::move(body);
     response->keep_alive(false);
     response->prepare_payload();
+    stream_.expires_after(seconds(shared_.config.request_timeout_s));
     http::async_write(stream_, *response,
                       [self = shared_from_this(), response](beast::error_code, std::size_t) {
                         beast::error_code ignored;
@@ -213,18 +286,47 @@ class Connection : public std::enable_shared_from_this<Connection> {
     if (closing_) return;
     frame_.clear();
     frame_started_ = false;
+    // the idle time-out: no observation within idle_timeout_s closes the connection, whether or
+    // not the peer answers pings (the stall timer replaces it once a frame starts)
+    arm_timer(shared_.config.idle_timeout_s, &Connection::on_idle);
     read_some();
   }
 
+  // one timer serves the idle and the stall time-out; a handler that fires after the timer was
+  // re-armed or disarmed is stale (cancel() cannot recall one that is already queued)
+  void arm_timer(double s, void (Connection::*on_expiry)()) {
+    const std::uint64_t armed = ++timer_armed_;
+    timer_.expires_after(seconds(s));
+    timer_.async_wait([self = shared_from_this(), armed, on_expiry](beast::error_code e) {
+      if (!e && armed == self->timer_armed_) ((*self).*on_expiry)();
+    });
+  }
+  void disarm_timer() {
+    ++timer_armed_;
+    timer_.cancel();
+  }
+
+  void on_idle() {
+    if (closing_) return;
+    closing_ = true;
+    shared_.log(fmt::format("connection from {}: no request for {} s, closing", peer_,
+                            shared_.config.idle_timeout_s));
+    ws_->async_close(websocket::close_reason(websocket::close_code::normal, "idle"),
+                     [self = shared_from_this()](beast::error_code) {});
+  }
+
   void read_some() {
+    // never more than one byte past the limit, so a large frame costs at most the limit
+    const std::size_t room = shared_.config.max_frame_bytes + 1 -
+                             std::min(frame_.size(), shared_.config.max_frame_bytes);
     ws_->async_read_some(
-        frame_, kReadChunk,
+        frame_, std::min(kReadChunk, room),
         [self = shared_from_this()](beast::error_code ec, std::size_t) { self->on_read(ec); });
   }
 
   void on_read(beast::error_code ec) {
     if (ec) {
-      timer_.cancel();
+      disarm_timer();
       if (!closing_) {
         shared_.log(fmt::format("connection from {} closed ({})", peer_,
                                 ec == websocket::error::closed ? "by the client" : ec.message()));
@@ -247,15 +349,12 @@ class Connection : public std::enable_shared_from_this<Connection> {
     if (!ws_->is_message_done()) {
       if (!frame_started_) {
         frame_started_ = true;
-        timer_.expires_after(seconds(shared_.config.request_timeout_s));
-        timer_.async_wait([self = shared_from_this()](beast::error_code e) {
-          if (!e) self->on_stall();
-        });
+        arm_timer(shared_.config.request_timeout_s, &Connection::on_stall);
       }
       read_some();
       return;
     }
-    timer_.cancel();
+    disarm_timer();
     infer();
   }
 
@@ -269,26 +368,38 @@ class Connection : public std::enable_shared_from_this<Connection> {
     // the frame's buffer goes to the worker; the next read starts in a fresh one
     auto frame = std::make_shared<beast::flat_buffer>(std::move(frame_));
     frame_ = beast::flat_buffer();
-    shared_.inference.post([self = shared_from_this(), frame] {
-      const auto start = std::chrono::steady_clock::now();
-      std::string reply, error;
-      try {
-        const auto* data = static_cast<const std::uint8_t*>(frame->data().data());
-        const SessionReply r = self->session_->infer(decode_message({data, frame->size()}));
-        const double ms =
-            std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
-                .count();
-        reply = Session::encode(r, ms);
-      } catch (const Error& e) {
-        error = e.what();
-      } catch (const std::exception& e) {
-        error = fmt::format("internal error: {}", e.what());
-      }
-      net::post(self->stream_.get_executor(),
-                [self, reply = std::move(reply), error = std::move(error)]() mutable {
-                  self->on_inferred(std::move(reply), error);
-                });
-    });
+    const bool queued =
+        shared_.inference.post([self = shared_from_this(), frame](ForwardBatch::Seat seat) {
+          const auto start = std::chrono::steady_clock::now();
+          std::string reply, error;
+          try {
+            const auto* data = static_cast<const std::uint8_t*>(frame->data().data());
+            const wire::Message message =
+                wire::decode_message({data, frame->size()}, self->shared_.limits);
+            self->shared_.check_staleness(message);
+            const SessionReply r = self->session_->infer(message, std::move(seat));
+            const double ms =
+                std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
+                    .count();
+            reply = Session::encode(r, ms);
+          } catch (const Error& e) {
+            error = e.what();
+          } catch (const std::exception& e) {
+            // e.g. LibTorch's messages carry a C++ backtrace: the log gets it, the client does not
+            self->shared_.log(
+                fmt::format("connection from {}: internal error: {}", self->peer_, e.what()));
+            error = "internal error in the policy server (details are in the server's log)";
+          }
+          net::post(self->stream_.get_executor(),
+                    [self, reply = std::move(reply), error = std::move(error)]() mutable {
+                      self->on_inferred(std::move(reply), error);
+                    });
+        });
+    if (!queued) {
+      fail(fmt::format("server busy: {} requests are already waiting (--max-queue); retry later",
+                       shared_.config.max_queue),
+           websocket::close_code::try_again_later);
+    }
   }
 
   void on_inferred(std::string reply, const std::string& error) {
@@ -308,20 +419,23 @@ class Connection : public std::enable_shared_from_this<Connection> {
   }
 
   // openpi's error contract: a text frame naming the problem, then close code 1011
-  void fail(const std::string& message) {
+  void fail(const std::string& message,
+            websocket::close_code code = websocket::close_code::internal_error) {
     if (closing_) return;
     closing_ = true;
-    timer_.cancel();
+    disarm_timer();
     ++shared_.errors;
     shared_.log(fmt::format("connection from {}: {}", peer_, message));
     reply_ = message;
     ws_->text(true);
     ws_->async_write(
-        net::buffer(reply_), [self = shared_from_this()](beast::error_code ec, std::size_t) {
+        net::buffer(reply_), [self = shared_from_this(), code](beast::error_code ec, std::size_t) {
           if (ec) return;
           self->ws_->async_close(
-              websocket::close_reason(websocket::close_code::internal_error,
-                                      "Internal server error. Error included in previous frame."),
+              websocket::close_reason(code, code == websocket::close_code::internal_error
+                                                ? "Internal server error. Error included in "
+                                                  "previous frame."
+                                                : "Busy. Retry later."),
               [self](beast::error_code) {});
         });
   }
@@ -330,6 +444,7 @@ class Connection : public std::enable_shared_from_this<Connection> {
   beast::tcp_stream stream_;
   std::optional<websocket::stream<beast::tcp_stream>> ws_;
   net::steady_timer timer_;
+  std::uint64_t timer_armed_ = 0;
   beast::flat_buffer buffer_;
   std::optional<http::request_parser<http::string_body>> parser_;
   beast::flat_buffer frame_;
@@ -338,10 +453,11 @@ class Connection : public std::enable_shared_from_this<Connection> {
   std::string peer_;
   bool frame_started_ = false;
   bool closing_ = false;
+  bool counted_ = false;  // holds one of max_connections
 };
 
 std::string pack_metadata(const nlohmann::json& metadata) {
-  MessageWriter w;
+  wire::MessageWriter w;
   w.json(metadata);
   return w.bytes();
 }
@@ -464,7 +580,8 @@ void PolicyServer::stop_on_signals() {
 }
 
 ServerStats PolicyServer::stats() const {
-  return {impl_->shared.connections, impl_->shared.requests, impl_->shared.errors};
+  return {impl_->shared.connections, impl_->shared.requests, impl_->shared.errors,
+          impl_->shared.refused, impl_->shared.inference.batched()};
 }
 
 }  // namespace tandem::serve

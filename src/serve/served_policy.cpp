@@ -24,7 +24,7 @@ ServedPolicy::ServedPolicy(Policy policy, std::optional<FkSteering> steering, Se
     : policy_(std::move(policy)),
       steering_(std::move(steering)),
       options_(std::move(options)),
-      schema_(ObservationSchema::from_policy(policy_)) {
+      schema_(wire::ObservationSchema::from_policy(policy_)) {
   options_.validate(policy_.config().window.t_pred);
   const ActionMask& mask = policy_.mask();
   if (!schema_.has_position()) {

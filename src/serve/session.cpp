@@ -14,11 +14,12 @@ Session::Session(const ServedPolicy& served)
       filter_(served.options().limits,
               served.options().control_period(served.policy().config().window.policy_rate_hz)) {}
 
-SessionReply Session::infer(const WireMessage& observation) {
+SessionReply Session::infer(const wire::Message& observation, ForwardBatch::Seat seat) {
   const PolicyObservation obs = served_.schema().decode(observation);
   const auto start = std::chrono::steady_clock::now();
-  const auto sampler = served_.policy().bind(obs);
+  auto sampler = seat.bind(served_.policy(), obs);
   const ChunkDecision d = sample_decision(*sampler, served_.steering(), obs.reference, rng_);
+  sampler.reset();  // leaves the batch: the others need not wait for this reply's filtering
   SessionReply reply;
   reply.policy_ms =
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
@@ -58,10 +59,10 @@ SessionReply Session::infer(const WireMessage& observation) {
 }
 
 std::string Session::encode(const SessionReply& reply, double server_ms) {
-  MessageWriter w;
+  wire::MessageWriter w;
   w.map(4);
   w.key("actions");
-  w.array(NdArray::from_doubles(
+  w.array(wire::NdArray::from_doubles(
       std::span<const double>(reply.actions.data(), static_cast<std::size_t>(reply.actions.size())),
       {reply.actions.rows(), kStateDim}));
   w.key("policy_timing");

@@ -4,7 +4,8 @@ obj.dtype.str, obj.tobytes()), so what passes here passes with openpi's own clie
 
     openpi_client.py CASE REQUEST.json RESULT.json
 
-CASE is one of pack, unpack, roundtrip, failures, load, health. REQUEST holds the case's inputs
+CASE is one of pack, unpack, roundtrip, failures, load, health, auth, capacity, idle, stale,
+hostile. REQUEST holds the case's inputs
 (port, observations); RESULT receives what the C++ test asserts on.
 """
 
@@ -49,8 +50,10 @@ unpackb = functools.partial(msgpack.unpackb, object_hook=unpack_array)
 
 # --- helpers ---------------------------------------------------------------------------------
 
-def connect(port, timeout=30):
-    ws = websocket.create_connection(f"ws://127.0.0.1:{port}", timeout=timeout)
+def connect(port, timeout=30, api_key=None):
+    # the header openpi's WebsocketClientPolicy(host, port, api_key) sends
+    header = {"header": [f"Authorization: Api-Key {api_key}"]} if api_key else {}
+    ws = websocket.create_connection(f"ws://127.0.0.1:{port}", timeout=timeout, **header)
     metadata = unpackb(ws.recv())
     return ws, metadata
 
@@ -133,7 +136,7 @@ def case_roundtrip(req):
 
 
 def good_request(req):
-    ws, _ = connect(req["port"])
+    ws, _ = connect(req["port"], api_key=req.get("api_key"))
     reply = infer(ws, observation(req))
     ws.close()
     return list(reply["actions"].shape)
@@ -159,7 +162,7 @@ def case_failures(req):
         ws, _ = connect(req["port"])
         send(ws)
         text, code = error_and_close(ws)
-        ws.close()
+        ws.shutdown()  # the close handshake is done: close() would wait 3 s for another
         out[name] = {"text": text, "code": code, "after": good_request(req)}
 
     # a client that starts a frame and stalls: the first 20 bytes of a 1000-byte payload
@@ -167,7 +170,7 @@ def case_failures(req):
     frame = websocket.ABNF.create_frame(b"\x00" * 1000, websocket.ABNF.OPCODE_BINARY).format()
     ws.sock.send(frame[:20])
     text, code = error_and_close(ws)
-    ws.close()
+    ws.shutdown()
     out["stall"] = {"text": text, "code": code, "after": good_request(req)}
 
     # a client that disconnects halfway through a request
@@ -179,6 +182,89 @@ def case_failures(req):
     ws.sock.close()
     out["disconnect"] = {"after": good_request(req)}
     return out
+
+
+def status_of(port, api_key=None):
+    """101 when the upgrade succeeds (the connection is closed again), else the HTTP status."""
+    try:
+        ws, _ = connect(port, api_key=api_key)
+    except websocket.WebSocketBadStatusException as e:
+        return e.status_code
+    ws.close()
+    return 101
+
+
+def case_auth(req):
+    return {"none": status_of(req["port"]), "wrong": status_of(req["port"], "not-the-key"),
+            "prefix": status_of(req["port"], req["api_key"][:-1]),
+            "right": good_request(req)}
+
+
+def case_capacity(req):
+    held = [connect(req["port"])[0] for _ in range(req["max_connections"])]
+    over = status_of(req["port"])
+    held.pop().close()
+    after = None  # the server notices the close asynchronously
+    deadline = time.time() + 10
+    while after is None and time.time() < deadline:
+        try:
+            after = good_request(req)
+        except websocket.WebSocketBadStatusException:
+            time.sleep(0.05)
+    for ws in held:
+        ws.close()
+    return {"over": over, "after": after}
+
+
+def case_idle(req):
+    """Answers every ping (websocket-client does) and sends nothing after one request."""
+    ws, _ = connect(req["port"])
+    infer(ws, observation(req))
+    start, pings, code = time.time(), 0, None
+    while time.time() - start < 30:
+        try:
+            opcode, frame = ws.recv_data_frame(True)
+        except websocket.WebSocketConnectionClosedException:
+            break
+        if opcode == websocket.ABNF.OPCODE_PING:
+            pings += 1
+        elif opcode == websocket.ABNF.OPCODE_CLOSE:
+            code = struct.unpack("!H", frame.data[:2])[0] if len(frame.data) >= 2 else None
+            break
+    return {"code": code, "pings": pings, "elapsed_s": time.time() - start}
+
+
+def case_stale(req):
+    out = {}
+    for name, age_s in [("fresh", 0.0), ("old", 5.0), ("ahead", -5.0), ("absent", None)]:
+        extra = {} if age_s is None else {"observation/unix_time_s": time.time() - age_s}
+        ws, _ = connect(req["port"])
+        ws.send_binary(packb(observation(req, **extra)))
+        reply = ws.recv()
+        if isinstance(reply, str):
+            text, code = error_and_close(ws)
+            out[name] = {"text": reply, "code": code}
+            ws.shutdown()
+        else:
+            out[name] = {"shape": list(unpackb(reply)["actions"].shape)}
+            ws.close()
+    return out
+
+
+def case_hostile(req):
+    """A 50 MB frame: a plain list of 50 million small integers as observation/state."""
+    n = 50_000_000
+    frame = b"\x81\xb1observation/state\xdd" + struct.pack("!I", n) + b"\x01" * n
+    ws, _ = connect(req["port"])
+    start = time.perf_counter()
+    try:
+        ws.send_binary(frame)
+    except (BrokenPipeError, ConnectionResetError, websocket.WebSocketConnectionClosedException):
+        pass  # the server may close before the whole frame is sent
+    text, code = error_and_close(ws)
+    elapsed = time.perf_counter() - start
+    ws.shutdown()
+    return {"text": text, "code": code, "elapsed_s": elapsed, "after": good_request(req)}
 
 
 def case_load(req):
@@ -231,7 +317,9 @@ def case_health(req):
 
 
 CASES = {"pack": case_pack, "unpack": case_unpack, "roundtrip": case_roundtrip,
-         "failures": case_failures, "load": case_load, "health": case_health}
+         "failures": case_failures, "load": case_load, "health": case_health,
+         "auth": case_auth, "capacity": case_capacity, "idle": case_idle, "stale": case_stale,
+         "hostile": case_hostile}
 
 if __name__ == "__main__":
     with open(sys.argv[2]) as f:

@@ -7,9 +7,13 @@
 #include <spawn.h>
 #include <sys/wait.h>
 
+#include <algorithm>
+#include <atomic>
 #include <chrono>
+#include <deque>
 #include <filesystem>
 #include <fstream>
+#include <mutex>
 #include <sstream>
 #include <thread>
 
@@ -19,10 +23,12 @@
 #include "tandem/control/aligner.hpp"
 #include "tandem/control/safety_filter.hpp"
 #include "tandem/core/error.hpp"
+#include "tandem/policy/forward_batch.hpp"
 #include "tandem/policy/trainer.hpp"
 #include "tandem/runtime/local_policy.hpp"
+#include "tandem/runtime/remote_policy.hpp"
+#include "tandem/serve/inference_queue.hpp"
 #include "tandem/serve/policy_server.hpp"
-#include "tandem/serve/remote_policy.hpp"
 #include "tandem/serve/session.hpp"
 
 extern char** environ;
@@ -62,14 +68,15 @@ PolicyObservation window(const Policy& policy, const fs::path& file, int index) 
   return window_observation(w, index, {});
 }
 
-WireMessage message(const PolicyObservation& obs, std::int64_t frames, std::int64_t dim) {
-  WireMessage m;
-  m["observation/state"] = NdArray::from_floats(
+wire::Message message(const PolicyObservation& obs, std::int64_t frames, std::int64_t dim) {
+  wire::Message m;
+  m["observation/state"] = wire::NdArray::from_floats(
       std::span<const float>(obs.states.data(), static_cast<std::size_t>(obs.states.size())),
       {frames, dim});
   m["prompt"] = std::string("hand over");
   const double identity[4] = {0.0, 0.0, 0.0, 1.0};  // the measured orientation [qx qy qz qw]
-  m["observation/eef_quat"] = NdArray::from_doubles(std::span<const double>(identity, 4), {4});
+  m["observation/eef_quat"] =
+      wire::NdArray::from_doubles(std::span<const double>(identity, 4), {4});
   return m;
 }
 
@@ -169,13 +176,13 @@ TEST(Session, ServeKeysFromTheCheckpointMapWireKeysToStateAndCameras) {
   const Dataset dataset(file);
   const WindowSet w = make_windows(dataset, dataset.demos(), policy.config().window, file.string());
   const PolicyObservation obs = window_observation(w, 4, {"scene_image"});
-  WireMessage m;
-  m["robot/state"] = NdArray::from_floats(
+  wire::Message m;
+  m["robot/state"] = wire::NdArray::from_floats(
       std::span<const float>(obs.states.data(), static_cast<std::size_t>(obs.states.size())),
       {2, 7});
-  m["robot/camera"] = NdArray{"|u1", {2, 12, 12, 3}, obs.images[0].pixels};
+  m["robot/camera"] = wire::NdArray{"|u1", {2, 12, 12, 3}, obs.images[0].pixels};
   const float identity[4] = {0.0F, 0.0F, 0.0F, 1.0F};
-  m["observation/eef_quat"] = NdArray::from_floats(std::span<const float>(identity, 4), {4});
+  m["observation/eef_quat"] = wire::NdArray::from_floats(std::span<const float>(identity, 4), {4});
   Session session(s);
   const SessionReply r = session.infer(m);
   Rng rng(2);
@@ -263,10 +270,10 @@ TEST(Session, TheRotationLimitStartsFromTheMeasuredOrientation) {
   const PolicyObservation obs = window(policy, t.file, 9);
   const ServedPolicy s(Policy::load(t.run), std::nullopt, ServeOptions{});
   Session session(s);
-  WireMessage m = message(obs, 2, 7);
+  wire::Message m = message(obs, 2, 7);
   const Eigen::Quaterniond measured(Eigen::AngleAxisd(1.2, Eigen::Vector3d::UnitZ()));
   const double xyzw[4] = {measured.x(), measured.y(), measured.z(), measured.w()};
-  m["observation/eef_quat"] = NdArray::from_doubles(std::span<const double>(xyzw, 4), {4});
+  m["observation/eef_quat"] = wire::NdArray::from_doubles(std::span<const double>(xyzw, 4), {4});
   const SessionReply r = session.infer(m);
   const double per_command = SafetyLimits{}.max_angular_speed_rad_s / 10.0;
   for (Eigen::Index h = 0; h < r.actions.rows(); ++h) {
@@ -283,10 +290,10 @@ TEST(Session, TheRotationLimitStartsFromTheMeasuredOrientation) {
     EXPECT_NE(std::string(e.what()).find("observation/eef_quat"), std::string::npos) << e.what();
   }
   // a numpy scalar is not a quaternion
-  m["observation/eef_quat"] = NdArray::from_doubles(std::span<const double>(xyzw, 1), {});
+  m["observation/eef_quat"] = wire::NdArray::from_doubles(std::span<const double>(xyzw, 1), {});
   EXPECT_THROW((void)session.infer(m), ProtocolError);
   const double zero[4] = {0.0, 0.0, 0.0, 0.0};
-  m["observation/eef_quat"] = NdArray::from_doubles(std::span<const double>(zero, 4), {4});
+  m["observation/eef_quat"] = wire::NdArray::from_doubles(std::span<const double>(zero, 4), {4});
   EXPECT_THROW((void)session.infer(m), ProtocolError);
 }
 
@@ -294,7 +301,7 @@ TEST(Session, ObservationsThatDoNotFitNameTheKeyAndTheExpectedShape) {
   const Trained& t = trained();
   const ServedPolicy s(Policy::load(t.run), std::nullopt, {});
   const PolicyObservation obs = window(s.policy(), t.file, 3);
-  const auto error = [&](const WireMessage& m) {
+  const auto error = [&](const wire::Message& m) {
     try {
       Session session(s);
       (void)session.infer(m);
@@ -309,8 +316,8 @@ TEST(Session, ObservationsThatDoNotFitNameTheKeyAndTheExpectedShape) {
             std::string::npos);
   EXPECT_NE(error(message(obs, 1, 14)).find("has shape [1, 14], expected [2, 7]"),
             std::string::npos);
-  WireMessage m = message(obs, 2, 7);
-  std::get<NdArray>(m["observation/state"]).dtype = "<i4";
+  wire::Message m = message(obs, 2, 7);
+  std::get<wire::NdArray>(m["observation/state"]).dtype = "<i4";
   EXPECT_NE(error(m).find("has dtype <i4, expected <f4 or <f8"), std::string::npos);
   PolicyObservation bad = obs;
   bad.states(0, 9) = std::numeric_limits<float>::quiet_NaN();
@@ -419,6 +426,199 @@ TEST(Server, FourConcurrentClientsGet500RepliesEachInOrder) {
   EXPECT_EQ(server->stats().connections, 4U);
   EXPECT_EQ(server->stats().errors, 0U);
   std::cout << "load: " << r["requests_per_s"].get<double>() << " requests/s\n";
+}
+
+TEST(Server, AnApiKeyIsCheckedAtTheUpgradeWith401ForAMissingOrWrongKey) {
+  const Trained& t = trained();
+  ServerConfig config;
+  config.api_key = "s3cret-key";
+  std::vector<std::string> log;
+  std::mutex log_mutex;
+  config.log = [&](const std::string& line) {
+    std::lock_guard lock(log_mutex);
+    log.push_back(line);
+  };
+  RunningServer server(served(t.run), config);
+  const Policy policy = Policy::load(t.run);
+  const nlohmann::json r =
+      test::run_client("auth", {{"port", server->port()},
+                                {"api_key", "s3cret-key"},
+                                {"state", state_rows(window(policy, t.file, 2), 2)}});
+  EXPECT_EQ(r["none"], 401);
+  EXPECT_EQ(r["wrong"], 401);
+  EXPECT_EQ(r["prefix"], 401);
+  EXPECT_EQ(r["right"], nlohmann::json::array({8, 8}));
+  EXPECT_EQ(server->stats().refused, 3U);
+  EXPECT_EQ(server->stats().connections, 1U);
+  {
+    std::lock_guard lock(log_mutex);  // not held below: the server logs through it
+    const auto refusals = std::count_if(log.begin(), log.end(), [](const std::string& l) {
+      return l.find("refused (401)") != std::string::npos;
+    });
+    EXPECT_EQ(refusals, 3);
+  }
+
+  // tandem's own client sends the key the way openpi's does
+  EXPECT_NO_THROW(
+      RemotePolicy(fmt::format("ws://127.0.0.1:{}", server->port()), 10.0, "s3cret-key"));
+  try {
+    RemotePolicy remote(fmt::format("ws://127.0.0.1:{}", server->port()), 10.0, "wrong");
+    ADD_FAILURE() << "a wrong key was accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("HTTP 401"), std::string::npos) << e.what();
+  }
+}
+
+TEST(Server, ConnectionsBeyondTheCapGet503AndAFreedSlotIsReused) {
+  const Trained& t = trained();
+  ServerConfig config;
+  config.max_connections = 2;
+  RunningServer server(served(t.run), config);
+  const Policy policy = Policy::load(t.run);
+  const nlohmann::json r =
+      test::run_client("capacity", {{"port", server->port()},
+                                    {"max_connections", 2},
+                                    {"state", state_rows(window(policy, t.file, 2), 2)}});
+  EXPECT_EQ(r["over"], 503);
+  EXPECT_EQ(r["after"], nlohmann::json::array({8, 8}));
+  EXPECT_GE(server->stats().refused, 1U);
+}
+
+TEST(Server, AClientThatAnswersPingsButSendsNothingIsClosedAtTheIdleTimeout) {
+  const Trained& t = trained();
+  ServerConfig config;
+  config.idle_timeout_s = 1.0;
+  RunningServer server(served(t.run), config);
+  const Policy policy = Policy::load(t.run);
+  const nlohmann::json r = test::run_client(
+      "idle", {{"port", server->port()}, {"state", state_rows(window(policy, t.file, 2), 2)}});
+  EXPECT_EQ(r["code"], 1000) << r.dump();  // closed by the server, not dropped
+  EXPECT_GE(r["pings"].get<int>(), 1) << r.dump();
+}
+
+TEST(Server, StaleObservationsAreRefusedWhenTheyCarryATimestamp) {
+  const Trained& t = trained();
+  ServerConfig config;
+  config.max_staleness_ms = 1000.0;
+  RunningServer server(served(t.run), config);
+  const Policy policy = Policy::load(t.run);
+  const nlohmann::json r = test::run_client(
+      "stale", {{"port", server->port()}, {"state", state_rows(window(policy, t.file, 2), 2)}});
+  EXPECT_EQ(r["fresh"]["shape"], nlohmann::json::array({8, 8})) << r.dump();
+  EXPECT_EQ(r["absent"]["shape"], nlohmann::json::array({8, 8})) << r.dump();
+  ASSERT_TRUE(r["old"]["text"].is_string()) << r.dump();
+  EXPECT_NE(r["old"]["text"].get<std::string>().find("stale observation: measured 5"),
+            std::string::npos)
+      << r.dump();
+  EXPECT_NE(r["ahead"]["text"].get<std::string>().find("ahead of the server's clock"),
+            std::string::npos)
+      << r.dump();
+}
+
+TEST(Server, AFiftyMegabyteFrameIsRefusedAtThePolicysFrameSize) {
+  const Trained& t = trained();
+  RunningServer server(served(t.run));  // max_frame_bytes 0: the policy's observation size
+  const Policy policy = Policy::load(t.run);
+  const std::size_t limit =
+      ServedPolicy(Policy::load(t.run), std::nullopt, {}).schema().frame_bytes();
+  EXPECT_LT(limit, 128u << 10);
+  const nlohmann::json r = test::run_client(
+      "hostile", {{"port", server->port()}, {"state", state_rows(window(policy, t.file, 2), 2)}});
+  ASSERT_TRUE(r["text"].is_string()) << r.dump();
+  EXPECT_NE(r["text"].get<std::string>().find(
+                fmt::format("frame too large: more than the limit of {} bytes", limit)),
+            std::string::npos)
+      << r.dump();
+  EXPECT_EQ(r["code"], 1011);
+  EXPECT_EQ(r["after"], nlohmann::json::array({8, 8}));
+}
+
+TEST(InferenceQueue, RefusesJobsBeyondItsCapacityAndRunsTheRestInOrder) {
+  const Policy policy = Policy::load(trained().run);
+  std::mutex gate;
+  std::unique_lock hold(gate);  // the first job blocks the worker until released
+  std::vector<int> ran;
+  std::mutex ran_mutex;
+  std::atomic<bool> started{false};
+  {
+    InferenceQueue queue(2, policy);
+    ASSERT_TRUE(queue.post([&](ForwardBatch::Seat) {
+      started = true;
+      std::lock_guard wait(gate);
+      std::lock_guard lock(ran_mutex);
+      ran.push_back(0);
+    }));
+    while (!started) std::this_thread::yield();
+    EXPECT_EQ(queue.waiting(), 0U);
+    for (int i = 1; i <= 2; ++i) {
+      EXPECT_TRUE(queue.post([&, i](ForwardBatch::Seat) {
+        std::lock_guard lock(ran_mutex);
+        ran.push_back(i);
+      }));
+    }
+    EXPECT_EQ(queue.waiting(), 2U);
+    EXPECT_FALSE(queue.post([&](ForwardBatch::Seat) { ran.push_back(99); }));  // full: refused
+    hold.unlock();
+  }  // the destructor runs what was queued
+  EXPECT_EQ(ran, (std::vector<int>{0, 1, 2}));
+  EXPECT_THROW(InferenceQueue(0, policy), ConfigError);
+  EXPECT_THROW(InferenceQueue(4, policy, {.max_batch = 0}), ConfigError);
+}
+
+// four clients' steered requests sampled together: one network call per denoising step for all
+// of them, and every reply what serving them one at a time gives, to float rounding
+TEST(ForwardBatch, FourSteeredRequestsInOneBatchEqualOneAtATime) {
+  const Trained& t = trained();
+  SteeringConfig sc;
+  sc.particles = 8;
+  sc.base_outside_basin = false;  // the M-particle path for every request
+  const ServedPolicy served_policy(
+      Policy::load(t.run),
+      FkSteering(Basins(0.05, {Basin{Eigen::Vector3d(0.0, 0.0, 0.2), 0.3, 50}}), sc), {});
+  const Policy& policy = served_policy.policy();
+  std::vector<wire::Message> messages;
+  for (int c = 0; c < 4; ++c) messages.push_back(message(window(policy, t.file, 2 + 7 * c), 2, 7));
+  std::deque<Session> alone, together;
+  for (int c = 0; c < 4; ++c) {
+    alone.emplace_back(served_policy);
+    together.emplace_back(served_policy);
+  }
+  for (int round = 0; round < 2; ++round) {  // the second round continues each session
+    std::vector<SessionReply> expected, got(4);
+    for (int c = 0; c < 4; ++c) expected.push_back(alone[c].infer(messages[c]));
+    ForwardBatch batch(policy, 4);
+    std::vector<std::thread> threads;
+    for (int c = 0; c < 4; ++c) {
+      threads.emplace_back(
+          [&, c](ForwardBatch::Seat seat) {
+            got[c] = together[c].infer(messages[c], std::move(seat));
+          },
+          batch.seat(c));
+    }
+    for (std::thread& th : threads) th.join();
+    EXPECT_EQ(batch.calls(), policy.config().diffusion.inference_steps);
+    for (int c = 0; c < 4; ++c) {
+      ASSERT_EQ(got[c].actions.rows(), expected[c].actions.rows());
+      // not bit for bit: LibTorch's float32 kernels round differently when a batch has more
+      // rows (measured up to 1.1e-7 m); a different particle chosen would differ by far more
+      EXPECT_LT((got[c].actions - expected[c].actions).cwiseAbs().maxCoeff(), 1e-6)
+          << "client " << c << ", round " << round;
+      EXPECT_NEAR(got[c].reward, expected[c].reward, 1e-6);
+      EXPECT_GE(got[c].reward, 0.0);  // steered
+    }
+  }
+  // a request that fails before sampling leaves its seat: the others are not kept waiting
+  ForwardBatch batch(policy, 2);
+  wire::Message broken = messages[0];
+  broken.erase("observation/state");
+  std::thread failing(
+      [&](ForwardBatch::Seat seat) {
+        EXPECT_THROW((void)together[0].infer(broken, std::move(seat)), ProtocolError);
+      },
+      batch.seat(0));
+  const SessionReply ok = together[1].infer(messages[1], batch.seat(1));
+  failing.join();
+  EXPECT_EQ(ok.actions.rows(), 8);
 }
 
 TEST(Server, TheCliAnswersHealthChecksAndStopsCleanlyOnSigtermAndSigint) {

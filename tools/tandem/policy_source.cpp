@@ -1,18 +1,19 @@
 #include "policy_source.hpp"
 
+#include <cstdlib>
+
 #include "tandem/core/error.hpp"
 #include "tandem/policy/threads.hpp"
 #include "tandem/runtime/local_policy.hpp"
-#ifdef TANDEM_WITH_SERVER
-#include "tandem/serve/remote_policy.hpp"
-#endif
+#include "tandem/runtime/remote_policy.hpp"
 
 namespace tandem::cli {
 
 void add_policy_source_options(CLI::App& command, PolicySource& source) {
   command.add_option("--policy", source.policy, "run directory or checkpoint");
   command.add_option("--remote", source.remote,
-                     "an openpi-protocol server (tandem serve) instead: ws://host:port");
+                     "an openpi-protocol server (tandem serve) instead: ws://host:port (API key: "
+                     "$TANDEM_API_KEY)");
   add_steering_options(command, source.steering);
   command.add_option("--threads", source.threads, "torch intra-op threads")->capture_default_str();
 }
@@ -21,17 +22,15 @@ std::unique_ptr<ChunkPolicy> make_policy(const PolicySource& o, double& policy_r
   if (o.policy.empty() == o.remote.empty())
     throw ConfigError("give either --policy runs/NAME or --remote ws://host:port");
   if (!o.remote.empty()) {
-#ifndef TANDEM_WITH_SERVER
-    throw ConfigError("--remote: this tandem was built without the server (TANDEM_WITH_SERVER)");
-#else
     if (o.steering.any()) {
       throw ConfigError(
           "with --remote the server samples and steers: start `tandem serve` with --steer/--pull");
     }
-    auto remote = std::make_unique<serve::RemotePolicy>(o.remote);
+    // the key from the environment, so that it stays out of `ps` and shell history
+    const char* key = std::getenv("TANDEM_API_KEY");
+    auto remote = std::make_unique<RemotePolicy>(o.remote, 10.0, key ? key : "");
     policy_rate_hz = remote->policy_rate_hz();
     return remote;
-#endif
   }
   set_compute_threads(o.threads);
   Policy policy = Policy::load(o.policy);

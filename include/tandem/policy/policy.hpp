@@ -2,6 +2,7 @@
 // A trained policy loaded from a checkpoint, bound to one observation at a time as a Sampler.
 
 #include <filesystem>
+#include <functional>
 #include <memory>
 #include <vector>
 
@@ -34,6 +35,10 @@ struct PolicyObservation {
 [[nodiscard]] PolicyObservation window_observation(const WindowSet& windows, int index,
                                                    const std::vector<std::string>& image_keys);
 
+/// One network evaluation: particles [B, T_p, 8], times [B], encoded observations [B or 1, ...].
+using NetworkCall = std::function<torch::Tensor(const torch::Tensor& x, const torch::Tensor& t,
+                                                const torch::Tensor& memory)>;
+
 /// A trained DiT or flow policy (EMA weights) with its normalisation statistics:
 ///
 ///   Policy policy = Policy::load("runs/dit");
@@ -50,6 +55,14 @@ class Policy {
   /// A sampler (DDIM or flow Euler) for `observation`; M particles go through the network as one
   /// batch. Throws DataError when the observation's shape does not match the config.
   [[nodiscard]] std::unique_ptr<Sampler> bind(const PolicyObservation& observation) const;
+  /// As bind(), with the network evaluated through `call` instead of forward() (ForwardBatch
+  /// joins the calls of several samplers into one).
+  [[nodiscard]] std::unique_ptr<Sampler> bind(const PolicyObservation& observation,
+                                              NetworkCall call) const;
+  /// The network's output for particles `x` [B, T_p, 8] at times `t` [B], conditioned on
+  /// encoded observations `memory` [B or 1, tokens, E]; inference only, callable from any thread.
+  [[nodiscard]] torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& t,
+                                      const torch::Tensor& memory) const;
   /// The settings the policy was trained with.
   [[nodiscard]] const PolicyConfig& config() const { return meta_->config.policy; }
   /// Checkpoint metadata (normalisation, dataset fingerprint, training curve).

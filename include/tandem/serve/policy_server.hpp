@@ -1,7 +1,8 @@
 #pragma once
 // `tandem serve`: the openpi websocket policy protocol (SPEC §10) on Boost.Beast. Each connection
 // gets the metadata frame, then one reply per observation frame; every connection has its own
-// Session; inference runs on one worker thread, so requests from several clients are serialised.
+// Session; inference runs on one worker queue, which samples the requests waiting together in
+// one batch (InferenceQueue).
 
 #include <cstddef>
 #include <cstdint>
@@ -13,13 +14,40 @@
 
 namespace tandem::serve {
 
+/// The optional observation field a client may send for --max-staleness-ms: when the
+/// observation was measured, in seconds since the Unix epoch, on a clock synchronised with the
+/// server's (NTP or PTP; the same machine needs nothing).
+inline constexpr const char* kObservationTimeKey = "observation/unix_time_s";
+
 /// Network settings.
 struct ServerConfig {
   std::string host = "127.0.0.1";
-  unsigned short port = 8000;                   ///< 0: any free port (see PolicyServer::port())
-  std::size_t max_frame_bytes = 64u << 20;      ///< larger observation frames are refused
-  double request_timeout_s = 10.0;              ///< a started frame must arrive within this
-  double idle_timeout_s = 300.0;                ///< silent connections close (pinged at half)
+  unsigned short port = 8000;  ///< 0: any free port (see PolicyServer::port())
+  /// Larger observation frames are refused while they arrive; 0: the policy's own observation
+  /// size (ObservationSchema::frame_bytes(), e.g. 65 KiB for a state policy).
+  std::size_t max_frame_bytes = 0;
+  double request_timeout_s = 10.0;  ///< a started frame must arrive within this
+  /// A connection that sends no observation for this long is closed (1000), even when it
+  /// answers pings; a peer that answers nothing at all is dropped as well.
+  double idle_timeout_s = 300.0;
+  int max_connections = 8;  ///< further websocket upgrades get HTTP 503
+  /// Requests waiting for the inference thread; a request beyond it is refused with "busy" and
+  /// close code 1013 (try again later) instead of growing the queue.
+  int max_queue = 8;
+  /// Up to this many waiting requests are sampled together, one forward pass per denoising step
+  /// for all of them (each keeps its RNG, steering and pull; replies are bit-identical to
+  /// one-at-a-time serving). 1: one at a time.
+  int max_batch = 4;
+  /// After the first request of a batch, wait this long for more (0: take those already waiting,
+  /// which adds no latency).
+  double batch_window_ms = 0.0;
+  /// > 0: an observation whose kObservationTimeKey is older than this when inference starts (or
+  /// further than this in the future: unsynchronised clocks) is refused. Observations without
+  /// the field are served as before.
+  double max_staleness_ms = 0.0;
+  /// Non-empty: websocket upgrades must carry `Authorization: Api-Key <api_key>` (what openpi's
+  /// WebsocketClientPolicy(..., api_key=...) sends); others get HTTP 401. /healthz stays open.
+  std::string api_key;
   int io_threads = 2;                           ///< threads for network I/O (inference has its own)
   std::function<void(const std::string&)> log;  ///< one line per event; none: silent
   /// Throws ConfigError naming the field when a value is out of range.
@@ -30,7 +58,9 @@ struct ServerConfig {
 struct ServerStats {
   std::uint64_t connections = 0;  ///< websocket connections accepted
   std::uint64_t requests = 0;     ///< replies sent
-  std::uint64_t errors = 0;       ///< connections closed with 1011 after an error frame
+  std::uint64_t errors = 0;       ///< connections closed after an error frame (1011, 1013)
+  std::uint64_t refused = 0;      ///< upgrades refused: wrong API key (401) or full (503)
+  std::uint64_t batched = 0;      ///< requests sampled in a batch of two or more
 };
 
 /// A websocket server for one ServedPolicy:

@@ -8,8 +8,8 @@
 
 #include "tandem/control/safety_filter.hpp"
 #include "tandem/policy/policy.hpp"
-#include "tandem/serve/observation_schema.hpp"
 #include "tandem/steering/fk_steering.hpp"
+#include "tandem/wire/observation_schema.hpp"
 
 namespace tandem::serve {
 
@@ -44,7 +44,7 @@ class ServedPolicy {
   [[nodiscard]] const Policy& policy() const { return policy_; }
   [[nodiscard]] const FkSteering* steering() const { return steering_ ? &*steering_ : nullptr; }
   [[nodiscard]] const ServeOptions& options() const { return options_; }
-  [[nodiscard]] const ObservationSchema& schema() const { return schema_; }
+  [[nodiscard]] const wire::ObservationSchema& schema() const { return schema_; }
   /// Rows of `actions` in every reply: T_p, or T_a when the server executes.
   [[nodiscard]] int reply_rows() const;
   /// The metadata frame: action_horizon, action_dim, tandem_version, steering settings, the
@@ -56,7 +56,7 @@ class ServedPolicy {
   Policy policy_;
   std::optional<FkSteering> steering_;
   ServeOptions options_;
-  ObservationSchema schema_;
+  wire::ObservationSchema schema_;
 };
 
 }  // namespace tandem::serve

@@ -8,6 +8,7 @@
 
 #include "tandem/control/safety_filter.hpp"
 #include "tandem/core/random.hpp"
+#include "tandem/policy/forward_batch.hpp"
 #include "tandem/serve/served_policy.hpp"
 
 namespace tandem::serve {
@@ -28,9 +29,10 @@ struct SessionReply {
 class Session {
  public:
   explicit Session(const ServedPolicy& served);
-  /// Checks and runs one observation. Throws ProtocolError naming the key for an observation that
-  /// does not fit, SafetyError when the observed state is outside the workspace box.
-  SessionReply infer(const WireMessage& observation);
+  /// Checks and runs one observation; with a seat of a ForwardBatch its network calls join the
+  /// batch's (same reply, bit for bit). Throws ProtocolError naming the key for an observation
+  /// that does not fit, SafetyError when the observed state is outside the workspace box.
+  SessionReply infer(const wire::Message& observation, ForwardBatch::Seat seat = {});
   /// The reply frame: actions (float64), policy_timing, server_timing and tandem's own fields.
   [[nodiscard]] static std::string encode(const SessionReply& reply, double server_ms);
   /// Requests answered so far.

@@ -1,4 +1,4 @@
-#include "tandem/serve/msgpack_numpy.hpp"
+#include "tandem/wire/msgpack_numpy.hpp"
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>
@@ -9,7 +9,7 @@
 
 #include "tandem/core/error.hpp"
 
-namespace tandem::serve {
+namespace tandem::wire {
 
 namespace {
 
@@ -36,7 +36,8 @@ std::string where(const std::string& key) {
   return key.empty() ? "the message" : "\"" + key + "\"";
 }
 
-NdArray parse_ndarray(const msgpack::object& map, const std::string& key) {
+NdArray parse_ndarray(const msgpack::object& map, const std::string& key,
+                      const DecodeLimits& limits) {
   const msgpack::object* data = field(map, "data");
   const msgpack::object* dtype = field(map, "dtype");
   const msgpack::object* shape = field(map, "shape");
@@ -73,11 +74,12 @@ NdArray parse_ndarray(const msgpack::object& map, const std::string& key) {
         fmt::format("{}: {} bytes of data for shape {} and dtype {} ({} bytes expected)",
                     where(key), bytes.size(), a.shape_text(), a.dtype, elements * item));
   }
+  if (limits.check_array) limits.check_array(key, a);
   a.data.assign(bytes.begin(), bytes.end());
   return a;
 }
 
-WireValue scalar(const msgpack::object& o, const std::string& key) {
+Value scalar(const msgpack::object& o, const std::string& key) {
   switch (o.type) {
     case msgpack::type::NIL:
       return std::monostate{};
@@ -99,7 +101,7 @@ WireValue scalar(const msgpack::object& o, const std::string& key) {
     case msgpack::type::ARRAY: {
       std::vector<double> values;
       for (std::uint32_t i = 0; i < o.via.array.size; ++i) {
-        const WireValue v = scalar(o.via.array.ptr[i], key);
+        const Value v = scalar(o.via.array.ptr[i], key);
         if (const auto* x = std::get_if<double>(&v)) {
           values.push_back(*x);
         } else if (const auto* n = std::get_if<std::int64_t>(&v)) {
@@ -117,17 +119,19 @@ WireValue scalar(const msgpack::object& o, const std::string& key) {
   }
 }
 
-void flatten(const msgpack::object& o, const std::string& key, WireMessage& out) {
+void flatten(const msgpack::object& o, const std::string& key, const DecodeLimits& limits,
+             Message& out) {
+  const bool keep = key.empty() || !limits.keep_key || limits.keep_key(key);
   if (o.type != msgpack::type::MAP) {
     if (key.empty()) throw ProtocolError("the message must be a msgpack map of named values");
     if (out.contains(key)) throw ProtocolError(fmt::format("{} appears twice", where(key)));
-    out.emplace(key, scalar(o, key));
+    out.emplace(key, keep ? scalar(o, key) : Value());
     return;
   }
   if (field(o, "__ndarray__")) {
     if (key.empty()) throw ProtocolError("the message must be a map, not a bare numpy array");
     if (out.contains(key)) throw ProtocolError(fmt::format("{} appears twice", where(key)));
-    out.emplace(key, parse_ndarray(o, key));
+    out.emplace(key, keep ? Value(parse_ndarray(o, key, limits)) : Value());
     return;
   }
   if (field(o, "__npgeneric__")) {
@@ -135,7 +139,7 @@ void flatten(const msgpack::object& o, const std::string& key, WireMessage& out)
     if (!data || key.empty())
       throw ProtocolError(fmt::format("{}: a numpy scalar needs data", where(key)));
     if (out.contains(key)) throw ProtocolError(fmt::format("{} appears twice", where(key)));
-    out.emplace(key, scalar(*data, key));
+    out.emplace(key, keep ? scalar(*data, key) : Value());
     return;
   }
   for (std::uint32_t i = 0; i < o.via.map.size; ++i) {
@@ -144,7 +148,7 @@ void flatten(const msgpack::object& o, const std::string& key, WireMessage& out)
       throw ProtocolError(fmt::format("{}: map keys must be strings", where(key)));
     }
     const std::string name(kv.key.via.str.ptr, kv.key.via.str.size);
-    flatten(kv.val, key.empty() ? name : key + "/" + name, out);
+    flatten(kv.val, key.empty() ? name : key + "/" + name, limits, out);
   }
 }
 
@@ -179,6 +183,60 @@ void pack_json(msgpack::packer<msgpack::sbuffer>& pk, const nlohmann::json& j) {
     default:
       pk.pack_nil();
   }
+}
+
+// Counts the frame's values without building any, so that msgpack's unpacker (which allocates
+// an object of 16-24 bytes per value, e.g. 1.2 GB for a 50 MB list of small integers) only runs
+// on frames within the limits.
+class ValueCounter : public msgpack::null_visitor {
+ public:
+  explicit ValueCounter(const DecodeLimits& limits) : limits_(limits) {}
+
+  bool start_array(std::uint32_t items) {
+    if (items > limits_.max_list_items) {
+      return refuse(fmt::format("a list of {} items (at most {}; send arrays as numpy arrays)",
+                                items, limits_.max_list_items));
+    }
+    return open(1 + std::size_t{items});
+  }
+  bool end_array() { return close(); }
+  bool start_map(std::uint32_t entries) { return open(1 + 2 * std::size_t{entries}); }
+  bool end_map() { return close(); }
+
+  // set when the scan stopped on a limit (a parse error leaves it empty: unpacking reports it)
+  [[nodiscard]] const std::string& refusal() const { return refusal_; }
+
+ private:
+  // a container counts itself and its items (keys and values) when it opens
+  bool open(std::size_t values) {
+    if (++depth_ > limits_.max_depth)
+      return refuse(fmt::format("nested deeper than {} levels", limits_.max_depth));
+    values_ += values;
+    if (values_ > limits_.max_values)
+      return refuse(fmt::format("more than {} values in the frame", limits_.max_values));
+    return true;
+  }
+  bool close() {
+    --depth_;
+    return true;
+  }
+  bool refuse(std::string why) {
+    refusal_ = std::move(why);
+    return false;
+  }
+
+  const DecodeLimits& limits_;
+  std::size_t values_ = 0;
+  std::size_t depth_ = 0;
+  std::string refusal_;
+};
+
+void count_values(std::span<const std::uint8_t> frame, const DecodeLimits& limits) {
+  ValueCounter counter(limits);
+  std::size_t offset = 0;
+  (void)msgpack::parse(reinterpret_cast<const char*>(frame.data()), frame.size(), offset, counter);
+  if (!counter.refusal().empty())
+    throw ProtocolError(fmt::format("frame refused before decoding: {}", counter.refusal()));
 }
 
 template <typename T>
@@ -266,10 +324,12 @@ std::size_t dtype_size(std::string_view dtype, std::string_view key) {
   throw bad("has an item size numpy does not have");
 }
 
-WireMessage decode_message(std::span<const std::uint8_t> frame, const DecodeLimits& limits) {
-  // every element takes at least one byte, so the frame's size bounds every count
+Message decode_message(std::span<const std::uint8_t> frame, const DecodeLimits& limits) {
   const std::size_t n = frame.size();
-  const msgpack::unpack_limit limit(n, n, n, n, n, limits.max_depth);
+  count_values(frame, limits);
+  // strings and bytes are bounded by the frame; lists and maps by the scan above
+  const msgpack::unpack_limit limit(limits.max_list_items, limits.max_values, n, n, n,
+                                    limits.max_depth);
   std::size_t offset = 0;
   msgpack::object_handle handle;
   try {
@@ -291,8 +351,8 @@ WireMessage decode_message(std::span<const std::uint8_t> frame, const DecodeLimi
     throw ProtocolError(
         fmt::format("malformed msgpack: {} bytes after the end of the message", n - offset));
   }
-  WireMessage out;
-  flatten(handle.get(), "", out);
+  Message out;
+  flatten(handle.get(), "", limits, out);
   return out;
 }
 
@@ -339,4 +399,4 @@ void MessageWriter::json(const nlohmann::json& value) { pack_json(impl_->packer,
 
 std::string MessageWriter::bytes() const { return {impl_->buffer.data(), impl_->buffer.size()}; }
 
-}  // namespace tandem::serve
+}  // namespace tandem::wire

@@ -9,9 +9,9 @@
 #include <string>
 
 #include "tandem/runtime/chunk_policy.hpp"
-#include "tandem/serve/observation_schema.hpp"
+#include "tandem/wire/observation_schema.hpp"
 
-namespace tandem::serve {
+namespace tandem {
 
 /// A remote policy:
 ///
@@ -19,9 +19,12 @@ namespace tandem::serve {
 ///   Controller controller(config, remote, robot, rng);
 class RemotePolicy final : public ChunkPolicy {
  public:
-  /// Connects to ws://host:port[/path] and reads the metadata frame. Throws Error when the server
-  /// cannot be reached within `timeout_s`, ProtocolError when its metadata lacks what tandem needs.
-  explicit RemotePolicy(const std::string& url, double timeout_s = 10.0);
+  /// Connects to ws://host:port[/path] (sending `Authorization: Api-Key <api_key>` when one is
+  /// given) and reads the metadata frame. Throws Error when the server cannot be reached within
+  /// `timeout_s` or refuses the connection (e.g. 401 for a wrong key), ProtocolError when its
+  /// metadata lacks what tandem needs.
+  explicit RemotePolicy(const std::string& url, double timeout_s = 10.0,
+                        const std::string& api_key = {});
   ~RemotePolicy() override;
   RemotePolicy(const RemotePolicy&) = delete;
   RemotePolicy& operator=(const RemotePolicy&) = delete;
@@ -46,9 +49,9 @@ class RemotePolicy final : public ChunkPolicy {
   struct Connection;
   std::unique_ptr<Connection> connection_;
   nlohmann::json metadata_;
-  ObservationSchema schema_;
+  wire::ObservationSchema schema_;
   WindowSpec window_;
   double last_infer_ms_ = -1.0;
 };
 
-}  // namespace tandem::serve
+}  // namespace tandem

@@ -1,4 +1,4 @@
-#include "tandem/serve/remote_policy.hpp"
+#include "tandem/runtime/remote_policy.hpp"
 
 #include <fmt/format.h>
 
@@ -11,7 +11,7 @@
 #include "tandem/core/error.hpp"
 #include "tandem/runtime/local_policy.hpp"
 
-namespace tandem::serve {
+namespace tandem {
 
 namespace net = boost::asio;
 namespace beast = boost::beast;
@@ -65,7 +65,7 @@ struct RemotePolicy::Connection {
   }
 };
 
-RemotePolicy::RemotePolicy(const std::string& url, double timeout_s)
+RemotePolicy::RemotePolicy(const std::string& url, double timeout_s, const std::string& api_key)
     : connection_(std::make_unique<Connection>()) {
   static const std::regex pattern(R"(^ws://([^:/]+)(?::(\d+))?(/.*)?$)");
   std::smatch m;
@@ -94,12 +94,26 @@ RemotePolicy::RemotePolicy(const std::string& url, double timeout_s)
                                               });
   c.wait(done, ec, "connecting");
   done = false;
-  c.ws.async_handshake(host + ":" + port, path, [&](beast::error_code e) {
+  if (!api_key.empty()) {
+    // what openpi's WebsocketClientPolicy(..., api_key=...) sends
+    c.ws.set_option(websocket::stream_base::decorator([api_key](websocket::request_type& r) {
+      r.set(beast::http::field::authorization, "Api-Key " + api_key);
+    }));
+  }
+  websocket::response_type response;
+  c.ws.async_handshake(response, host + ":" + port, path, [&](beast::error_code e) {
     ec = e;
     done = true;
   });
-  c.wait(done, ec, "opening the websocket");
-  c.ws.read_message_max(0);
+  try {
+    c.wait(done, ec, "opening the websocket");
+  } catch (const Error&) {
+    if (response.result_int() == 0) throw;
+    throw Error(fmt::format("remote policy {}: the server refused the connection (HTTP {}): {}",
+                            url, response.result_int(), response.body()));
+  }
+  // a server's replies are a chunk of targets: far below this
+  c.ws.read_message_max(64u << 20);
   // masking happens in this buffer: one write per 256 KiB rather than per 4 KiB
   c.ws.write_buffer_bytes(256 * 1024);
   bool text = false;
@@ -110,7 +124,7 @@ RemotePolicy::RemotePolicy(const std::string& url, double timeout_s)
     throw ProtocolError(fmt::format("remote policy {}: the metadata frame is not plain msgpack: {}",
                                     url, e.what()));
   }
-  schema_ = ObservationSchema::from_metadata(metadata_);
+  schema_ = wire::ObservationSchema::from_metadata(metadata_);
   window_.obs_horizon = schema_.obs_horizon();
   window_.state_keys = schema_.state_keys();
   if (metadata_.contains("policy_rate_hz")) {
@@ -122,7 +136,7 @@ RemotePolicy::RemotePolicy(const std::string& url, double timeout_s)
     }
     window_.policy_rate_hz = rate.get<double>();
   }
-  for (const WireField& f : schema_.fields()) {
+  for (const wire::Field& f : schema_.fields()) {
     if (f.input != "state" && f.input != "prompt" && f.input != "eef_quat")
       window_.image_keys.push_back(f.input);
   }
@@ -148,16 +162,17 @@ std::vector<std::string> RemotePolicy::cameras() const { return camera_names(win
 
 ChunkDecision RemotePolicy::decide(const std::deque<ObservationFrame>& history, Rng& /*rng*/) {
   const PolicyObservation obs = policy_observation(history, window_);
-  MessageWriter writer;
+  wire::MessageWriter writer;
   schema_.encode(obs, "", writer);
   connection_->write(writer.bytes());
   bool text = false;
   const std::string frame = connection_->read(text, "waiting for the actions");
   if (text) throw Error(fmt::format("remote policy {}: server error: {}", connection_->url, frame));
-  const WireMessage reply = decode_message(std::span<const std::uint8_t>(
+  const wire::Message reply = wire::decode_message(std::span<const std::uint8_t>(
       reinterpret_cast<const std::uint8_t*>(frame.data()), frame.size()));
   const auto it = reply.find("actions");
-  const NdArray* actions = it == reply.end() ? nullptr : std::get_if<NdArray>(&it->second);
+  const wire::NdArray* actions =
+      it == reply.end() ? nullptr : std::get_if<wire::NdArray>(&it->second);
   if (!actions || actions->shape.size() != 2 || actions->shape[1] != kStateDim ||
       actions->shape[0] != horizon()) {
     throw ProtocolError(fmt::format(
@@ -186,4 +201,4 @@ ChunkDecision RemotePolicy::decide(const std::deque<ObservationFrame>& history, 
   return d;
 }
 
-}  // namespace tandem::serve
+}  // namespace tandem

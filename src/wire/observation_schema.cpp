@@ -1,4 +1,4 @@
-#include "tandem/serve/observation_schema.hpp"
+#include "tandem/wire/observation_schema.hpp"
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>
@@ -10,7 +10,7 @@
 
 #include "tandem/core/error.hpp"
 
-namespace tandem::serve {
+namespace tandem::wire {
 
 namespace {
 
@@ -25,21 +25,41 @@ std::map<std::string, std::string> default_serve_keys(const WindowSpec& w) {
   return keys;
 }
 
-std::string expected(const WireField& f) {
+std::string expected(const Field& f) {
   return f.dtype == "str" ? "a string"
                           : fmt::format("{} with shape [{}]", f.dtype, fmt::join(f.shape, ", "));
 }
 
-std::string keys_of(const WireMessage& message) {
+std::string keys_of(const Message& message) {
   std::vector<std::string> names;
   for (const auto& [k, _] : message) names.push_back(k);
   return names.empty() ? "none" : fmt::format("{}", fmt::join(names, ", "));
 }
 
-// the array under field `f`, checked against the field's shape (or the one-frame shape when H is
-// 1); `dtypes` lists the accepted dtypes
-const NdArray& require_array(const WireMessage& message, const WireField& f, int obs_horizon,
-                             std::initializer_list<const char*> dtypes) {
+// images are bytes; states and the orientation float32 or float64
+std::vector<std::string> accepted_dtypes(const Field& f) {
+  if (f.dtype == "|u1") return {"|u1"};
+  return {"<f4", "<f8"};
+}
+
+// an array's dtype and shape against field `f` (the one-frame shape is accepted when H is 1)
+void check_header(const Field& f, int obs_horizon, const NdArray& a) {
+  const std::vector<std::string> dtypes = accepted_dtypes(f);
+  if (std::find(dtypes.begin(), dtypes.end(), a.dtype) == dtypes.end()) {
+    throw ProtocolError(
+        fmt::format("\"{}\" has dtype {}, expected {}", f.key, a.dtype, fmt::join(dtypes, " or ")));
+  }
+  const std::vector<std::int64_t> one_frame(f.shape.begin() + 1, f.shape.end());
+  if (a.shape != f.shape && !(obs_horizon == 1 && a.shape == one_frame)) {
+    throw ProtocolError(
+        fmt::format("\"{}\" has shape {}, expected [{}] (H = {} frames, oldest "
+                    "first)",
+                    f.key, a.shape_text(), fmt::join(f.shape, ", "), obs_horizon));
+  }
+}
+
+// the array under field `f`, checked against it
+const NdArray& require_array(const Message& message, const Field& f, int obs_horizon) {
   const auto it = message.find(f.key);
   if (it == message.end()) {
     throw ProtocolError(fmt::format("observation has no \"{}\" (expected {}); its keys: {}", f.key,
@@ -50,23 +70,13 @@ const NdArray& require_array(const WireMessage& message, const WireField& f, int
     throw ProtocolError(
         fmt::format("\"{}\" must be a numpy array ({}), got a plain value", f.key, expected(f)));
   }
-  if (std::none_of(dtypes.begin(), dtypes.end(), [&](const char* d) { return a->dtype == d; })) {
-    throw ProtocolError(fmt::format("\"{}\" has dtype {}, expected {}", f.key, a->dtype,
-                                    fmt::join(dtypes, " or ")));
-  }
-  const std::vector<std::int64_t> one_frame(f.shape.begin() + 1, f.shape.end());
-  if (a->shape != f.shape && !(obs_horizon == 1 && a->shape == one_frame)) {
-    throw ProtocolError(
-        fmt::format("\"{}\" has shape {}, expected [{}] (H = {} frames, oldest "
-                    "first)",
-                    f.key, a->shape_text(), fmt::join(f.shape, ", "), obs_horizon));
-  }
+  check_header(f, obs_horizon, *a);
   return *a;
 }
 
 // observation/eef_quat: one unit quaternion [qx, qy, qz, qw] as float32 or float64
-Eigen::Vector4d measured_orientation(const WireMessage& message, const WireField& f) {
-  const NdArray& a = require_array(message, f, 1, {"<f4", "<f8"});
+Eigen::Vector4d measured_orientation(const Message& message, const Field& f) {
+  const NdArray& a = require_array(message, f, 1);
   if (a.shape != f.shape) {  // require_array lets a one-frame field drop its frame axis
     throw ProtocolError(
         fmt::format("\"{}\" has shape {}, expected [4] (qx, qy, qz, qw)", f.key, a.shape_text()));
@@ -121,7 +131,7 @@ ObservationSchema ObservationSchema::from_policy(const Policy& policy) {
                       "\"observation/state\": state)",
                       input));
     }
-    WireField f{it->first, input, {s.obs_horizon_}, "<f4"};
+    Field f{it->first, input, {s.obs_horizon_}, "<f4"};
     if (input == "state") {
       f.shape.push_back(s.state_dim_);
     } else {
@@ -188,7 +198,7 @@ ObservationSchema ObservationSchema::from_metadata(const nlohmann::json& metadat
 
 nlohmann::json ObservationSchema::shapes_json() const {
   nlohmann::json j = nlohmann::json::object();
-  for (const WireField& f : fields_) j[f.key] = {{"shape", f.shape}, {"dtype", f.dtype}};
+  for (const Field& f : fields_) j[f.key] = {{"shape", f.shape}, {"dtype", f.dtype}};
   return j;
 }
 
@@ -196,12 +206,41 @@ nlohmann::json ObservationSchema::to_json() const {
   nlohmann::json widths = nlohmann::json::object();
   for (std::size_t i = 0; i < state_keys_.size(); ++i) widths[state_keys_[i]] = state_widths_[i];
   nlohmann::json fields = nlohmann::json::array();
-  for (const WireField& f : fields_) {
+  for (const Field& f : fields_) {
     fields.push_back({{"key", f.key}, {"input", f.input}, {"shape", f.shape}, {"dtype", f.dtype}});
   }
   return {{"obs_horizon", obs_horizon_},  {"state_keys", state_keys_},
           {"state_widths", widths},       {"image_keys", image_keys_},
           {"observation_fields", fields}, {"observation_shapes", shapes_json()}};
+}
+
+DecodeLimits ObservationSchema::decode_limits() const {
+  DecodeLimits limits;
+  // the fields are numpy arrays (9 values each) and a prompt: what is left is room for a client's
+  // extra keys, which are checked but not copied
+  limits.max_values = 4096;
+  limits.max_list_items = 1024;
+  auto fields = std::make_shared<const std::map<std::string, Field>>([this] {
+    std::map<std::string, Field> m;
+    for (const Field& f : fields_) m.emplace(f.key, f);
+    return m;
+  }());
+  limits.keep_key = [fields](const std::string& key) { return fields->contains(key); };
+  limits.check_array = [fields, h = obs_horizon_](const std::string& key, const NdArray& header) {
+    const auto it = fields->find(key);
+    if (it != fields->end() && it->second.dtype != "str") check_header(it->second, h, header);
+  };
+  return limits;
+}
+
+std::size_t ObservationSchema::frame_bytes() const {
+  std::size_t bytes = 64 * 1024;
+  for (const Field& f : fields_) {
+    std::size_t elements = 1;
+    for (std::int64_t d : f.shape) elements *= static_cast<std::size_t>(d);
+    bytes += f.dtype == "|u1" ? elements : 8 * elements;
+  }
+  return bytes;
 }
 
 int ObservationSchema::offset(const std::string& state_key) const {
@@ -213,11 +252,11 @@ int ObservationSchema::offset(const std::string& state_key) const {
   return -1;
 }
 
-PolicyObservation ObservationSchema::decode(const WireMessage& message) const {
+PolicyObservation ObservationSchema::decode(const Message& message) const {
   PolicyObservation o;
   std::optional<Eigen::Vector4d> measured_quat;
   std::map<std::string, ImageSeries> images;
-  for (const WireField& f : fields_) {
+  for (const Field& f : fields_) {
     if (f.input == "prompt") {
       const auto it = message.find(f.key);
       if (it != message.end() && !std::holds_alternative<std::string>(it->second))
@@ -229,7 +268,7 @@ PolicyObservation ObservationSchema::decode(const WireMessage& message) const {
       continue;
     }
     if (f.input == "state") {
-      const NdArray& a = require_array(message, f, obs_horizon_, {"<f4", "<f8"});
+      const NdArray& a = require_array(message, f, obs_horizon_);
       const std::vector<double> v = a.to_doubles(f.key);
       for (std::size_t i = 0; i < v.size(); ++i) {
         // the policy computes in float: a larger float64 would become Inf
@@ -245,7 +284,7 @@ PolicyObservation ObservationSchema::decode(const WireMessage& message) const {
         o.states(0, static_cast<Eigen::Index>(i)) = static_cast<float>(v[i]);
       continue;
     }
-    const NdArray& a = require_array(message, f, obs_horizon_, {"|u1"});
+    const NdArray& a = require_array(message, f, obs_horizon_);
     ImageSeries s;
     s.height = static_cast<int>(f.shape[1]);
     s.width = static_cast<int>(f.shape[2]);
@@ -270,9 +309,9 @@ PolicyObservation ObservationSchema::decode(const WireMessage& message) const {
 void ObservationSchema::encode(const PolicyObservation& observation, const std::string& prompt,
                                MessageWriter& writer) const {
   std::size_t entries = 0;
-  for (const WireField& f : fields_) entries += f.input != "prompt" || !prompt.empty() ? 1 : 0;
+  for (const Field& f : fields_) entries += f.input != "prompt" || !prompt.empty() ? 1 : 0;
   writer.map(entries);
-  for (const WireField& f : fields_) {
+  for (const Field& f : fields_) {
     if (f.input == "prompt") {
       if (prompt.empty()) continue;
       writer.key(f.key);
@@ -306,4 +345,4 @@ void ObservationSchema::encode(const PolicyObservation& observation, const std::
   }
 }
 
-}  // namespace tandem::serve
+}  // namespace tandem::wire

@@ -9,12 +9,12 @@
 #include <vector>
 
 #include "tandem/policy/policy.hpp"
-#include "tandem/serve/msgpack_numpy.hpp"
+#include "tandem/wire/msgpack_numpy.hpp"
 
-namespace tandem::serve {
+namespace tandem::wire {
 
 /// One observation entry.
-struct WireField {
+struct Field {
   std::string key;                  ///< wire key, e.g. "observation/state"
   std::string input;                ///< "state", an image key ("scene_image") or "prompt"
   std::vector<std::int64_t> shape;  ///< [H, state_dim] or [H, height, width, 3]; empty: prompt
@@ -35,7 +35,7 @@ class ObservationSchema {
   static ObservationSchema from_metadata(const nlohmann::json& metadata);
 
   /// The fields, in a fixed order (state first).
-  [[nodiscard]] const std::vector<WireField>& fields() const { return fields_; }
+  [[nodiscard]] const std::vector<Field>& fields() const { return fields_; }
   /// Frames per observation, H.
   [[nodiscard]] int obs_horizon() const { return obs_horizon_; }
   /// The state keys, in the order they are concatenated.
@@ -49,7 +49,14 @@ class ObservationSchema {
   /// a wrong dtype or shape, or a NaN/Inf state value. The reference state's position comes from
   /// eef_pos; orientation and gripper from eef_quat and gripper when the state has them
   /// (`has_orientation()`, `has_gripper()`), else they are left as NaN for the caller to fill.
-  [[nodiscard]] PolicyObservation decode(const WireMessage& message) const;
+  [[nodiscard]] PolicyObservation decode(const Message& message) const;
+  /// Limits for decoding this schema's frames: a few thousand values (the fields, a prompt and a
+  /// client's extra keys); each field's dtype and shape checked before its data is copied; keys
+  /// the schema does not read parsed but not copied.
+  [[nodiscard]] DecodeLimits decode_limits() const;
+  /// The largest frame a client following the schema sends: every field as float64 (images as
+  /// bytes) plus 64 KiB for keys, a prompt and extra entries.
+  [[nodiscard]] std::size_t frame_bytes() const;
   /// Writes `observation` as a message (client side); `prompt` is sent when the schema has one.
   void encode(const PolicyObservation& observation, const std::string& prompt,
               MessageWriter& writer) const;
@@ -63,7 +70,7 @@ class ObservationSchema {
  private:
   [[nodiscard]] int offset(const std::string& state_key) const;
 
-  std::vector<WireField> fields_;
+  std::vector<Field> fields_;
   int obs_horizon_ = 1;
   int state_dim_ = 0;
   std::vector<std::string> state_keys_;
@@ -71,4 +78,4 @@ class ObservationSchema {
   std::vector<std::string> image_keys_;  ///< the policy's order
 };
 
-}  // namespace tandem::serve
+}  // namespace tandem::wire

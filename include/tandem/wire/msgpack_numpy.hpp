@@ -3,6 +3,7 @@
 // a map with *bin* keys __ndarray__, data, dtype, shape; a numpy scalar uses __npgeneric__.
 
 #include <cstdint>
+#include <functional>
 #include <map>
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -12,7 +13,7 @@
 #include <variant>
 #include <vector>
 
-namespace tandem::serve {
+namespace tandem::wire {
 
 /// A numpy array as it travels: dtype string ("<f4", "<f8", "|u1", ...), shape, C-order bytes.
 struct NdArray {
@@ -36,22 +37,34 @@ struct NdArray {
 };
 
 /// One decoded value: nil, bool, integer, float, string, bytes or array.
-using WireValue = std::variant<std::monostate, bool, std::int64_t, double, std::string,
-                               std::vector<std::uint8_t>, NdArray>;
+using Value = std::variant<std::monostate, bool, std::int64_t, double, std::string,
+                           std::vector<std::uint8_t>, NdArray>;
 
 /// A decoded message. Nested maps are flattened with "/" (openpi's flat keys such as
 /// "observation/state" and a nested {"observation": {"state": ...}} read the same).
-using WireMessage = std::map<std::string, WireValue>;
+using Message = std::map<std::string, Value>;
 
 /// Bounds on what decoding accepts, so that a hostile frame cannot exhaust memory or the stack.
+/// A scan that builds nothing checks the counts first; then numpy arrays are checked by
+/// `check_array` before their data is copied, so what decoding allocates depends on the limits,
+/// not on the frame.
 struct DecodeLimits {
-  std::size_t max_depth = 16;  ///< nesting of maps and arrays
+  std::size_t max_depth = 16;         ///< nesting of maps and lists
+  std::size_t max_values = 1u << 16;  ///< msgpack values in the frame (maps, lists, keys, items)
+  std::size_t max_list_items = 1u << 14;  ///< items of one plain list (numpy arrays are bytes)
+  /// Keys whose values are copied out; the others are parsed and checked but kept as nil. None:
+  /// every key.
+  std::function<bool(const std::string& key)> keep_key;
+  /// Called with each kept numpy array's key and header (dtype and shape, no data) before its
+  /// data is copied; throws ProtocolError to refuse the frame.
+  std::function<void(const std::string& key, const NdArray& header)> check_array;
 };
 
 /// Decodes one frame; throws ProtocolError saying what is malformed (truncated or extra bytes,
-/// a top level that is not a map, an array whose data does not match its dtype and shape, ...).
-[[nodiscard]] WireMessage decode_message(std::span<const std::uint8_t> frame,
-                                         const DecodeLimits& limits = {});
+/// a top level that is not a map, an array whose data does not match its dtype and shape, more
+/// values than the limits allow, ...).
+[[nodiscard]] Message decode_message(std::span<const std::uint8_t> frame,
+                                     const DecodeLimits& limits = {});
 
 /// The bytes per element of a numpy dtype string such as "<f4" or "|u1"; throws ProtocolError
 /// naming `key` for dtypes openpi cannot send (object, void, complex) or malformed strings.
@@ -89,4 +102,4 @@ class MessageWriter {
   std::unique_ptr<Impl> impl_;
 };
 
-}  // namespace tandem::serve
+}  // namespace tandem::wire

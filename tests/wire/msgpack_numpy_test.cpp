@@ -1,15 +1,17 @@
 // The msgpack-numpy codec against what openpi's packer writes and reads (python3-msgpack).
 
-#include "tandem/serve/msgpack_numpy.hpp"
+#include "tandem/wire/msgpack_numpy.hpp"
 
 #include <fmt/format.h>
 #include <gtest/gtest.h>
+#include <sys/resource.h>
 
 #include "serve/client_runner.hpp"
 #include "tandem/core/error.hpp"
 #include "tandem/core/random.hpp"
+#include "tandem/wire/observation_schema.hpp"
 
-namespace tandem::serve {
+namespace tandem::wire {
 namespace {
 
 std::vector<std::uint8_t> from_hex(const std::string& hex) {
@@ -36,7 +38,7 @@ std::string error_of(const std::vector<std::uint8_t>& frame) {
 
 TEST(MsgpackNumpy, DecodesWhatOpenpiClientsPack) {
   const auto frame = from_hex(test::run_client("pack", {})["hex"].get<std::string>());
-  const WireMessage m = decode_message(frame);
+  const Message m = decode_message(frame);
   const auto& state = std::get<NdArray>(m.at("observation/state"));
   EXPECT_EQ(state.dtype, "<f4");
   EXPECT_EQ(state.shape, (std::vector<std::int64_t>{2, 3}));
@@ -88,8 +90,8 @@ TEST(MsgpackNumpy, RejectsMalformedFramesWithAClearMessage) {
   extra.push_back(0xc0);
   EXPECT_NE(error_of(extra).find("1 bytes after the end"), std::string::npos) << error_of(extra);
   EXPECT_NE(error_of({0x93, 1, 2, 3}).find("must be a msgpack map"), std::string::npos);
-  // a map whose array claims 2^32 - 1 elements in a 7-byte frame: refused, nothing allocated
-  EXPECT_NE(error_of({0x81, 0xa1, 'a', 0xdd, 0xff, 0xff, 0xff}).find("malformed"),
+  // a map whose list claims 2^32 - 1 items in a 7-byte frame: refused, nothing allocated
+  EXPECT_NE(error_of({0x81, 0xa1, 'a', 0xdd, 0xff, 0xff, 0xff, 0xff}).find("a list of 4294967295"),
             std::string::npos);
   std::vector<std::uint8_t> deep(200, 0x91);  // 200 nested one-element arrays
   deep.insert(deep.begin(), {0x81, 0xa1, 'a'});
@@ -149,7 +151,7 @@ TEST(MsgpackNumpy, SurvivesAHundredThousandRandomMutations) {
       }
     }
     try {
-      const WireMessage m = decode_message(f);
+      const Message m = decode_message(f);
       for (const auto& [key, value] : m) {
         if (const auto* a = std::get_if<NdArray>(&value)) {
           ASSERT_EQ(a->data.size(),
@@ -165,5 +167,130 @@ TEST(MsgpackNumpy, SurvivesAHundredThousandRandomMutations) {
   EXPECT_GT(rejected, 1000);
 }
 
+// --- hostile frames: refused before anything the size of the frame is built -------------------
+
+// peak resident memory of this process so far, in bytes (each test runs in its own process under
+// ctest, so the peak before a call is what the test itself has built)
+std::size_t peak_rss_bytes() {
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  return static_cast<std::size_t>(usage.ru_maxrss) * 1024;
+}
+
+// a map {key: value} where `value` is already msgpack-encoded
+std::vector<std::uint8_t> one_entry(const std::string& key, std::vector<std::uint8_t> value) {
+  std::vector<std::uint8_t> f{0x81, static_cast<std::uint8_t>(0xa0 | key.size())};
+  f.reserve(2 + key.size() + value.size());
+  for (const char c : key) f.push_back(static_cast<std::uint8_t>(c));
+  f.insert(f.end(), value.begin(), value.end());
+  return f;
+}
+
+void put_u32(std::vector<std::uint8_t>& f, std::uint32_t n) {
+  for (int shift = 24; shift >= 0; shift -= 8) f.push_back(static_cast<std::uint8_t>(n >> shift));
+}
+
+// a policy reading [2, 7] float states and one 96 x 96 camera, as a tandem server announces it
+ObservationSchema camera_policy_schema() {
+  return ObservationSchema::from_metadata(
+      {{"obs_horizon", 2},
+       {"state_keys", {"eef_pos", "eef_quat"}},
+       {"state_widths", {{"eef_pos", 3}, {"eef_quat", 4}}},
+       {"image_keys", {"scene_image"}},
+       {"observation_fields",
+        {{{"key", "observation/state"}, {"input", "state"}, {"shape", {2, 7}}, {"dtype", "<f4"}},
+         {{"key", "observation/image"},
+          {"input", "scene_image"},
+          {"shape", {2, 96, 96, 3}},
+          {"dtype", "|u1"}}}}});
+}
+
+std::string refusal(const std::vector<std::uint8_t>& frame, const DecodeLimits& limits) {
+  try {
+    (void)decode_message(frame, limits);
+  } catch (const ProtocolError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(MsgpackNumpy, AFiftyMegabyteListIsRefusedBeforeAnyValueIsBuilt) {
+  // 50 million small integers under observation/state: msgpack's unpacker alone would build
+  // 50 M objects of 16 bytes (0.8 GB) before any shape check
+  std::vector<std::uint8_t> list{0xdd};
+  put_u32(list, 50'000'000);
+  list.resize(list.size() + 50'000'000, 0x01);
+  const auto frame = one_entry("observation/state", std::move(list));
+  const std::size_t before = peak_rss_bytes();
+  for (const DecodeLimits& limits : {DecodeLimits{}, camera_policy_schema().decode_limits()}) {
+    const std::string e = refusal(frame, limits);
+    EXPECT_NE(e.find("a list of 50000000 items"), std::string::npos) << e;
+  }
+  EXPECT_LT(peak_rss_bytes() - before, 8u << 20);
+}
+
+TEST(MsgpackNumpy, ASixtyFourMebibyteArrayOfTheWrongShapeIsRefusedBeforeItsDataIsCopied) {
+  // a well-formed numpy array whose header does not fit the policy's image field
+  MessageWriter w;
+  w.map(1);
+  w.key("observation/image");
+  w.array(NdArray{"|u1", {64 << 20}, std::vector<std::uint8_t>(64u << 20, 7)});
+  const std::string bytes = w.bytes();
+  const std::vector<std::uint8_t> frame(bytes.begin(), bytes.end());
+  const std::size_t before = peak_rss_bytes();
+  const std::string e = refusal(frame, camera_policy_schema().decode_limits());
+  EXPECT_NE(e.find("\"observation/image\" has shape [67108864], expected [2, 96, 96, 3]"),
+            std::string::npos)
+      << e;
+  EXPECT_LT(peak_rss_bytes() - before, 8u << 20);
+}
+
+TEST(MsgpackNumpy, KeysTheSchemaDoesNotReadAreCheckedButNotCopied) {
+  MessageWriter w;
+  w.map(3);
+  w.key("observation/state");
+  w.array(NdArray::from_floats(std::vector<float>(14, 0.5f), {2, 7}));
+  w.key("observation/joints");  // an extra key a client sends along
+  w.array(NdArray{"|u1", {16 << 20}, std::vector<std::uint8_t>(16u << 20, 1)});
+  w.key("prompt");
+  w.string("hand over the leg");
+  const std::string bytes = w.bytes();
+  const std::vector<std::uint8_t> frame(bytes.begin(), bytes.end());
+  const std::size_t before = peak_rss_bytes();
+  const Message m = decode_message(frame, camera_policy_schema().decode_limits());
+  EXPECT_LT(peak_rss_bytes() - before, 4u << 20);
+  ASSERT_TRUE(std::holds_alternative<NdArray>(m.at("observation/state")));
+  EXPECT_EQ(std::get<NdArray>(m.at("observation/state")).to_doubles("state")[13], 0.5);
+  EXPECT_TRUE(std::holds_alternative<std::monostate>(m.at("observation/joints")));
+  EXPECT_TRUE(std::holds_alternative<std::monostate>(m.at("prompt")));  // not in this schema
+  // a float64 state is accepted, a float16 one is refused by its header
+  MessageWriter h;
+  h.map(1);
+  h.key("observation/state");
+  h.array(NdArray{"<f2", {2, 7}, std::vector<std::uint8_t>(28)});
+  const std::string half = h.bytes();
+  EXPECT_NE(refusal({half.begin(), half.end()}, camera_policy_schema().decode_limits())
+                .find("\"observation/state\" has dtype <f2, expected <f4 or <f8"),
+            std::string::npos);
+}
+
+TEST(MsgpackNumpy, TheValueCountIsBoundedAcrossManySmallLists) {
+  // 5000 lists of 10 items: each list is short, together they pass the frame's value limit
+  std::vector<std::uint8_t> outer{0xdd};
+  put_u32(outer, 5000);
+  for (int i = 0; i < 5000; ++i) {
+    outer.push_back(0x9a);  // a fixarray of 10
+    outer.insert(outer.end(), 10, 0x01);
+  }
+  const auto frame = one_entry("x", std::move(outer));
+  DecodeLimits limits;
+  limits.max_values = 4096;
+  EXPECT_NE(refusal(frame, limits).find("more than 4096 values"), std::string::npos)
+      << refusal(frame, limits);
+  limits.max_values = 1u << 20;
+  limits.max_list_items = 100;
+  EXPECT_NE(refusal(frame, limits).find("a list of 5000 items"), std::string::npos);
+}
+
 }  // namespace
-}  // namespace tandem::serve
+}  // namespace tandem::wire

@@ -1,0 +1,146 @@
+"""Client side of bench/serve_bench.cpp's hardening figures, against a tandem server on PORT:
+
+    serve_hardening.py throughput PORT CLIENTS REQUESTS   requests/s with CLIENTS clients at once
+    serve_hardening.py hostile PORT KIND                  time until a hostile frame is refused
+    serve_hardening.py fuzz PORT SECONDS MIN_FRAMES       mutated frames until both bounds are met
+
+Each prints one JSON object on stdout. Frames are packed as openpi's msgpack_numpy does."""
+
+import json
+import os
+import random
+import socket
+import struct
+import sys
+import threading
+import time
+
+import numpy as np
+import websocket
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests", "serve"))
+import openpi_client as client  # noqa: E402
+from serve_roundtrip import make_observation  # noqa: E402
+
+
+def throughput(port, clients, requests):
+    done = [0] * clients
+
+    def run(c):
+        ws, metadata = client.connect(port)
+        obs = make_observation(metadata, np.random.default_rng(c))
+        for _ in range(requests):
+            client.infer(ws, obs)
+            done[c] += 1
+        ws.close()
+
+    for c in range(clients):  # warm-up, one request each
+        ws, metadata = client.connect(port)
+        client.infer(ws, make_observation(metadata, np.random.default_rng(c)))
+        ws.close()
+    threads = [threading.Thread(target=run, args=(c,)) for c in range(clients)]
+    start = time.perf_counter()
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    elapsed = time.perf_counter() - start
+    return {"requests_per_s": sum(done) / elapsed, "requests": sum(done)}
+
+
+def hostile_frame(kind):
+    if kind == "list":  # 50 million small integers under observation/state: a 50 MB frame
+        n = 50_000_000
+        return b"\x81\xb1observation/state\xdd" + struct.pack("!I", n) + b"\x01" * n
+    # a 64 MiB numpy array whose shape fits no field of the policy
+    return client.packb({"observation/state": np.ones(64 << 20, dtype=np.uint8)})
+
+
+def hostile(port, kind):
+    payload = hostile_frame(kind)
+    wire = websocket.ABNF.create_frame(payload, websocket.ABNF.OPCODE_BINARY).format()
+    ws, _ = client.connect(port)
+    answer = {}
+
+    def read():
+        try:
+            opcode, frame = ws.recv_data_frame(True)
+            answer["t"] = time.perf_counter()
+            answer["text"] = frame.data.decode() if opcode == websocket.ABNF.OPCODE_TEXT else None
+        except Exception as e:  # noqa: BLE001 - reported
+            answer["t"] = time.perf_counter()
+            answer["text"] = f"connection ended: {e}"
+
+    reader = threading.Thread(target=read)
+    reader.start()
+    start = time.perf_counter()
+    try:
+        ws.sock.sendall(wire)
+    except OSError:
+        pass  # the server may close before the whole frame is sent
+    sent = time.perf_counter()
+    reader.join(60)
+    ws.close()
+    return {"bytes": len(payload), "refused_after_ms": 1000 * (answer["t"] - start),
+            "send_ms": 1000 * (sent - start), "text": answer.get("text")}
+
+
+def mutate(frame, rng):
+    f = bytearray(frame)
+    for _ in range(rng.randint(1, 4)):
+        if not f:
+            break
+        at = rng.randrange(len(f))
+        op = rng.randrange(6)
+        if op == 0:
+            f[at] = rng.randrange(256)
+        elif op == 1:
+            f[at] ^= 1 << rng.randrange(8)
+        elif op == 2:
+            f.insert(at, rng.randrange(256))
+        elif op == 3:
+            del f[at]
+        elif op == 4:
+            del f[at:]
+        else:  # a length or count field blown up: 0xdd / 0xdf / 0xc6 with a huge size
+            f[at:at + 1] = bytes([rng.choice([0xdd, 0xdf, 0xc6])]) + b"\xff\xff\xff\xf0"
+    return bytes(f)
+
+
+def fuzz(port, seconds, min_frames):
+    rng = random.Random(2026)
+    ws, metadata = client.connect(port)
+    base = client.packb(make_observation(metadata, np.random.default_rng(0)))
+    counts = {"frames": 0, "replies": 0, "errors": 0, "closed": 0}
+    start = time.perf_counter()
+    while (time.perf_counter() - start < seconds) or counts["frames"] < min_frames:
+        frame = mutate(base, rng)
+        try:
+            ws.send_binary(frame)
+            reply = ws.recv()
+            counts["frames"] += 1
+            if isinstance(reply, str):
+                counts["errors"] += 1
+                ws.close()
+                ws, _ = client.connect(port)
+            else:
+                counts["replies"] += 1
+        except (websocket.WebSocketException, OSError):
+            counts["frames"] += 1
+            counts["closed"] += 1
+            ws.close()
+            ws, _ = client.connect(port)
+    ws.close()
+    counts["seconds"] = time.perf_counter() - start
+    return counts
+
+
+if __name__ == "__main__":
+    mode, port = sys.argv[1], int(sys.argv[2])
+    if mode == "throughput":
+        out = throughput(port, int(sys.argv[3]), int(sys.argv[4]))
+    elif mode == "hostile":
+        out = hostile(port, sys.argv[3])
+    else:
+        out = fuzz(port, float(sys.argv[3]), int(sys.argv[4]))
+    print(json.dumps(out))

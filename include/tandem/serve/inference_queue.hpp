@@ -1,0 +1,66 @@
+#pragma once
+// The server's inference thread: jobs run in arrival order; up to `max_batch` of those waiting
+// run together, each on its own thread, with their network calls joined into one forward pass
+// per denoising step (ForwardBatch). A bounded number wait, and a job beyond the bound is refused
+// at once (the server answers "busy") instead of growing the queue.
+
+#include <condition_variable>
+#include <cstddef>
+#include <deque>
+#include <functional>
+#include <mutex>
+#include <thread>
+
+#include "tandem/policy/forward_batch.hpp"
+
+namespace tandem::serve {
+
+/// How the queue forms batches.
+struct BatchOptions {
+  int max_batch = 1;       ///< jobs sampled together (1: one at a time)
+  double window_ms = 0.0;  ///< after the first job, wait this long for more (0: take the waiting)
+};
+
+/// One worker thread with a bounded queue:
+///
+///   InferenceQueue queue(8, policy, {.max_batch = 4});
+///   if (!queue.post([](ForwardBatch::Seat seat) { session.infer(message, std::move(seat)); }))
+///     reply_busy();
+class InferenceQueue {
+ public:
+  /// A job: binds its sampler through the seat (an empty seat when it runs alone). Jobs catch
+  /// their own errors.
+  using Job = std::function<void(ForwardBatch::Seat)>;
+
+  /// Starts the thread; at most `capacity` (>= 1) jobs wait besides those running. Batches
+  /// share `policy`'s network calls (it must outlive the queue). Throws ConfigError for a
+  /// capacity or batch option out of range.
+  InferenceQueue(std::size_t capacity, const Policy& policy, BatchOptions batching = {});
+  /// Runs the jobs already queued, then joins the thread.
+  ~InferenceQueue();
+  InferenceQueue(const InferenceQueue&) = delete;
+  InferenceQueue& operator=(const InferenceQueue&) = delete;
+
+  /// Queues `job`; false (and `job` is dropped) when `capacity` jobs are already waiting.
+  [[nodiscard]] bool post(Job job);
+  /// Jobs waiting now (not counting those running).
+  [[nodiscard]] std::size_t waiting() const;
+  /// Jobs that ran in a batch of two or more so far.
+  [[nodiscard]] std::uint64_t batched() const;
+
+ private:
+  void loop();
+  void run(std::vector<Job>& jobs);
+
+  mutable std::mutex mutex_;
+  std::condition_variable ready_;
+  std::deque<Job> jobs_;
+  const std::size_t capacity_;
+  const Policy& policy_;
+  const BatchOptions batching_;
+  std::uint64_t batched_ = 0;
+  bool stopping_ = false;
+  std::thread thread_;
+};
+
+}  // namespace tandem::serve

@@ -1,0 +1,97 @@
+#include "tandem/serve/inference_queue.hpp"
+
+#include <fmt/format.h>
+
+#include <chrono>
+#include <cmath>
+
+#include "tandem/core/error.hpp"
+
+namespace tandem::serve {
+
+InferenceQueue::InferenceQueue(std::size_t capacity, const Policy& policy, BatchOptions batching)
+    : capacity_(capacity), policy_(policy), batching_(batching) {
+  if (capacity < 1) throw ConfigError("serve: the inference queue needs a capacity of at least 1");
+  if (batching.max_batch < 1 || batching.max_batch > 64) {
+    throw ConfigError(
+        fmt::format("serve: max_batch must be between 1 and 64, got {}", batching.max_batch));
+  }
+  if (!(batching.window_ms >= 0.0) || batching.window_ms > 1000.0) {
+    throw ConfigError(fmt::format("serve: batch_window_ms must be between 0 and 1000, got {}",
+                                  batching.window_ms));
+  }
+  thread_ = std::thread([this] { loop(); });
+}
+
+InferenceQueue::~InferenceQueue() {
+  {
+    std::lock_guard lock(mutex_);
+    stopping_ = true;
+  }
+  ready_.notify_one();
+  thread_.join();
+}
+
+bool InferenceQueue::post(Job job) {
+  {
+    std::lock_guard lock(mutex_);
+    if (jobs_.size() >= capacity_) return false;
+    jobs_.push_back(std::move(job));
+  }
+  ready_.notify_one();
+  return true;
+}
+
+std::size_t InferenceQueue::waiting() const {
+  std::lock_guard lock(mutex_);
+  return jobs_.size();
+}
+
+std::uint64_t InferenceQueue::batched() const {
+  std::lock_guard lock(mutex_);
+  return batched_;
+}
+
+void InferenceQueue::loop() {
+  const auto max = static_cast<std::size_t>(batching_.max_batch);
+  for (;;) {
+    std::vector<Job> jobs;
+    {
+      std::unique_lock lock(mutex_);
+      ready_.wait(lock, [this] { return stopping_ || !jobs_.empty(); });
+      if (jobs_.empty()) return;
+      if (max > 1 && batching_.window_ms > 0.0 && !stopping_) {
+        ready_.wait_for(lock, std::chrono::duration<double, std::milli>(batching_.window_ms),
+                        [&] { return stopping_ || jobs_.size() >= max; });
+      }
+      while (!jobs_.empty() && jobs.size() < max) {
+        jobs.push_back(std::move(jobs_.front()));
+        jobs_.pop_front();
+      }
+      if (jobs.size() > 1) batched_ += jobs.size();
+    }
+    run(jobs);
+  }
+}
+
+void InferenceQueue::run(std::vector<Job>& jobs) {
+  const auto guarded = [](Job& job, ForwardBatch::Seat seat) {
+    try {
+      job(std::move(seat));
+    } catch (...) {  // jobs report their own errors; nothing may end the worker
+    }
+  };
+  if (jobs.size() == 1) {
+    guarded(jobs[0], ForwardBatch::Seat());
+    return;
+  }
+  ForwardBatch batch(policy_, static_cast<int>(jobs.size()));
+  std::vector<std::thread> threads;
+  for (std::size_t i = 1; i < jobs.size(); ++i) {
+    threads.emplace_back(guarded, std::ref(jobs[i]), batch.seat(static_cast<int>(i)));
+  }
+  guarded(jobs[0], batch.seat(0));
+  for (std::thread& t : threads) t.join();
+}
+
+}  // namespace tandem::serve
