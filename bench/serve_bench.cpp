@@ -131,28 +131,31 @@ int batching(int requests) {
   SteeringConfig steer;  // M = 16, pull on; inside the basin for every request below
   steer.base_outside_basin = false;
   const FkSteering steering(Basins(0.05, {Basin{Eigen::Vector3d(0.3, 0.0, 0.4), 0.5, 50}}), steer);
+  // one at a time; batches of what is waiting; batches that wait up to 3 ms for more
+  const std::vector<std::pair<int, double>> settings = {{1, 0.0}, {4, 0.0}, {4, 3.0}};
   fmt::print(
-      "| steering | clients | --max-batch 1 (requests/s) | --max-batch 4 (requests/s) | "
-      "ratio | batched |\n|---|---|---|---|---|---|\n");
+      "| steering | clients | requests/s: --max-batch 1 | --max-batch 4 | --max-batch 4 "
+      "--batch-window-ms 3 | best ratio | policy time per request, median (ms) |\n"
+      "|---|---|---|---|---|---|---|\n");
   for (const bool steered : {false, true}) {
     auto served = std::make_shared<const serve::ServedPolicy>(
         policy, steered ? std::optional<FkSteering>(steering) : std::nullopt,
         serve::ServeOptions{});
     for (const int clients : {1, 4}) {
-      double rate[2] = {0, 0};
-      std::uint64_t batched = 0;
-      for (const int b : {0, 1}) {
+      std::vector<double> rate, policy_ms;
+      for (const auto& [max_batch, window_ms] : settings) {
         serve::ServerConfig config;
-        config.max_batch = b == 0 ? 1 : 4;
+        config.max_batch = max_batch;
+        config.batch_window_ms = window_ms;
         const Serving serving(served, config);
-        rate[b] = client(fmt::format("throughput {} {} {}", serving.port(), clients,
-                                     steered ? requests / 4 : requests))["requests_per_s"]
-                      .get<double>();
-        if (b == 1) batched = serving.stats().batched;
+        const nlohmann::json r = client(fmt::format("throughput {} {} {}", serving.port(), clients,
+                                                    steered ? requests / 4 : requests));
+        rate.push_back(r["requests_per_s"].get<double>());
+        policy_ms.push_back(r["policy_ms_median"].get<double>());
       }
-      fmt::print("| {} | {} | {:.1f} | {:.1f} | {:.2f} | {} |\n",
-                 steered ? "M = 16 + pull" : "none", clients, rate[0], rate[1], rate[1] / rate[0],
-                 batched);
+      fmt::print("| {} | {} | {:.1f} | {:.1f} | {:.1f} | {:.2f} | {:.1f} / {:.1f} / {:.1f} |\n",
+                 steered ? "M = 16 + pull" : "none", clients, rate[0], rate[1], rate[2],
+                 std::max(rate[1], rate[2]) / rate[0], policy_ms[0], policy_ms[1], policy_ms[2]);
       std::fflush(stdout);
     }
   }
@@ -164,8 +167,8 @@ int hostile() {
   auto served = std::make_shared<const serve::ServedPolicy>(state_policy(), std::nullopt,
                                                             serve::ServeOptions{});
   fmt::print(
-      "| frame | server frame limit | refused after (ms) | client send (ms) | peak RSS "
-      "before -> after (MB) | answer |\n|---|---|---|---|---|---|\n");
+      "| frame | server frame limit | answer after (ms) | client send (ms) | answer after the "
+      "last byte (ms) | peak RSS before -> after (MB) | answer |\n|---|---|---|---|---|---|---|\n");
   for (const std::size_t limit : {std::size_t{0}, std::size_t{128} << 20}) {
     serve::ServerConfig config;
     config.max_frame_bytes = limit;
@@ -174,13 +177,15 @@ int hostile() {
       const auto before = rss_bytes().second;
       const nlohmann::json r = client(fmt::format("hostile {} {}", serving.port(), kind));
       const auto after = rss_bytes().second;
-      fmt::print("| {} ({:.1f} MB) | {} | {:.1f} | {:.1f} | {:.0f} -> {:.0f} | {} |\n",
+      const double answer_ms = r["refused_after_ms"].get<double>();
+      const double send_ms = r["send_ms"].get<double>();
+      fmt::print("| {} ({:.1f} MB) | {} | {:.1f} | {:.1f} | {:.1f} | {:.0f} -> {:.0f} | {} |\n",
                  kind == std::string("list") ? "50 M-item list" : "64 MiB array",
                  r["bytes"].get<double>() / 1e6,
                  limit ? fmt::format("{} MiB", limit >> 20)
                        : fmt::format("policy's ({} bytes)", served->schema().frame_bytes()),
-                 r["refused_after_ms"].get<double>(), r["send_ms"].get<double>(), before / 1e6,
-                 after / 1e6, r["text"].is_string() ? r["text"].get<std::string>() : "-");
+                 answer_ms, send_ms, std::max(0.0, answer_ms - send_ms), before / 1e6, after / 1e6,
+                 r["text"].is_string() ? r["text"].get<std::string>() : "-");
       std::fflush(stdout);
     }
   }
@@ -199,12 +204,14 @@ int fuzz(double seconds) {
   const auto after = rss_bytes();
   const serve::ServerStats s = serving.stats();
   fmt::print(
-      "fuzz: {} mutated frames in {:.0f} s: {} replies, {} error frames, {} dropped connections; "
+      "fuzz: {} mutated frames in {:.0f} s: {} replies, {} error frames, {} dropped connections, "
+      "{} text frames that are not UTF-8; "
       "server: {} connections, {} replies, {} errors (no crash); RSS {:.0f} -> {:.0f} MB, peak "
       "{:.0f} -> {:.0f} MB\n",
       r["frames"].get<int>(), r["seconds"].get<double>(), r["replies"].get<int>(),
-      r["errors"].get<int>(), r["closed"].get<int>(), s.connections, s.requests, s.errors,
-      before.first / 1e6, after.first / 1e6, before.second / 1e6, after.second / 1e6);
+      r["errors"].get<int>(), r["closed"].get<int>(), r["invalid_text"].get<int>(), s.connections,
+      s.requests, s.errors, before.first / 1e6, after.first / 1e6, before.second / 1e6,
+      after.second / 1e6);
   return 0;
 }
 

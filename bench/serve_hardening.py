@@ -25,12 +25,13 @@ from serve_roundtrip import make_observation  # noqa: E402
 
 def throughput(port, clients, requests):
     done = [0] * clients
+    policy_ms = [[] for _ in range(clients)]
 
     def run(c):
         ws, metadata = client.connect(port)
         obs = make_observation(metadata, np.random.default_rng(c))
         for _ in range(requests):
-            client.infer(ws, obs)
+            policy_ms[c].append(client.infer(ws, obs)["policy_timing"]["infer_ms"])
             done[c] += 1
         ws.close()
 
@@ -38,14 +39,9 @@ def throughput(port, clients, requests):
         ws, metadata = client.connect(port)
         client.infer(ws, make_observation(metadata, np.random.default_rng(c)))
         ws.close()
-    threads = [threading.Thread(target=run, args=(c,)) for c in range(clients)]
-    start = time.perf_counter()
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
-    elapsed = time.perf_counter() - start
-    return {"requests_per_s": sum(done) / elapsed, "requests": sum(done)}
+    elapsed = client.run_concurrently(clients, run)
+    return {"requests_per_s": sum(done) / elapsed, "requests": sum(done),
+            "policy_ms_median": float(np.median(sum(policy_ms, [])))}
 
 
 def hostile_frame(kind):
@@ -111,7 +107,7 @@ def fuzz(port, seconds, min_frames):
     rng = random.Random(2026)
     ws, metadata = client.connect(port)
     base = client.packb(make_observation(metadata, np.random.default_rng(0)))
-    counts = {"frames": 0, "replies": 0, "errors": 0, "closed": 0}
+    counts = {"frames": 0, "replies": 0, "errors": 0, "closed": 0, "invalid_text": 0}
     start = time.perf_counter()
     while (time.perf_counter() - start < seconds) or counts["frames"] < min_frames:
         frame = mutate(base, rng)
@@ -121,14 +117,19 @@ def fuzz(port, seconds, min_frames):
             counts["frames"] += 1
             if isinstance(reply, str):
                 counts["errors"] += 1
-                ws.close()
+                ws.shutdown()
                 ws, _ = client.connect(port)
             else:
                 counts["replies"] += 1
+        except UnicodeDecodeError:  # a text frame that is not UTF-8: a server bug, counted
+            counts["frames"] += 1
+            counts["invalid_text"] += 1
+            ws.shutdown()
+            ws, _ = client.connect(port)
         except (websocket.WebSocketException, OSError):
             counts["frames"] += 1
             counts["closed"] += 1
-            ws.close()
+            ws.shutdown()
             ws, _ = client.connect(port)
     ws.close()
     counts["seconds"] = time.perf_counter() - start

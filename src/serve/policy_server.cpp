@@ -78,6 +78,17 @@ bool same_key(std::string_view given, std::string_view expected) {
   return diff == 0;
 }
 
+// `text` made fit for a websocket text frame, which must be valid UTF-8: bytes that are not are
+// replaced by U+FFFD, and a message is cut at kMaxErrorBytes
+std::string client_text(const std::string& text) {
+  constexpr std::size_t kMaxErrorBytes = 2048;
+  const nlohmann::json quoted =
+      text.size() > kMaxErrorBytes ? text.substr(0, kMaxErrorBytes) + "..." : text;
+  return nlohmann::json::parse(
+             quoted.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace))
+      .get<std::string>();
+}
+
 double unix_time_s() {
   return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
 }
@@ -350,6 +361,9 @@ class Connection : public std::enable_shared_from_this<Connection> {
       if (!frame_started_) {
         frame_started_ = true;
         arm_timer(shared_.config.request_timeout_s, &Connection::on_stall);
+        // a frame longer than one read gets the limit's room at once: the buffer never grows by
+        // copying (which holds old and new at the same time); untouched pages cost no memory
+        frame_.reserve(shared_.config.max_frame_bytes + 1);
       }
       read_some();
       return;
@@ -419,12 +433,14 @@ class Connection : public std::enable_shared_from_this<Connection> {
   }
 
   // openpi's error contract: a text frame naming the problem, then close code 1011
-  void fail(const std::string& message,
+  void fail(const std::string& error,
             websocket::close_code code = websocket::close_code::internal_error) {
     if (closing_) return;
     closing_ = true;
     disarm_timer();
     ++shared_.errors;
+    // errors quote the client's own keys and dtypes, whatever bytes those were
+    const std::string message = client_text(error);
     shared_.log(fmt::format("connection from {}: {}", peer_, message));
     reply_ = message;
     ws_->text(true);
@@ -557,6 +573,8 @@ PolicyServer::~PolicyServer() {
 }
 
 unsigned short PolicyServer::port() const { return impl_->acceptor.local_endpoint().port(); }
+
+std::size_t PolicyServer::max_frame_bytes() const { return impl_->shared.config.max_frame_bytes; }
 
 void PolicyServer::run() {
   impl_->running = true;

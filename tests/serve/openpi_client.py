@@ -156,6 +156,8 @@ def case_failures(req):
         "too_large": lambda ws: ws.send_binary(packb(observation(req, big=big))),
         "text_frame": lambda ws: ws.send("{\"observation/state\": []}"),
         "not_a_map": lambda ws: ws.send_binary(packb([1, 2, 3])),
+        # {"obs\xff\xfe": 1}: a key that is not UTF-8, quoted back in the error frame
+        "invalid_utf8_key": lambda ws: ws.send_binary(b"\x81\xa5obs\xff\xfe\x01"),
     }
     out = {}
     for name, send in cases.items():
@@ -267,6 +269,17 @@ def case_hostile(req):
     return {"text": text, "code": code, "elapsed_s": elapsed, "after": good_request(req)}
 
 
+def run_concurrently(clients, run):
+    """Runs run(0) .. run(clients - 1) on threads at once; the seconds until all are done."""
+    threads = [threading.Thread(target=run, args=(c,)) for c in range(clients)]
+    start = time.perf_counter()
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    return time.perf_counter() - start
+
+
 def case_load(req):
     clients, requests = req["clients"], req["requests"]
     results = [None] * clients
@@ -295,13 +308,7 @@ def case_load(req):
         results[c] = {"failures": failures, "ordered": bool(ordered), "own": bool(own),
                       "median_ms": 1000 * float(np.median(latencies)) if latencies else -1}
 
-    threads = [threading.Thread(target=run, args=(c,)) for c in range(clients)]
-    start = time.perf_counter()
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
-    elapsed = time.perf_counter() - start
+    elapsed = run_concurrently(clients, run)
     return {"clients": results, "requests_per_s": clients * requests / elapsed}
 
 

@@ -124,6 +124,16 @@ std::shared_ptr<const ServedPolicy> served(const fs::path& run, ServeOptions opt
   return std::make_shared<const ServedPolicy>(Policy::load(run), std::nullopt, options);
 }
 
+// tests/serve/openpi_client.py's case `name` against `server` (serving the trained test policy),
+// with the server's port and a valid two-frame state window added to `arguments`
+nlohmann::json run_case(RunningServer& server, const std::string& name,
+                        nlohmann::json arguments = nlohmann::json::object()) {
+  const Trained& t = trained();
+  arguments["port"] = server->port();
+  arguments["state"] = state_rows(window(Policy::load(t.run), t.file, 2), 2);
+  return test::run_client(name, arguments);
+}
+
 TEST(Session, ChunkRepliesAreTheAbsoluteSampleOfTheSameSeed) {
   const Trained& t = trained();
   const Policy policy = Policy::load(t.run);
@@ -379,11 +389,7 @@ TEST(Server, EachBadRequestGetsAnErrorFrameAndCode1011AndOthersKeepBeingServed) 
   config.max_frame_bytes = 1 << 20;
   config.request_timeout_s = 1.0;
   RunningServer server(served(t.run), config);
-  const Policy policy = Policy::load(t.run);
-  const nlohmann::json r =
-      test::run_client("failures", {{"port", server->port()},
-                                    {"state", state_rows(window(policy, t.file, 2), 2)},
-                                    {"too_large_bytes", 2 << 20}});
+  const nlohmann::json r = run_case(server, "failures", {{"too_large_bytes", 2 << 20}});
   const std::map<std::string, std::string> expected{
       {"malformed", "malformed msgpack"},
       {"wrong_dtype", "\"observation/state\" has dtype <i8, expected <f4 or <f8"},
@@ -393,6 +399,8 @@ TEST(Server, EachBadRequestGetsAnErrorFrameAndCode1011AndOthersKeepBeingServed) 
       {"too_large", "frame too large: more than the limit of 1048576 bytes"},
       {"text_frame", "expects binary msgpack frames"},
       {"not_a_map", "must be a msgpack map"},
+      // the bytes that are not UTF-8 come back as U+FFFD, so that the text frame is valid
+      {"invalid_utf8_key", "its keys: obs\xEF\xBF\xBD\xEF\xBF\xBD"},
       {"stall", "request stalled"},
   };
   for (const auto& [name, text] : expected) {
@@ -411,12 +419,7 @@ TEST(Server, EachBadRequestGetsAnErrorFrameAndCode1011AndOthersKeepBeingServed) 
 TEST(Server, FourConcurrentClientsGet500RepliesEachInOrder) {
   const Trained& t = trained();
   RunningServer server(served(t.run));
-  const Policy policy = Policy::load(t.run);
-  const nlohmann::json r =
-      test::run_client("load", {{"port", server->port()},
-                                {"state", state_rows(window(policy, t.file, 2), 2)},
-                                {"clients", 4},
-                                {"requests", 500}});
+  const nlohmann::json r = run_case(server, "load", {{"clients", 4}, {"requests", 500}});
   for (const auto& c : r["clients"]) {
     EXPECT_EQ(c["failures"], 0) << c.dump();
     EXPECT_TRUE(c["ordered"].get<bool>()) << c.dump();
@@ -439,11 +442,7 @@ TEST(Server, AnApiKeyIsCheckedAtTheUpgradeWith401ForAMissingOrWrongKey) {
     log.push_back(line);
   };
   RunningServer server(served(t.run), config);
-  const Policy policy = Policy::load(t.run);
-  const nlohmann::json r =
-      test::run_client("auth", {{"port", server->port()},
-                                {"api_key", "s3cret-key"},
-                                {"state", state_rows(window(policy, t.file, 2), 2)}});
+  const nlohmann::json r = run_case(server, "auth", {{"api_key", "s3cret-key"}});
   EXPECT_EQ(r["none"], 401);
   EXPECT_EQ(r["wrong"], 401);
   EXPECT_EQ(r["prefix"], 401);
@@ -474,11 +473,7 @@ TEST(Server, ConnectionsBeyondTheCapGet503AndAFreedSlotIsReused) {
   ServerConfig config;
   config.max_connections = 2;
   RunningServer server(served(t.run), config);
-  const Policy policy = Policy::load(t.run);
-  const nlohmann::json r =
-      test::run_client("capacity", {{"port", server->port()},
-                                    {"max_connections", 2},
-                                    {"state", state_rows(window(policy, t.file, 2), 2)}});
+  const nlohmann::json r = run_case(server, "capacity", {{"max_connections", 2}});
   EXPECT_EQ(r["over"], 503);
   EXPECT_EQ(r["after"], nlohmann::json::array({8, 8}));
   EXPECT_GE(server->stats().refused, 1U);
@@ -489,9 +484,7 @@ TEST(Server, AClientThatAnswersPingsButSendsNothingIsClosedAtTheIdleTimeout) {
   ServerConfig config;
   config.idle_timeout_s = 1.0;
   RunningServer server(served(t.run), config);
-  const Policy policy = Policy::load(t.run);
-  const nlohmann::json r = test::run_client(
-      "idle", {{"port", server->port()}, {"state", state_rows(window(policy, t.file, 2), 2)}});
+  const nlohmann::json r = run_case(server, "idle");
   EXPECT_EQ(r["code"], 1000) << r.dump();  // closed by the server, not dropped
   EXPECT_GE(r["pings"].get<int>(), 1) << r.dump();
 }
@@ -501,9 +494,7 @@ TEST(Server, StaleObservationsAreRefusedWhenTheyCarryATimestamp) {
   ServerConfig config;
   config.max_staleness_ms = 1000.0;
   RunningServer server(served(t.run), config);
-  const Policy policy = Policy::load(t.run);
-  const nlohmann::json r = test::run_client(
-      "stale", {{"port", server->port()}, {"state", state_rows(window(policy, t.file, 2), 2)}});
+  const nlohmann::json r = run_case(server, "stale");
   EXPECT_EQ(r["fresh"]["shape"], nlohmann::json::array({8, 8})) << r.dump();
   EXPECT_EQ(r["absent"]["shape"], nlohmann::json::array({8, 8})) << r.dump();
   ASSERT_TRUE(r["old"]["text"].is_string()) << r.dump();
@@ -518,12 +509,10 @@ TEST(Server, StaleObservationsAreRefusedWhenTheyCarryATimestamp) {
 TEST(Server, AFiftyMegabyteFrameIsRefusedAtThePolicysFrameSize) {
   const Trained& t = trained();
   RunningServer server(served(t.run));  // max_frame_bytes 0: the policy's observation size
-  const Policy policy = Policy::load(t.run);
-  const std::size_t limit =
-      ServedPolicy(Policy::load(t.run), std::nullopt, {}).schema().frame_bytes();
+  const std::size_t limit = server->max_frame_bytes();
+  EXPECT_EQ(limit, ServedPolicy(Policy::load(t.run), std::nullopt, {}).schema().frame_bytes());
   EXPECT_LT(limit, 128u << 10);
-  const nlohmann::json r = test::run_client(
-      "hostile", {{"port", server->port()}, {"state", state_rows(window(policy, t.file, 2), 2)}});
+  const nlohmann::json r = run_case(server, "hostile");
   ASSERT_TRUE(r["text"].is_string()) << r.dump();
   EXPECT_NE(r["text"].get<std::string>().find(
                 fmt::format("frame too large: more than the limit of {} bytes", limit)),

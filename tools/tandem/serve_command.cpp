@@ -101,12 +101,10 @@ void serve(const ServeOptionsCli& o) {
                            : std::string()));
   log_line("safety: " + describe(options.limits, 1.0 / m["control_rate_hz"].get<double>()) +
            " (the tracking bound and separation are applied by the robot-side controller)");
-  const std::size_t frame_bytes =
-      config.max_frame_bytes ? config.max_frame_bytes : served->schema().frame_bytes();
   log_line(fmt::format(
       "limits: frames up to {} bytes, {} connections, {} queued requests, batches of up to {}, "
       "idle {} s{}{}",
-      frame_bytes, config.max_connections, config.max_queue, config.max_batch,
+      server.max_frame_bytes(), config.max_connections, config.max_queue, config.max_batch,
       config.idle_timeout_s,
       config.max_staleness_ms > 0
           ? fmt::format(", observations at most {} ms old", config.max_staleness_ms)

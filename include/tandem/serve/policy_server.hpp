@@ -79,6 +79,8 @@ class PolicyServer {
 
   /// The bound port (the chosen one when the config asked for 0).
   [[nodiscard]] unsigned short port() const;
+  /// The frame limit in force (the policy's observation size when the config asked for 0).
+  [[nodiscard]] std::size_t max_frame_bytes() const;
   /// Serves until stop(); returns once every connection is closed and every thread joined.
   void run();
   /// Asks run() to return: stops accepting, closes connections with 1001 (going away).
