@@ -141,7 +141,8 @@ if(TANDEM_WITH_TORCH AND TARGET tandem::data)
     PUBLIC tandem::policy
     PRIVATE msgpackc-cxx)
   tandem_module(runtime
-    SOURCES src/runtime/controller.cpp src/runtime/local_policy.cpp src/runtime/remote_policy.cpp
+    SOURCES src/runtime/controller.cpp src/runtime/local_policy.cpp src/runtime/openpi_client.cpp
+    src/runtime/remote_policy.cpp
     PUBLIC tandem::control tandem::policy tandem::wire Threads::Threads
     PRIVATE Boost::headers)
   target_compile_definitions(tandem_runtime PRIVATE BOOST_ASIO_NO_DEPRECATED)
@@ -168,6 +169,7 @@ endif()
 if(TANDEM_WITH_SERVER AND TARGET tandem::runtime)
   tandem_module(serve
     SOURCES
+      src/serve/best_of_n_proxy.cpp
       src/serve/inference_queue.cpp
       src/serve/policy_server.cpp
       src/serve/served_policy.cpp

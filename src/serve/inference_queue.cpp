@@ -9,13 +9,15 @@
 
 namespace tandem::serve {
 
-InferenceQueue::InferenceQueue(std::size_t capacity, const Policy& policy, BatchOptions batching)
+InferenceQueue::InferenceQueue(std::size_t capacity, const Policy* policy, BatchOptions batching)
     : capacity_(capacity), policy_(policy), batching_(batching) {
   if (capacity < 1) throw ConfigError("serve: the inference queue needs a capacity of at least 1");
   if (batching.max_batch < 1 || batching.max_batch > 64) {
     throw ConfigError(
         fmt::format("serve: max_batch must be between 1 and 64, got {}", batching.max_batch));
   }
+  if (!policy && batching.max_batch > 1)
+    throw ConfigError("serve: batches need the policy whose network calls they share");
   if (!(batching.window_ms >= 0.0) || batching.window_ms > 1000.0) {
     throw ConfigError(fmt::format("serve: batch_window_ms must be between 0 and 1000, got {}",
                                   batching.window_ms));
@@ -85,7 +87,7 @@ void InferenceQueue::run(std::vector<Job>& jobs) {
     guarded(jobs[0], ForwardBatch::Seat());
     return;
   }
-  ForwardBatch batch(policy_, static_cast<int>(jobs.size()));
+  ForwardBatch batch(*policy_, static_cast<int>(jobs.size()));
   std::vector<std::thread> threads;
   for (std::size_t i = 1; i < jobs.size(); ++i) {
     threads.emplace_back(guarded, std::ref(jobs[i]), batch.seat(static_cast<int>(i)));

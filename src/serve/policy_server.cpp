@@ -14,7 +14,6 @@
 
 #include "tandem/core/error.hpp"
 #include "tandem/serve/inference_queue.hpp"
-#include "tandem/serve/session.hpp"
 
 namespace tandem::serve {
 
@@ -94,13 +93,13 @@ double unix_time_s() {
 }
 
 struct Shared {
-  Shared(std::shared_ptr<const ServedPolicy> p, ServerConfig c)
-      : policy(std::move(p)),
+  Shared(std::shared_ptr<const Endpoint> e, ServerConfig c)
+      : endpoint(std::move(e)),
         config(std::move(c)),
-        limits(policy->schema().decode_limits()),
-        inference(static_cast<std::size_t>(config.max_queue), policy->policy(),
-                  {config.max_batch, config.batch_window_ms}) {
-    if (config.max_frame_bytes == 0) config.max_frame_bytes = policy->schema().frame_bytes();
+        limits(endpoint->decode_limits()),
+        inference(static_cast<std::size_t>(config.max_queue), endpoint->batch_policy(),
+                  {endpoint->batch_policy() ? config.max_batch : 1, config.batch_window_ms}) {
+    if (config.max_frame_bytes == 0) config.max_frame_bytes = endpoint->frame_bytes();
     // the observation time is read too, when the staleness check is on
     if (config.max_staleness_ms > 0.0) {
       limits.keep_key = [keep = limits.keep_key](const std::string& key) {
@@ -109,7 +108,7 @@ struct Shared {
     }
   }
 
-  std::shared_ptr<const ServedPolicy> policy;
+  std::shared_ptr<const Endpoint> endpoint;
   ServerConfig config;
   wire::DecodeLimits limits;
   std::string metadata;  // the packed metadata frame
@@ -285,7 +284,7 @@ class Connection : public std::enable_shared_from_this<Connection> {
     }
     ++shared_.connections;
     shared_.log(fmt::format("connection from {} opened", peer_));
-    session_.emplace(*shared_.policy);
+    handler_ = shared_.endpoint->open();
     ws_->binary(true);
     ws_->async_write(net::buffer(shared_.metadata),
                      [self = shared_from_this()](beast::error_code e, std::size_t) {
@@ -384,18 +383,13 @@ class Connection : public std::enable_shared_from_this<Connection> {
     frame_ = beast::flat_buffer();
     const bool queued =
         shared_.inference.post([self = shared_from_this(), frame](ForwardBatch::Seat seat) {
-          const auto start = std::chrono::steady_clock::now();
           std::string reply, error;
           try {
-            const auto* data = static_cast<const std::uint8_t*>(frame->data().data());
-            const wire::Message message =
-                wire::decode_message({data, frame->size()}, self->shared_.limits);
+            const std::span<const std::uint8_t> bytes(
+                static_cast<const std::uint8_t*>(frame->data().data()), frame->size());
+            const wire::Message message = wire::decode_message(bytes, self->shared_.limits);
             self->shared_.check_staleness(message);
-            const SessionReply r = self->session_->infer(message, std::move(seat));
-            const double ms =
-                std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
-                    .count();
-            reply = Session::encode(r, ms);
+            reply = self->handler_->reply(message, bytes, std::move(seat));
           } catch (const Error& e) {
             error = e.what();
           } catch (const std::exception& e) {
@@ -465,7 +459,7 @@ class Connection : public std::enable_shared_from_this<Connection> {
   std::optional<http::request_parser<http::string_body>> parser_;
   beast::flat_buffer frame_;
   std::string reply_;
-  std::optional<Session> session_;
+  std::unique_ptr<RequestHandler> handler_;
   std::string peer_;
   bool frame_started_ = false;
   bool closing_ = false;
@@ -490,8 +484,8 @@ struct PolicyServer::Impl {
   std::list<std::weak_ptr<Connection>> connections;
   std::atomic<bool> running{false};
 
-  Impl(std::shared_ptr<const ServedPolicy> policy, ServerConfig config)
-      : shared(std::move(policy), std::move(config)) {}
+  Impl(std::shared_ptr<const Endpoint> endpoint, ServerConfig config)
+      : shared(std::move(endpoint), std::move(config)) {}
 
   void accept() {
     acceptor.async_accept(net::make_strand(io), [this](beast::error_code ec, tcp::socket socket) {
@@ -542,20 +536,20 @@ struct PolicyServer::Impl {
   }
 };
 
-PolicyServer::PolicyServer(std::shared_ptr<const ServedPolicy> policy, ServerConfig config) {
-  if (!policy) throw ConfigError("serve: no policy");
+PolicyServer::PolicyServer(std::shared_ptr<const Endpoint> endpoint, ServerConfig config) {
+  if (!endpoint) throw ConfigError("serve: nothing to serve");
   config.validate();
-  impl_ = std::make_unique<Impl>(std::move(policy), std::move(config));
-  impl_->shared.metadata = pack_metadata(impl_->shared.policy->metadata());
+  impl_ = std::make_unique<Impl>(std::move(endpoint), std::move(config));
+  impl_->shared.metadata = pack_metadata(impl_->shared.endpoint->metadata());
   const ServerConfig& c = impl_->shared.config;
   beast::error_code ec;
   const net::ip::address address = net::ip::make_address(c.host, ec);
   if (ec) throw ConfigError(fmt::format("serve: --host \"{}\" is not an IP address", c.host));
-  const tcp::endpoint endpoint(address, c.port);
+  const tcp::endpoint listen_on(address, c.port);
   auto& a = impl_->acceptor;
-  a.open(endpoint.protocol(), ec);
+  a.open(listen_on.protocol(), ec);
   if (!ec) a.set_option(net::socket_base::reuse_address(true), ec);
-  if (!ec) a.bind(endpoint, ec);
+  if (!ec) a.bind(listen_on, ec);
   if (!ec) a.listen(net::socket_base::max_listen_connections, ec);
   if (ec) {
     throw Error(fmt::format("serve: cannot listen on {}:{}: {}", c.host, c.port, ec.message()));

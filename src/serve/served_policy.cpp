@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include "tandem/core/error.hpp"
+#include "tandem/serve/session.hpp"
 
 namespace tandem::serve {
 
@@ -88,6 +89,10 @@ nlohmann::json ServedPolicy::metadata() const {
             {"steering", steering},
             {"safety", safety}});
   return m;
+}
+
+std::unique_ptr<RequestHandler> ServedPolicy::open() const {
+  return std::make_unique<Session>(*this);
 }
 
 }  // namespace tandem::serve

@@ -14,6 +14,15 @@ Session::Session(const ServedPolicy& served)
       filter_(served.options().limits,
               served.options().control_period(served.policy().config().window.policy_rate_hz)) {}
 
+std::string Session::reply(const wire::Message& observation, std::span<const std::uint8_t>,
+                           ForwardBatch::Seat seat) {
+  const auto start = std::chrono::steady_clock::now();
+  const SessionReply r = infer(observation, std::move(seat));
+  return encode(
+      r,
+      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count());
+}
+
 SessionReply Session::infer(const wire::Message& observation, ForwardBatch::Seat seat) {
   const PolicyObservation obs = served_.schema().decode(observation);
   const auto start = std::chrono::steady_clock::now();

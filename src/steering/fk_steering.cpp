@@ -96,12 +96,37 @@ void FkSteering::finish(SteeringResult& result, const ActionMask& mask,
                             reward_.basins().at(result.active_basin).center, result.pull_weight);
 }
 
-SteeringResult FkSteering::sample(Sampler& sampler, const RobotState& current, Rng& rng) const {
+namespace {
+
+void require_finite(const RobotState& current) {
   if (!current.pose.position.allFinite()) {
     throw DataError(
         "steering: the current end-effector position is not finite; the executor holds the last "
         "safe command until a finite observation arrives");
   }
+}
+
+}  // namespace
+
+SteeringResult FkSteering::best_of(const std::vector<ActionChunk>& candidates,
+                                   const ActionMask& mask, const RobotState& current) const {
+  if (candidates.empty()) throw ConfigError("steering: best-of-N needs at least one candidate");
+  require_finite(current);
+  SteeringResult result;
+  result.active_basin = reward_.basins().nearest(current.pose.position);
+  result.final_terms = score(candidates, mask, current, result.active_basin);
+  for (std::size_t i = 1; i < candidates.size(); ++i) {  // ties: the first
+    if (result.final_terms[i].total() >
+        result.final_terms[static_cast<std::size_t>(result.chosen_particle)].total())
+      result.chosen_particle = static_cast<int>(i);
+  }
+  result.chunk = candidates[static_cast<std::size_t>(result.chosen_particle)];
+  finish(result, mask, current);
+  return result;
+}
+
+SteeringResult FkSteering::sample(Sampler& sampler, const RobotState& current, Rng& rng) const {
+  require_finite(current);
   SteeringResult result;
   const ActionMask mask = sampler.mask();
   const int j = reward_.basins().nearest(current.pose.position);

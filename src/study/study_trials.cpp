@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include <atomic>
+#include <cstdlib>
 #include <exception>
 #include <map>
 #include <mutex>
@@ -12,6 +13,7 @@
 #include "tandem/core/error.hpp"
 #include "tandem/policy/checkpoint.hpp"
 #include "tandem/runtime/local_policy.hpp"
+#include "tandem/runtime/remote_policy.hpp"
 #include "tandem/steering/basins.hpp"
 
 namespace tandem {
@@ -86,8 +88,33 @@ void require_at_least(const char* study, const char* option, double value, doubl
 
 namespace {
 
-RolloutEpisode run_trial(const TrialSpec& t, double latency_s, const Policy& policy,
-                         const Basins* basins) {
+// a run directory or checkpoint is sampled here; ws://... is a policy server (tandem serve, proxy)
+bool is_served(const std::filesystem::path& policy) {
+  return policy.string().rfind("ws://", 0) == 0;
+}
+
+RolloutEpisode run_trial(const TrialSpec& t, double latency_s, ChunkPolicy& policy, int t_pred,
+                         double policy_rate_hz) {
+  RolloutConfig rc;
+  rc.env.task = t.task;
+  rc.env.profile = t.person;
+  rc.env.idle = t.idle;
+  rc.env.time_limit = t.time_limit_s;
+  rc.stop_after_steps = t.stop_after_steps;
+  rc.executor.t_pred = t_pred;
+  rc.executor.t_exec = t.t_exec;
+  rc.executor.speed = t.condition.speed;
+  rc.executor.align = t.align;
+  rc.executor.latency_s = latency_s;
+  rc.executor.mode = latency_s > 0.0 ? InferenceMode::kAsync : InferenceMode::kBlocking;
+  rc.executor.policy_rate_hz = policy_rate_hz;
+  Rollout rollout(rc, policy);
+  Rng rng(t.seed);
+  return rollout.run(t.seed, rng);
+}
+
+RolloutEpisode run_local_trial(const TrialSpec& t, double latency_s, const Policy& policy,
+                               const Basins* basins) {
   std::optional<FkSteering> steering;
   if (t.condition.steered()) {
     SteeringConfig sc;
@@ -96,23 +123,9 @@ RolloutEpisode run_trial(const TrialSpec& t, double latency_s, const Policy& pol
     sc.particles = t.particles;
     steering.emplace(*basins, sc);
   }
-  RolloutConfig rc;
-  rc.env.task = t.task;
-  rc.env.profile = t.person;
-  rc.env.idle = t.idle;
-  rc.env.time_limit = t.time_limit_s;
-  rc.stop_after_steps = t.stop_after_steps;
-  rc.executor.t_pred = policy.config().window.t_pred;
-  rc.executor.t_exec = t.t_exec;
-  rc.executor.speed = t.condition.speed;
-  rc.executor.align = t.align;
-  rc.executor.latency_s = latency_s;
-  rc.executor.mode = latency_s > 0.0 ? InferenceMode::kAsync : InferenceMode::kBlocking;
-  rc.executor.policy_rate_hz = policy.config().window.policy_rate_hz;
   LocalPolicy local(policy, std::move(steering));
-  Rollout rollout(rc, local);
-  Rng rng(t.seed);
-  return rollout.run(t.seed, rng);
+  return run_trial(t, latency_s, local, policy.config().window.t_pred,
+                   policy.config().window.policy_rate_hz);
 }
 
 }  // namespace
@@ -122,6 +135,14 @@ void run_trials(const std::vector<TrialSpec>& trials, const TrialRunOptions& opt
                 const std::function<void(int, int)>& progress) {
   if (options.jobs < 1) throw ConfigError(fmt::format("--jobs must be >= 1, got {}", options.jobs));
   std::optional<Basins> basins;
+  for (const TrialSpec& t : trials) {
+    if (t.condition.steered() && is_served(t.policy)) {
+      throw ConfigError(fmt::format(
+          "condition {}: the policy behind {} is steered by its server (tandem serve --steer "
+          "--pull, or tandem proxy); give unsteered conditions",
+          t.condition.name, t.policy.string()));
+    }
+  }
   for (const TrialSpec& t : trials) {
     if (t.condition.steered()) {
       if (options.basins.empty()) {
@@ -139,12 +160,24 @@ void run_trials(const std::vector<TrialSpec>& trials, const TrialRunOptions& opt
   const auto worker = [&] {
     // one copy of each policy per thread: a network is not shared between concurrent forwards
     std::map<std::filesystem::path, Policy> policies;
+    std::map<std::filesystem::path, std::unique_ptr<RemotePolicy>> servers;  // a connection each
     for (std::size_t i = next++; i < trials.size(); i = next++) {
       try {
         const TrialSpec& t = trials[i];
-        auto it = policies.find(t.policy);
-        if (it == policies.end()) it = policies.emplace(t.policy, Policy::load(t.policy)).first;
-        consume(i, run_trial(t, options.latency_s, it->second, basins ? &*basins : nullptr));
+        if (is_served(t.policy)) {
+          auto& server = servers[t.policy];
+          if (!server) {
+            const char* key = std::getenv("TANDEM_API_KEY");
+            server = std::make_unique<RemotePolicy>(t.policy.string(), 60.0, key ? key : "");
+          }
+          consume(i, run_trial(t, options.latency_s, *server, server->horizon(),
+                               server->policy_rate_hz()));
+        } else {
+          auto it = policies.find(t.policy);
+          if (it == policies.end()) it = policies.emplace(t.policy, Policy::load(t.policy)).first;
+          consume(i,
+                  run_local_trial(t, options.latency_s, it->second, basins ? &*basins : nullptr));
+        }
       } catch (...) {
         std::lock_guard lock(mutex);
         if (!failure) failure = std::current_exception();

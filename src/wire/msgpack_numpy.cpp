@@ -397,6 +397,32 @@ void MessageWriter::string(std::string_view value) { key(value); }
 
 void MessageWriter::json(const nlohmann::json& value) { pack_json(impl_->packer, value); }
 
+void MessageWriter::packed(std::string_view value) {
+  impl_->buffer.write(value.data(), value.size());
+}
+
+std::vector<std::pair<std::string, std::string>> message_entries(
+    std::span<const std::uint8_t> frame) {
+  msgpack::object_handle handle;
+  try {
+    handle = msgpack::unpack(reinterpret_cast<const char*>(frame.data()), frame.size());
+  } catch (const std::exception& e) {
+    throw ProtocolError(fmt::format("malformed msgpack: {}", e.what()));
+  }
+  const msgpack::object& top = handle.get();
+  if (top.type != msgpack::type::MAP) throw ProtocolError("a message must be a msgpack map");
+  std::vector<std::pair<std::string, std::string>> entries;
+  for (const msgpack::object_kv& kv : std::span(top.via.map.ptr, top.via.map.size)) {
+    if (kv.key.type != msgpack::type::STR && kv.key.type != msgpack::type::BIN)
+      throw ProtocolError("a message's keys must be strings");
+    msgpack::sbuffer value;
+    msgpack::pack(value, kv.val);
+    entries.emplace_back(std::string(kv.key.via.str.ptr, kv.key.via.str.size),
+                         std::string(value.data(), value.size()));
+  }
+  return entries;
+}
+
 std::string MessageWriter::bytes() const { return {impl_->buffer.data(), impl_->buffer.size()}; }
 
 }  // namespace tandem::wire

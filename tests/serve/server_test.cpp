@@ -26,7 +26,9 @@
 #include "tandem/policy/forward_batch.hpp"
 #include "tandem/policy/trainer.hpp"
 #include "tandem/runtime/local_policy.hpp"
+#include "tandem/runtime/openpi_client.hpp"
 #include "tandem/runtime/remote_policy.hpp"
+#include "tandem/serve/best_of_n_proxy.hpp"
 #include "tandem/serve/inference_queue.hpp"
 #include "tandem/serve/policy_server.hpp"
 #include "tandem/serve/session.hpp"
@@ -103,7 +105,7 @@ ActionChunk filtered(const ActionChunk& absolute, const RobotState& from) {
 // a server on a free port, served by a background thread for the test's lifetime
 class RunningServer {
  public:
-  RunningServer(std::shared_ptr<const ServedPolicy> served, ServerConfig config = {}) {
+  RunningServer(std::shared_ptr<const Endpoint> served, ServerConfig config = {}) {
     config.port = 0;
     server_ = std::make_unique<PolicyServer>(std::move(served), std::move(config));
     thread_ = std::thread([this] { server_->run(); });
@@ -530,7 +532,7 @@ TEST(InferenceQueue, RefusesJobsBeyondItsCapacityAndRunsTheRestInOrder) {
   std::mutex ran_mutex;
   std::atomic<bool> started{false};
   {
-    InferenceQueue queue(2, policy);
+    InferenceQueue queue(2, &policy);
     ASSERT_TRUE(queue.post([&](ForwardBatch::Seat) {
       started = true;
       std::lock_guard wait(gate);
@@ -550,8 +552,9 @@ TEST(InferenceQueue, RefusesJobsBeyondItsCapacityAndRunsTheRestInOrder) {
     hold.unlock();
   }  // the destructor runs what was queued
   EXPECT_EQ(ran, (std::vector<int>{0, 1, 2}));
-  EXPECT_THROW(InferenceQueue(0, policy), ConfigError);
-  EXPECT_THROW(InferenceQueue(4, policy, {.max_batch = 0}), ConfigError);
+  EXPECT_THROW(InferenceQueue(0, &policy), ConfigError);
+  EXPECT_THROW(InferenceQueue(4, &policy, {.max_batch = 0}), ConfigError);
+  EXPECT_THROW(InferenceQueue(4, nullptr, {.max_batch = 2}), ConfigError);  // nothing to share
 }
 
 // four clients' steered requests sampled together: one network call per denoising step for all
@@ -608,6 +611,122 @@ TEST(ForwardBatch, FourSteeredRequestsInOneBatchEqualOneAtATime) {
   const SessionReply ok = together[1].infer(messages[1], batch.seat(1));
   failing.join();
   EXPECT_EQ(ok.actions.rows(), 8);
+}
+
+std::string url_of(RunningServer& server) {
+  return fmt::format("ws://127.0.0.1:{}", server->port());
+}
+
+wire::Message decoded(const std::string& frame) {
+  return wire::decode_message(std::span<const std::uint8_t>(
+      reinterpret_cast<const std::uint8_t*>(frame.data()), frame.size()));
+}
+
+ActionChunk actions_of(const wire::Message& reply) {
+  const auto& a = std::get<wire::NdArray>(reply.at("actions"));
+  const std::vector<double> v = a.to_doubles("actions");
+  return Eigen::Map<const ActionChunk>(v.data(), a.shape[0], a.shape[1]);
+}
+
+TEST(Proxy, AnswersWithTheBestOfNUpstreamChunksPulledTowardTheBasin) {
+  const Trained& t = trained();
+  ServeOptions options;
+  options.seed = 9;
+  RunningServer upstream(served(t.run, options));
+  RunningServer reference(served(t.run, options));  // the same seed: the same replies, in order
+  const Policy policy = Policy::load(t.run);
+  const PolicyObservation obs = window(policy, t.file, 5);
+  wire::MessageWriter writer;
+  served(t.run)->schema().encode(obs, "hand over", writer);
+  const std::string frame = writer.bytes();
+
+  // the four chunks the proxy's upstream connection will answer with
+  constexpr int kSamples = 4;
+  std::vector<ActionChunk> chunks;
+  {
+    OpenpiClient direct(url_of(reference));
+    for (int i = 0; i < kSamples; ++i) chunks.push_back(actions_of(decoded(direct.infer(frame))));
+  }
+  // a basin around the robot that holds every chunk's end, so that each scores above 0
+  const Eigen::Vector3d robot = obs.reference.pose.position;
+  double reach = 0.0;
+  for (const ActionChunk& c : chunks)
+    reach = std::max(reach, (c.row(7).head<3>().transpose() - robot).norm());
+  const Basins basins(0.05, {Basin{robot, 2.0 * reach + 0.01, 50}});
+  SteeringConfig steering;
+  steering.pull = true;
+  ProxyOptions po;
+  po.upstream = url_of(upstream);
+  po.samples = kSamples;
+  RunningServer front(std::make_shared<const BestOfNProxy>(FkSteering(basins, steering), po));
+
+  OpenpiClient client(url_of(front));
+  EXPECT_EQ(client.metadata()["action_horizon"], 8);  // the upstream's metadata, passed on
+  EXPECT_EQ(client.metadata()["tandem_proxy"]["samples"], kSamples);
+  const wire::Message reply = decoded(client.infer(frame));
+
+  // the highest r, computed here from each chunk's end
+  const BasinReward reward(basins, steering.reward);
+  std::vector<RewardTerms> terms;
+  for (const ActionChunk& c : chunks)
+    terms.push_back(reward.evaluate(c.row(7).head<3>(), robot, 0));
+  const auto best = static_cast<int>(
+      std::max_element(terms.begin(), terms.end(),
+                       [](const auto& a, const auto& b) { return a.total() < b.total(); }) -
+      terms.begin());
+  ASSERT_GT(terms[static_cast<std::size_t>(best)].total(), 0.0);
+  const auto worst = std::min_element(terms.begin(), terms.end(), [](const auto& a, const auto& b) {
+    return a.total() < b.total();
+  });
+  ASSERT_LT(worst->total(), terms[static_cast<std::size_t>(best)].total());  // a choice to make
+  EXPECT_EQ(std::get<std::int64_t>(reply.at("tandem_proxy/chosen")), best);
+  EXPECT_NEAR(std::get<double>(reply.at("tandem_proxy/reward")),
+              terms[static_cast<std::size_t>(best)].total(), 1e-12);
+  EXPECT_EQ(std::get<std::int64_t>(reply.at("tandem/request")), best + 1);  // passed through
+  EXPECT_TRUE(reply.contains("policy_timing/infer_ms"));
+  // w = r_curr (max_l r_traj r_drift)^p; positions (1 - w) pos + w B; the rest as upstream sent
+  double best_traj_drift = 0.0;
+  for (const RewardTerms& r : terms) best_traj_drift = std::max(best_traj_drift, r.traj * r.drift);
+  const double w = terms[0].curr * std::pow(best_traj_drift, steering.p);
+  EXPECT_NEAR(std::get<double>(reply.at("tandem_proxy/pull_weight")), w, 1e-12);
+  ASSERT_GT(w, 0.0);
+  const ActionChunk got = actions_of(reply);
+  const ActionChunk& picked = chunks[static_cast<std::size_t>(best)];
+  ASSERT_EQ(got.rows(), 8);
+  for (int h = 0; h < 8; ++h) {
+    const Eigen::Vector3d expected = (1.0 - w) * picked.row(h).head<3>().transpose() + w * robot;
+    EXPECT_LT((got.row(h).head<3>().transpose() - expected).norm(), 1e-12) << h;
+    EXPECT_EQ(got.row(h).tail<5>(), picked.row(h).tail<5>()) << h;
+  }
+
+  // an openpi-style Python client sees the upstream's reply keys and the proxy's
+  const nlohmann::json r = run_case(front, "roundtrip");
+  EXPECT_EQ(r["keys"], nlohmann::json::array({"actions", "policy_timing", "server_timing", "tandem",
+                                              "tandem_proxy"}));
+  EXPECT_EQ(r["shape"], nlohmann::json::array({8, 8}));
+  EXPECT_EQ(r["metadata"]["tandem_proxy"]["samples"], kSamples);
+
+  // an observation without the position: the proxy names the key and its flag
+  wire::MessageWriter bad;
+  bad.map(1);
+  bad.key("prompt");
+  bad.string("hand over");
+  try {
+    OpenpiClient other(url_of(front));
+    (void)other.infer(bad.bytes());
+    ADD_FAILURE() << "an observation without a position was forwarded";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("no numpy array \"observation/state\""), std::string::npos)
+        << e.what();
+    EXPECT_NE(std::string(e.what()).find("--position-key"), std::string::npos) << e.what();
+  }
+  // an upstream that is not there: a clear error at start
+  ProxyOptions nowhere = po;
+  nowhere.upstream = "ws://127.0.0.1:1";
+  nowhere.upstream_timeout_s = 2.0;
+  EXPECT_THROW(BestOfNProxy(FkSteering(basins, steering), nowhere), Error);
+  nowhere.samples = 0;
+  EXPECT_THROW(BestOfNProxy(FkSteering(basins, steering), nowhere), ConfigError);
 }
 
 TEST(Server, TheCliAnswersHealthChecksAndStopsCleanlyOnSigtermAndSigint) {

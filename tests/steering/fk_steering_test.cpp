@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
+
 #include "tandem/core/error.hpp"
 #include "tandem/steering/basin_pull.hpp"
 #include "tandem/steering/mixture_flow_sampler.hpp"
@@ -307,6 +309,44 @@ TEST(SteeringConfig, ValidatesEveryField) {
   c = SteeringConfig{};
   c.resample_every = 0;
   EXPECT_THROW(c.validate(), ConfigError);
+}
+
+TEST(FkSteering, BestOfNPicksTheChunkThatStaysAndPullsItTowardTheBasin) {
+  const RobotState robot = at(kBasin + Eigen::Vector3d(0.004, 0.0, 0.0));
+  // absolute chunks: one that stays near the robot, one that leaves the basin along y
+  const auto straight = [&](const Eigen::Vector3d& end) {
+    ActionChunk c = ActionChunk::Zero(16, kStateDim);
+    for (int h = 0; h < 16; ++h) {
+      c.row(h).head<3>() = (robot.pose.position + (end - robot.pose.position) * (h + 1) / 16.0);
+      c(h, 6) = 1.0;  // qw
+      c(h, 7) = 1.0;  // gripper
+    }
+    return c;
+  };
+  const std::vector<ActionChunk> candidates = {straight(kBasin + Eigen::Vector3d(0, 0.15, 0)),
+                                               straight(kBasin + Eigen::Vector3d(0.006, 0, 0))};
+  SteeringConfig config;
+  config.pull = true;
+  const FkSteering steering(basins(), config);
+  const SteeringResult r = steering.best_of(candidates, ActionMask(), robot);
+  EXPECT_EQ(r.chosen_particle, 1);
+  EXPECT_EQ(r.active_basin, 0);
+  ASSERT_EQ(r.final_terms.size(), 2u);
+  EXPECT_EQ(r.final_terms[0].traj, 0.0);  // its end lies outside R_j
+  EXPECT_GT(r.final_terms[1].total(), 0.1);
+  // w = r_curr (max_l r_traj r_drift)^p, and pos(a~) = (1 - w) pos(a) + w B_j (paper App. C)
+  const RewardTerms& t = r.final_terms[1];
+  const double w = t.curr * std::pow(t.traj * t.drift, config.p);
+  EXPECT_NEAR(r.pull_weight, w, 1e-12);
+  for (int h = 0; h < 16; ++h) {
+    const Eigen::Vector3d expected =
+        (1.0 - w) * candidates[1].row(h).head<3>().transpose() + w * kBasin;
+    EXPECT_LT((r.chunk.row(h).head<3>().transpose() - expected).norm(), 1e-12) << h;
+    EXPECT_EQ(r.chunk.row(h).tail<5>(), candidates[1].row(h).tail<5>()) << h;
+  }
+  EXPECT_THROW((void)steering.best_of({}, ActionMask(), robot), ConfigError);
+  EXPECT_THROW((void)steering.best_of(candidates, ActionMask(), at(Eigen::Vector3d(NAN, 0.0, 0.0))),
+               DataError);
 }
 
 }  // namespace

@@ -150,6 +150,17 @@ TEST(FalseCommitmentStudy, BadInputIsRefusedWithTheFieldOrLine) {
   c = tiny_study();
   c.shard = {2, 2};
   EXPECT_THROW(c.validate(), ConfigError);
+  // a served policy steers on its server: a steered condition over one is refused before any
+  // connection is tried
+  c = tiny_study();
+  c.policy = "ws://127.0.0.1:1";
+  c.conditions = {"speed+steer+pull"};
+  try {
+    (void)run_false_commitment_study(c);
+    FAIL() << "a steered condition over a server was run";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("steered by its server"), std::string::npos) << e.what();
+  }
   const fs::path dir = test::temp_dir();
   std::ofstream(dir / "trials.csv") << trials_csv_header() << "\nspeed,4,0,0,0.5,0,0\nspeed,4,x\n";
   try {

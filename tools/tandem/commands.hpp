@@ -34,5 +34,7 @@ void add_run_command(CLI::App& app);
 void add_study_command(CLI::App& app);
 /// `tandem serve`: a policy behind the openpi websocket protocol.
 void add_serve_command(CLI::App& app);
+/// `tandem proxy`: best-of-N basin steering in front of another openpi-protocol server.
+void add_proxy_command(CLI::App& app);
 
 }  // namespace tandem::cli

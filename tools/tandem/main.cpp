@@ -32,6 +32,7 @@ int main(int argc, char** argv) {
 #endif
 #ifdef TANDEM_WITH_SERVER
   tandem::cli::add_serve_command(app);
+  tandem::cli::add_proxy_command(app);
 #endif
   try {
     app.parse(argc, argv);

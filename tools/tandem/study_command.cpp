@@ -83,7 +83,9 @@ void add_study_command(CLI::App& app) {
   auto fc = std::make_shared<StudyCli<FalseCommitmentConfig>>();
   CLI::App* fcc = cmd->add_subcommand(
       "false-commitments", "Idle trials at the pre-hand-over boundary: drift, false commitments");
-  fcc->add_option("--policy", fc->config.policy, "run directory or checkpoint")->required();
+  fcc->add_option("--policy", fc->config.policy,
+                  "run directory or checkpoint, or ws://host:port of tandem serve / proxy")
+      ->required();
   add_common_options(*fcc, *fc);
   fcc->add_option("--t-exec", fc->config.t_exec, "T_a values, e.g. 4,16")
       ->delimiter(',')

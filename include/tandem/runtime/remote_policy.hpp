@@ -9,6 +9,7 @@
 #include <string>
 
 #include "tandem/runtime/chunk_policy.hpp"
+#include "tandem/runtime/openpi_client.hpp"
 #include "tandem/wire/observation_schema.hpp"
 
 namespace tandem {
@@ -25,9 +26,6 @@ class RemotePolicy final : public ChunkPolicy {
   /// metadata lacks what tandem needs.
   explicit RemotePolicy(const std::string& url, double timeout_s = 10.0,
                         const std::string& api_key = {});
-  ~RemotePolicy() override;
-  RemotePolicy(const RemotePolicy&) = delete;
-  RemotePolicy& operator=(const RemotePolicy&) = delete;
 
   /// Every dimension absolute: servers answer with absolute targets (openpi's AbsoluteActions).
   [[nodiscard]] ActionMask mask() const override { return ActionMask(); }
@@ -39,16 +37,14 @@ class RemotePolicy final : public ChunkPolicy {
   [[nodiscard]] ChunkDecision decide(const std::deque<ObservationFrame>& history,
                                      Rng& rng) override;
   /// The server's metadata.
-  [[nodiscard]] const nlohmann::json& metadata() const { return metadata_; }
+  [[nodiscard]] const nlohmann::json& metadata() const { return client_.metadata(); }
   /// The server's policy rate (metadata policy_rate_hz, checked; 10 Hz when absent).
   [[nodiscard]] double policy_rate_hz() const { return window_.policy_rate_hz; }
   /// The server's last policy_timing/infer_ms (ms), -1 before the first request.
   [[nodiscard]] double last_infer_ms() const { return last_infer_ms_; }
 
  private:
-  struct Connection;
-  std::unique_ptr<Connection> connection_;
-  nlohmann::json metadata_;
+  OpenpiClient client_;
   wire::ObservationSchema schema_;
   WindowSpec window_;
   double last_infer_ms_ = -1.0;

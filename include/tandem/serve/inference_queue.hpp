@@ -23,7 +23,7 @@ struct BatchOptions {
 
 /// One worker thread with a bounded queue:
 ///
-///   InferenceQueue queue(8, policy, {.max_batch = 4});
+///   InferenceQueue queue(8, &policy, {.max_batch = 4});
 ///   if (!queue.post([](ForwardBatch::Seat seat) { session.infer(message, std::move(seat)); }))
 ///     reply_busy();
 class InferenceQueue {
@@ -33,9 +33,9 @@ class InferenceQueue {
   using Job = std::function<void(ForwardBatch::Seat)>;
 
   /// Starts the thread; at most `capacity` (>= 1) jobs wait besides those running. Batches
-  /// share `policy`'s network calls (it must outlive the queue). Throws ConfigError for a
-  /// capacity or batch option out of range.
-  InferenceQueue(std::size_t capacity, const Policy& policy, BatchOptions batching = {});
+  /// share `policy`'s network calls (it must outlive the queue; none: max_batch must be 1).
+  /// Throws ConfigError for a capacity or batch option out of range.
+  InferenceQueue(std::size_t capacity, const Policy* policy, BatchOptions batching = {});
   /// Runs the jobs already queued, then joins the thread.
   ~InferenceQueue();
   InferenceQueue(const InferenceQueue&) = delete;
@@ -56,7 +56,7 @@ class InferenceQueue {
   std::condition_variable ready_;
   std::deque<Job> jobs_;
   const std::size_t capacity_;
-  const Policy& policy_;
+  const Policy* policy_;
   const BatchOptions batching_;
   std::uint64_t batched_ = 0;
   bool stopping_ = false;

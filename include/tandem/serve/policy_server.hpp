@@ -10,6 +10,7 @@
 #include <memory>
 #include <string>
 
+#include "tandem/serve/endpoint.hpp"
 #include "tandem/serve/served_policy.hpp"
 
 namespace tandem::serve {
@@ -35,8 +36,9 @@ struct ServerConfig {
   /// close code 1013 (try again later) instead of growing the queue.
   int max_queue = 8;
   /// Up to this many waiting requests are sampled together, one forward pass per denoising step
-  /// for all of them (each keeps its RNG, steering and pull; replies are bit-identical to
-  /// one-at-a-time serving). 1: one at a time.
+  /// for all of them (each keeps its RNG, steering and pull; replies equal one-at-a-time
+  /// serving to float32 rounding, not bit for bit: docs/serve.md). 1: one at a time. Endpoints
+  /// without a policy of their own (a proxy) always serve one at a time.
   int max_batch = 4;
   /// After the first request of a batch, wait this long for more (0: take those already waiting,
   /// which adds no latency).
@@ -63,7 +65,7 @@ struct ServerStats {
   std::uint64_t batched = 0;      ///< requests sampled in a batch of two or more
 };
 
-/// A websocket server for one ServedPolicy:
+/// A websocket server for one Endpoint (a ServedPolicy, a BestOfNProxy):
 ///
 ///   PolicyServer server(served, ServerConfig{});   // binds and listens
 ///   server.stop_on_signals();                       // SIGINT / SIGTERM end run()
@@ -71,7 +73,7 @@ struct ServerStats {
 class PolicyServer {
  public:
   /// Binds host:port; throws Error when the address is unusable (e.g. the port is taken).
-  PolicyServer(std::shared_ptr<const ServedPolicy> policy, ServerConfig config);
+  PolicyServer(std::shared_ptr<const Endpoint> endpoint, ServerConfig config);
   /// Stops and joins every thread.
   ~PolicyServer();
   PolicyServer(const PolicyServer&) = delete;

@@ -8,6 +8,7 @@
 
 #include "tandem/control/safety_filter.hpp"
 #include "tandem/policy/policy.hpp"
+#include "tandem/serve/endpoint.hpp"
 #include "tandem/steering/fk_steering.hpp"
 #include "tandem/wire/observation_schema.hpp"
 
@@ -35,7 +36,7 @@ struct ServeOptions {
 };
 
 /// The shared, read-only part of every connection's session.
-class ServedPolicy {
+class ServedPolicy final : public Endpoint {
  public:
   /// Throws ConfigError when the options do not fit the policy or its observation keys cannot
   /// be served (a delta action mask needs eef_pos in the state).
@@ -50,7 +51,17 @@ class ServedPolicy {
   /// The metadata frame: action_horizon, action_dim, tandem_version, steering settings, the
   /// safety limits every reply is filtered with (with the step limit as a speed),
   /// observation_shapes and what a tandem client needs to build observations.
-  [[nodiscard]] nlohmann::json metadata() const;
+  [[nodiscard]] nlohmann::json metadata() const override;
+  /// The policy's observation size (ObservationSchema::frame_bytes()).
+  [[nodiscard]] std::size_t frame_bytes() const override { return schema_.frame_bytes(); }
+  /// The schema's limits: its keys only, each array checked before it is copied.
+  [[nodiscard]] wire::DecodeLimits decode_limits() const override {
+    return schema_.decode_limits();
+  }
+  /// Batches share this policy's network calls.
+  [[nodiscard]] const Policy* batch_policy() const override { return &policy_; }
+  /// A Session of this policy.
+  [[nodiscard]] std::unique_ptr<RequestHandler> open() const override;
 
  private:
   Policy policy_;

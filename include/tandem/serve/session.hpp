@@ -26,13 +26,17 @@ struct SessionReply {
 };
 
 /// Turns observations into replies for one client. Not thread-safe: one request at a time.
-class Session {
+class Session final : public RequestHandler {
  public:
   explicit Session(const ServedPolicy& served);
   /// Checks and runs one observation; with a seat of a ForwardBatch its network calls join the
   /// batch's (same reply, bit for bit). Throws ProtocolError naming the key for an observation
   /// that does not fit, SafetyError when the observed state is outside the workspace box.
   SessionReply infer(const wire::Message& observation, ForwardBatch::Seat seat = {});
+  /// infer() and encode(): the reply frame, timed from this call.
+  [[nodiscard]] std::string reply(const wire::Message& observation,
+                                  std::span<const std::uint8_t> frame,
+                                  ForwardBatch::Seat seat) override;
   /// The reply frame: actions (float64), policy_timing, server_timing and tandem's own fields.
   [[nodiscard]] static std::string encode(const SessionReply& reply, double server_ms);
   /// Requests answered so far.

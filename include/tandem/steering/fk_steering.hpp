@@ -63,6 +63,13 @@ class FkSteering {
   /// finite.
   [[nodiscard]] SteeringResult sample(Sampler& sampler, const RobotState& current, Rng& rng) const;
 
+  /// Best-of-N: of chunks sampled elsewhere (e.g. by a policy behind another server), the one
+  /// with the highest reward r, pulled as sample() pulls (the weight from all the candidates'
+  /// terms). For a sampler tandem cannot drive, where FK resampling is impossible. Throws
+  /// ConfigError for no candidates, DataError as sample() does.
+  [[nodiscard]] SteeringResult best_of(const std::vector<ActionChunk>& candidates,
+                                       const ActionMask& mask, const RobotState& current) const;
+
   /// The reward the steering uses.
   [[nodiscard]] const BasinReward& reward() const { return reward_; }
   /// The settings in force.

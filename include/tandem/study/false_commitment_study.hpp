@@ -19,7 +19,7 @@ namespace tandem {
 
 /// The study's grid, sizes and inputs.
 struct FalseCommitmentConfig {
-  std::filesystem::path policy;  ///< run directory or checkpoint
+  std::filesystem::path policy;  ///< run directory or checkpoint, or ws://host:port (a server)
   std::filesystem::path basins;  ///< basins JSON (for the steer and pull conditions)
   std::vector<int> t_exec{4, 8, 12, 16};
   std::vector<std::string> conditions = false_commitment_conditions();

@@ -47,7 +47,9 @@ struct Shard {
 
 /// One closed-loop trial of a study.
 struct TrialSpec {
-  std::filesystem::path policy;  ///< run directory or checkpoint
+  /// Run directory or checkpoint, or ws://host:port of a policy server (tandem serve, tandem
+  /// proxy), which then steers itself: such a trial's condition must not steer or pull.
+  std::filesystem::path policy;
   std::string task = "mini-chair";
   sim::CollaboratorProfile person = sim::held_out_profiles().front();
   bool idle = false;          ///< an idle trial (false-commitment study)

@@ -10,6 +10,7 @@
 #include <span>
 #include <string>
 #include <string_view>
+#include <utility>
 #include <variant>
 #include <vector>
 
@@ -66,6 +67,12 @@ struct DecodeLimits {
 [[nodiscard]] Message decode_message(std::span<const std::uint8_t> frame,
                                      const DecodeLimits& limits = {});
 
+/// The top-level entries of a message frame as (key, the value's msgpack bytes), in order, so
+/// that a frame can be passed on with some entries replaced. Throws ProtocolError for a frame
+/// that is not a msgpack map with str keys; decode_message() it first to bound what it builds.
+[[nodiscard]] std::vector<std::pair<std::string, std::string>> message_entries(
+    std::span<const std::uint8_t> frame);
+
 /// The bytes per element of a numpy dtype string such as "<f4" or "|u1"; throws ProtocolError
 /// naming `key` for dtypes openpi cannot send (object, void, complex) or malformed strings.
 [[nodiscard]] std::size_t dtype_size(std::string_view dtype, std::string_view key);
@@ -94,6 +101,8 @@ class MessageWriter {
   void string(std::string_view value);
   /// Plain data: maps with str keys, lists, numbers, strings, booleans, null.
   void json(const nlohmann::json& value);
+  /// A value that is already msgpack (e.g. from message_entries()), as it is.
+  void packed(std::string_view value);
   /// The message so far.
   [[nodiscard]] std::string bytes() const;
 
