@@ -15,12 +15,7 @@ DURATION=${4:-60}
 TANDEM=${TANDEM:-$BUILD/tools/tandem/tandem}
 SERVE_PORT=${SERVE_PORT:-8610}
 PROXY_PORT=${PROXY_PORT:-8611}
-mkdir -p "$WORK"
-[ -f "$WORK/demos.h5" ] || "$TANDEM" record --task mini-chair --episodes 100 --seed 0 \
-  --out "$WORK/demos.h5"
-[ -f "$WORK/dit-small/latest" ] || "$TANDEM" train --config configs/dit-small.yaml \
-  --dataset "$WORK/demos.h5" --out "$WORK/dit-small"
-[ -f "$WORK/basins.json" ] || "$TANDEM" basins --dataset "$WORK/demos.h5" --out "$WORK/basins.json"
+"$(dirname "$0")/dit_small.sh" "$TANDEM" "$WORK"
 P="$WORK/dit-small"
 STUDY="study false-commitments --t-exec 12,16 --trials $TRIALS --duration $DURATION --speed 1.5"
 

@@ -12,12 +12,7 @@ set -eu
 BUILD=${1:-build/default}
 WORK=${2:-bench-results/runtime}
 TANDEM=${TANDEM:-$BUILD/tools/tandem/tandem}
-mkdir -p "$WORK"
-[ -f "$WORK/demos.h5" ] || "$TANDEM" record --task mini-chair --episodes 100 --seed 0 \
-  --out "$WORK/demos.h5"
-[ -f "$WORK/dit-small/latest" ] || "$TANDEM" train --config configs/dit-small.yaml \
-  --dataset "$WORK/demos.h5" --out "$WORK/dit-small"
-[ -f "$WORK/basins.json" ] || "$TANDEM" basins --dataset "$WORK/demos.h5" --out "$WORK/basins.json"
+"$(dirname "$0")/dit_small.sh" "$TANDEM" "$WORK"
 P="$WORK/dit-small"
 
 echo "== 1. real time, steered M = 16 + pull, T_a 8, speed 1.5, 60 s"

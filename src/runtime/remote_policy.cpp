@@ -66,10 +66,11 @@ ChunkDecision RemotePolicy::decide(const std::deque<ObservationFrame>& history, 
     if (const auto* n = std::get_if<std::int64_t>(&f->second)) return static_cast<double>(*n);
     return fallback;
   };
-  d.reward = number("tandem/reward", -1.0);
-  const double basin = number("tandem/active_basin", -1.0);
+  // behind tandem proxy, the proxy's choice is what was executed, not the upstream's sample
+  d.reward = number("tandem_proxy/reward", number("tandem/reward", -1.0));
+  const double basin = number("tandem_proxy/active_basin", number("tandem/active_basin", -1.0));
   d.active_basin = basin >= 0.0 && basin < 1e6 ? static_cast<int>(basin) : -1;
-  d.pull_weight = number("tandem/pull_weight", 0.0);
+  d.pull_weight = number("tandem_proxy/pull_weight", number("tandem/pull_weight", 0.0));
   last_infer_ms_ = number("policy_timing/infer_ms", -1.0);
   return d;
 }

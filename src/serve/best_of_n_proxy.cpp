@@ -20,10 +20,11 @@ void ProxyOptions::validate() const {
         fmt::format("proxy: the upstream time-out must be positive, got {}", upstream_timeout_s));
   }
   if (position_key.empty()) throw ConfigError("proxy: --position-key must name an array");
-  if (position_index < 0 || action_position_index < 0) {
+  if (position_index < 0 || action_position_index < 0 || position_index > 65536 ||
+      action_position_index > 65536) {
     throw ConfigError(
-        fmt::format("proxy: --position-index and --action-position-index must be >= 0, got {} "
-                    "and {}",
+        fmt::format("proxy: --position-index and --action-position-index must be in 0..65536, "
+                    "got {} and {}",
                     position_index, action_position_index));
   }
   if (frame_bytes < 1024)
@@ -54,8 +55,16 @@ Eigen::Vector3d observed_position(const wire::Message& observation, const ProxyO
         "(tandem proxy --position-key)",
         o.position_key));
   }
+  // a plain list or numpy scalar decodes without passing check_array: its size is checked here
   const auto [rows, width] = rows_and_width(*a);
   const std::vector<double> values = a->to_doubles(o.position_key);
+  if (rows < 1 || width < o.position_index + 3 ||
+      values.size() != static_cast<std::size_t>(rows * width)) {
+    throw ProtocolError(fmt::format(
+        "proxy: \"{}\" has shape {}, expected [D] or [H, D] with D >= {} (the end-effector "
+        "position from entry {}; tandem proxy --position-index)",
+        o.position_key, a->shape_text(), o.position_index + 3, o.position_index));
+  }
   const std::size_t at = static_cast<std::size_t>((rows - 1) * width + o.position_index);
   const Eigen::Vector3d p(values[at], values[at + 1], values[at + 2]);
   if (!p.allFinite()) {
@@ -78,6 +87,13 @@ wire::NdArray upstream_actions(const wire::Message& reply, const ProxyOptions& o
   return *a;
 }
 
+// an upstream reply's fields other than the actions are passed on as they came, unread
+wire::DecodeLimits actions_only() {
+  wire::DecodeLimits limits;
+  limits.keep_key = [](const std::string& key) { return key == "actions"; };
+  return limits;
+}
+
 class ProxyHandler final : public RequestHandler {
  public:
   explicit ProxyHandler(const BestOfNProxy& proxy) : proxy_(proxy) {}
@@ -97,8 +113,8 @@ class ProxyHandler final : public RequestHandler {
     std::vector<ActionChunk> candidates;
     for (int i = 0; i < o.samples; ++i) {
       replies.push_back(upstream_->infer(request));
-      actions.push_back(
-          upstream_actions(wire::decode_message(bytes_of(replies.back())), o, horizon));
+      actions.push_back(upstream_actions(
+          wire::decode_message(bytes_of(replies.back()), actions_only()), o, horizon));
       const std::vector<double> values = actions.back().to_doubles("actions");
       const std::int64_t width = actions.back().shape[1];
       ActionChunk chunk = ActionChunk::Zero(horizon, kStateDim);
@@ -161,6 +177,10 @@ BestOfNProxy::BestOfNProxy(FkSteering steering, ProxyOptions options)
   const OpenpiClient upstream(options_.upstream, options_.upstream_timeout_s,
                               options_.upstream_api_key);
   upstream_metadata_ = upstream.metadata();
+  if (!upstream_metadata_.is_object()) {
+    throw ProtocolError(
+        fmt::format("proxy: the upstream {}'s metadata is not a map", options_.upstream));
+  }
   const auto& horizon = upstream_metadata_["action_horizon"];
   if (!horizon.is_number_integer() || horizon.get<int>() < 1) {
     throw ProtocolError(fmt::format(
@@ -171,6 +191,15 @@ BestOfNProxy::BestOfNProxy(FkSteering steering, ProxyOptions options)
 
 nlohmann::json BestOfNProxy::metadata() const {
   nlohmann::json m = upstream_metadata_;
+  // the pull moves the targets after the upstream filtered them: what its filter promised about
+  // steps no longer holds, so the proxy promises nothing (the robot side filters: tandem's
+  // Controller always does)
+  if (m.contains("safety") && m["safety"].is_object()) {
+    m["safety"]["server_applies"] = nlohmann::json::array();
+    m["safety"]["proxy"] =
+        "tandem proxy changed the upstream's filtered targets (best-of-N, basin pull): filter "
+        "them on the robot side";
+  }
   m["tandem_proxy"] = {{"samples", options_.samples},
                        {"selection", "best-of-N by the basin reward r"},
                        {"pull", steering_.config().pull},

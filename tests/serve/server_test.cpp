@@ -720,6 +720,22 @@ TEST(Proxy, AnswersWithTheBestOfNUpstreamChunksPulledTowardTheBasin) {
         << e.what();
     EXPECT_NE(std::string(e.what()).find("--position-key"), std::string::npos) << e.what();
   }
+  // a position sent as a plain list (which no array header check sees) that is too short
+  wire::MessageWriter short_list;
+  short_list.map(1);
+  short_list.key("observation/state");
+  short_list.json({0.1});
+  try {
+    OpenpiClient other(url_of(front));
+    (void)other.infer(short_list.bytes());
+    ADD_FAILURE() << "a one-number position was read";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("has shape [1], expected [D] or [H, D] with D >= 3"),
+              std::string::npos)
+        << e.what();
+  }
+  // the pull moved the upstream's filtered targets: the proxy promises no server-side filter
+  EXPECT_EQ(client.metadata()["safety"]["server_applies"], nlohmann::json::array());
   // an upstream that is not there: a clear error at start
   ProxyOptions nowhere = po;
   nowhere.upstream = "ws://127.0.0.1:1";
