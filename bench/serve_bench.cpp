@@ -62,18 +62,27 @@ WindowSet camera_windows(int count) {
   return w;
 }
 
-// dit-small-sized: the preset's network, an 8-D state (eef_pos, eef_quat, gripper), no camera
-Policy state_policy() {
+// dit-small-sized: the preset's network, an 8-D state (eef_pos, eef_quat, gripper) and, with
+// `cameras`, two 224 x 224 images; trained one step (the figures need its shape, not its skill)
+Policy bench_policy(bool cameras) {
   RunConfig c = run_config_from_json(
       read_config_file(std::filesystem::path(TANDEM_SOURCE_DIR) / "configs" / "dit-small.yaml"));
   c.policy.window.obs_horizon = 1;
   c.policy.window.state_keys = {"eef_pos", "eef_quat", "gripper"};
   c.policy.window.image_keys = {};
+  WindowSet w = camera_windows(8);
+  if (cameras) {
+    c.policy.window.image_keys = {"front_image", "wrist_image"};
+    c.policy.serve_keys = {{"observation/state", "state"},
+                           {"observation/image", "front_image"},
+                           {"observation/wrist_image", "wrist_image"},
+                           {"prompt", "prompt"}};
+  } else {
+    w.images.clear();
+    w.image_frames.clear();
+  }
   c.train.steps = 1;
   c.train.batch_size = 4;
-  WindowSet w = camera_windows(8);
-  w.images.clear();
-  w.image_frames.clear();
   Trainer trainer(c, w, {}, {});
   return trainer.policy();
 }
@@ -115,19 +124,24 @@ class Serving {
   std::thread thread_;
 };
 
-// bench/serve_hardening.py's answer
-nlohmann::json client(const std::string& arguments) {
-  const std::string out = std::filesystem::temp_directory_path() / "tandem-serve-hardening.json";
-  const std::string command = fmt::format("{} {}/bench/serve_hardening.py {} > {}", TANDEM_PYTHON,
-                                          TANDEM_SOURCE_DIR, arguments, out);
-  if (std::system(command.c_str()) != 0) throw Error("serve_hardening.py " + arguments + " failed");
+// what `script` (in bench/) printed as JSON
+nlohmann::json python_json(const std::string& script, const std::string& arguments) {
+  const std::string out = std::filesystem::temp_directory_path() / "tandem-serve-bench.json";
+  const std::string command = fmt::format("{} {}/bench/{} {} > {}", TANDEM_PYTHON,
+                                          TANDEM_SOURCE_DIR, script, arguments, out);
+  if (std::system(command.c_str()) != 0) throw Error(script + " " + arguments + " failed");
   std::ifstream in(out);
   return nlohmann::json::parse(in);
 }
 
+// bench/serve_hardening.py's answer
+nlohmann::json client(const std::string& arguments) {
+  return python_json("serve_hardening.py", arguments);
+}
+
 int batching(int requests) {
   set_compute_threads(1);
-  const Policy policy = state_policy();
+  const Policy policy = bench_policy(false);
   SteeringConfig steer;  // M = 16, pull on; inside the basin for every request below
   steer.base_outside_basin = false;
   const FkSteering steering(Basins(0.05, {Basin{Eigen::Vector3d(0.3, 0.0, 0.4), 0.5, 50}}), steer);
@@ -164,7 +178,7 @@ int batching(int requests) {
 
 int hostile() {
   set_compute_threads(1);
-  auto served = std::make_shared<const serve::ServedPolicy>(state_policy(), std::nullopt,
+  auto served = std::make_shared<const serve::ServedPolicy>(bench_policy(false), std::nullopt,
                                                             serve::ServeOptions{});
   fmt::print(
       "| frame | server frame limit | answer after (ms) | client send (ms) | answer after the "
@@ -194,7 +208,7 @@ int hostile() {
 
 int fuzz(double seconds) {
   set_compute_threads(1);
-  auto served = std::make_shared<const serve::ServedPolicy>(state_policy(), std::nullopt,
+  auto served = std::make_shared<const serve::ServedPolicy>(bench_policy(false), std::nullopt,
                                                             serve::ServeOptions{});
   serve::ServerConfig config;
   config.max_connections = 64;
@@ -227,25 +241,10 @@ double percentile(std::vector<double> v, double q) {
 
 int roundtrip(int requests) {
   set_compute_threads(1);
-  RunConfig c = run_config_from_json(
-      read_config_file(std::filesystem::path(TANDEM_SOURCE_DIR) / "configs" / "dit-small.yaml"));
-  c.policy.window.obs_horizon = 1;
-  c.policy.window.state_keys = {"eef_pos", "eef_quat", "gripper"};
-  c.policy.window.image_keys = {"front_image", "wrist_image"};
-  c.policy.serve_keys = {{"observation/state", "state"},
-                         {"observation/image", "front_image"},
-                         {"observation/wrist_image", "wrist_image"},
-                         {"prompt", "prompt"}};
-  c.train.steps = 1;
-  c.train.batch_size = 4;
-  Trainer trainer(c, camera_windows(8), {}, {});
-  auto served = std::make_shared<const serve::ServedPolicy>(trainer.policy(), std::nullopt,
+  auto served = std::make_shared<const serve::ServedPolicy>(bench_policy(true), std::nullopt,
                                                             serve::ServeOptions{});
-  serve::ServerConfig config;
-  config.port = 0;
-  serve::PolicyServer server(served, config);
-  std::thread thread([&server] { server.run(); });
-  const std::string url = fmt::format("ws://127.0.0.1:{}", server.port());
+  const Serving serving(served, serve::ServerConfig{});
+  const std::string url = fmt::format("ws://127.0.0.1:{}", serving.port());
 
   // tandem's own client
   RemotePolicy remote(url);
@@ -271,19 +270,8 @@ int roundtrip(int requests) {
   }
 
   // an openpi-style Python client: the same observation, msgpack-numpy, websocket-client
-  const std::string dir = std::filesystem::temp_directory_path() / "tandem-serve-bench.json";
-  const std::string command =
-      fmt::format("{} {}/bench/serve_roundtrip.py {} {} > {}", TANDEM_PYTHON, TANDEM_SOURCE_DIR,
-                  server.port(), requests, dir);
-  const int rc = std::system(command.c_str());
-  server.stop();
-  thread.join();
-  if (rc != 0) {
-    fmt::print(stderr, "serve_roundtrip.py failed ({})\n", rc);
-    return 1;
-  }
-  std::ifstream in(dir);
-  const nlohmann::json py = nlohmann::json::parse(in);
+  const nlohmann::json py =
+      python_json("serve_roundtrip.py", fmt::format("{} {}", serving.port(), requests));
   fmt::print(
       "| client | requests | total median (ms) | policy inference median (ms) | overhead median "
       "(ms) | overhead p90 (ms) |\n");

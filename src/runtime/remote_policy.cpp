@@ -4,11 +4,17 @@
 
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
 
 #include "tandem/core/error.hpp"
 #include "tandem/runtime/local_policy.hpp"
 
 namespace tandem {
+
+std::string api_key_from_environment() {
+  const char* key = std::getenv("TANDEM_API_KEY");
+  return key ? key : "";
+}
 
 RemotePolicy::RemotePolicy(const std::string& url, double timeout_s, const std::string& api_key)
     : client_(url, timeout_s, api_key) {

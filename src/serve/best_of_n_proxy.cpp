@@ -44,6 +44,19 @@ std::pair<std::int64_t, std::int64_t> rows_and_width(const wire::NdArray& a) {
   return {0, 0};
 }
 
+// refuses a position array that is not float, [D] or [H, D] with the position inside each row,
+// or larger than a state can be; from its header (before its data is copied) or once decoded
+void check_position_array(const std::string& key, const wire::NdArray& a, const ProxyOptions& o) {
+  const auto [rows, width] = rows_and_width(a);
+  if ((a.dtype != "<f4" && a.dtype != "<f8") || rows < 1 || width < o.position_index + 3 ||
+      rows * width > (1 << 16)) {
+    throw ProtocolError(fmt::format(
+        "\"{}\" has dtype {} and shape {}, expected a float32 or float64 array [D] or [H, D] "
+        "with D >= {} (the end-effector position from entry {}; tandem proxy --position-index)",
+        key, a.dtype, a.shape_text(), o.position_index + 3, o.position_index));
+  }
+}
+
 // the observed end-effector position: three entries of the position array's last row
 Eigen::Vector3d observed_position(const wire::Message& observation, const ProxyOptions& o) {
   const auto it = observation.find(o.position_key);
@@ -55,16 +68,10 @@ Eigen::Vector3d observed_position(const wire::Message& observation, const ProxyO
         "(tandem proxy --position-key)",
         o.position_key));
   }
-  // a plain list or numpy scalar decodes without passing check_array: its size is checked here
+  // a plain list or numpy scalar decodes without passing check_array
+  check_position_array(o.position_key, *a, o);
   const auto [rows, width] = rows_and_width(*a);
   const std::vector<double> values = a->to_doubles(o.position_key);
-  if (rows < 1 || width < o.position_index + 3 ||
-      values.size() != static_cast<std::size_t>(rows * width)) {
-    throw ProtocolError(fmt::format(
-        "proxy: \"{}\" has shape {}, expected [D] or [H, D] with D >= {} (the end-effector "
-        "position from entry {}; tandem proxy --position-index)",
-        o.position_key, a->shape_text(), o.position_index + 3, o.position_index));
-  }
   const std::size_t at = static_cast<std::size_t>((rows - 1) * width + o.position_index);
   const Eigen::Vector3d p(values[at], values[at + 1], values[at + 2]);
   if (!p.allFinite()) {
@@ -109,18 +116,22 @@ class ProxyHandler final : public RequestHandler {
     const auto start = std::chrono::steady_clock::now();
     const std::string request(reinterpret_cast<const char*>(frame.data()), frame.size());
     std::vector<std::string> replies;
-    std::vector<wire::NdArray> actions;
+    std::vector<std::vector<std::int64_t>> shapes;
+    std::vector<std::vector<double>> values;  // each reply's actions, row-major
     std::vector<ActionChunk> candidates;
+    // entry k of the position in row h of a reply's actions
+    const auto position = [&o](std::int64_t width, int h, int k) {
+      return static_cast<std::size_t>(h * width + o.action_position_index + k);
+    };
     for (int i = 0; i < o.samples; ++i) {
       replies.push_back(upstream_->infer(request));
-      actions.push_back(upstream_actions(
-          wire::decode_message(bytes_of(replies.back()), actions_only()), o, horizon));
-      const std::vector<double> values = actions.back().to_doubles("actions");
-      const std::int64_t width = actions.back().shape[1];
+      const wire::NdArray a = upstream_actions(
+          wire::decode_message(bytes_of(replies.back()), actions_only()), o, horizon);
+      values.push_back(a.to_doubles("actions"));
+      shapes.push_back(a.shape);
       ActionChunk chunk = ActionChunk::Zero(horizon, kStateDim);
       for (int h = 0; h < horizon; ++h) {
-        for (int k = 0; k < 3; ++k)
-          chunk(h, k) = values[static_cast<std::size_t>(h * width + o.action_position_index + k)];
+        for (int k = 0; k < 3; ++k) chunk(h, k) = values.back()[position(a.shape[1], h, k)];
       }
       if (!chunk.allFinite())
         throw ProtocolError(fmt::format("proxy: the upstream {} sent NaN/Inf actions", o.upstream));
@@ -132,12 +143,9 @@ class ProxyHandler final : public RequestHandler {
     const SteeringResult r = proxy_.steering().best_of(candidates, ActionMask(), current);
     const auto chosen = static_cast<std::size_t>(r.chosen_particle);
     // the chosen reply as it came, its actions' positions replaced by the pulled ones
-    const wire::NdArray& picked = actions[chosen];
-    std::vector<double> values = picked.to_doubles("actions");
-    const std::int64_t width = picked.shape[1];
+    std::vector<double>& picked = values[chosen];
     for (int h = 0; h < horizon; ++h) {
-      for (int k = 0; k < 3; ++k)
-        values[static_cast<std::size_t>(h * width + o.action_position_index + k)] = r.chunk(h, k);
+      for (int k = 0; k < 3; ++k) picked[position(shapes[chosen][1], h, k)] = r.chunk(h, k);
     }
     nlohmann::json rewards = nlohmann::json::array();
     for (const RewardTerms& t : r.final_terms) rewards.push_back(t.total());
@@ -148,7 +156,7 @@ class ProxyHandler final : public RequestHandler {
     for (const auto& [key, value] : entries) {
       w.key(key);
       if (key == "actions") {
-        w.array(wire::NdArray::from_doubles(values, picked.shape));
+        w.array(wire::NdArray::from_doubles(picked, shapes[chosen]));
       } else {
         w.packed(value);
       }
@@ -215,15 +223,7 @@ wire::DecodeLimits BestOfNProxy::decode_limits() const {
   wire::DecodeLimits limits;
   limits.keep_key = [key = options_.position_key](const std::string& k) { return k == key; };
   limits.check_array = [o = options_](const std::string& key, const wire::NdArray& header) {
-    if (key != o.position_key) return;
-    const auto [rows, width] = rows_and_width(header);
-    if ((header.dtype != "<f4" && header.dtype != "<f8") || rows < 1 ||
-        width < o.position_index + 3 || rows * width > (1 << 16)) {
-      throw ProtocolError(fmt::format(
-          "\"{}\" has dtype {} and shape {}, expected a float32 or float64 array [D] or [H, D] "
-          "with D >= {} (the end-effector position from entry {}; tandem proxy --position-index)",
-          key, header.dtype, header.shape_text(), o.position_index + 3, o.position_index));
-    }
+    if (key == o.position_key) check_position_array(key, header, o);
   };
   return limits;
 }

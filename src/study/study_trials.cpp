@@ -3,7 +3,6 @@
 #include <fmt/format.h>
 
 #include <atomic>
-#include <cstdlib>
 #include <exception>
 #include <map>
 #include <mutex>
@@ -136,22 +135,18 @@ void run_trials(const std::vector<TrialSpec>& trials, const TrialRunOptions& opt
   if (options.jobs < 1) throw ConfigError(fmt::format("--jobs must be >= 1, got {}", options.jobs));
   std::optional<Basins> basins;
   for (const TrialSpec& t : trials) {
-    if (t.condition.steered() && is_served(t.policy)) {
+    if (!t.condition.steered()) continue;
+    if (is_served(t.policy)) {
       throw ConfigError(fmt::format(
           "condition {}: the policy behind {} is steered by its server (tandem serve --steer "
           "--pull, or tandem proxy); give unsteered conditions",
           t.condition.name, t.policy.string()));
     }
-  }
-  for (const TrialSpec& t : trials) {
-    if (t.condition.steered()) {
-      if (options.basins.empty()) {
-        throw ConfigError(fmt::format("condition {} steers or pulls: give --basins basins.json",
-                                      t.condition.name));
-      }
-      basins.emplace(Basins::load(options.basins));
-      break;
+    if (options.basins.empty()) {
+      throw ConfigError(
+          fmt::format("condition {} steers or pulls: give --basins basins.json", t.condition.name));
     }
+    if (!basins) basins.emplace(Basins::load(options.basins));
   }
   std::atomic<std::size_t> next{0};
   std::atomic<int> done{0};
@@ -166,10 +161,9 @@ void run_trials(const std::vector<TrialSpec>& trials, const TrialRunOptions& opt
         const TrialSpec& t = trials[i];
         if (is_served(t.policy)) {
           auto& server = servers[t.policy];
-          if (!server) {
-            const char* key = std::getenv("TANDEM_API_KEY");
-            server = std::make_unique<RemotePolicy>(t.policy.string(), 60.0, key ? key : "");
-          }
+          if (!server)
+            server =
+                std::make_unique<RemotePolicy>(t.policy.string(), 60.0, api_key_from_environment());
           consume(i, run_trial(t, options.latency_s, *server, server->horizon(),
                                server->policy_rate_hz()));
         } else {

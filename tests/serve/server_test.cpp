@@ -730,7 +730,9 @@ TEST(Proxy, AnswersWithTheBestOfNUpstreamChunksPulledTowardTheBasin) {
     (void)other.infer(short_list.bytes());
     ADD_FAILURE() << "a one-number position was read";
   } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("has shape [1], expected [D] or [H, D] with D >= 3"),
+    EXPECT_NE(std::string(e.what()).find(
+                  "\"observation/state\" has dtype <f8 and shape [1], expected a float32 or "
+                  "float64 array [D] or [H, D] with D >= 3"),
               std::string::npos)
         << e.what();
   }

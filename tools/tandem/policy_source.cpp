@@ -1,7 +1,5 @@
 #include "policy_source.hpp"
 
-#include <cstdlib>
-
 #include "tandem/core/error.hpp"
 #include "tandem/policy/threads.hpp"
 #include "tandem/runtime/local_policy.hpp"
@@ -26,9 +24,7 @@ std::unique_ptr<ChunkPolicy> make_policy(const PolicySource& o, double& policy_r
       throw ConfigError(
           "with --remote the server samples and steers: start `tandem serve` with --steer/--pull");
     }
-    // the key from the environment, so that it stays out of `ps` and shell history
-    const char* key = std::getenv("TANDEM_API_KEY");
-    auto remote = std::make_unique<RemotePolicy>(o.remote, 10.0, key ? key : "");
+    auto remote = std::make_unique<RemotePolicy>(o.remote, 10.0, api_key_from_environment());
     policy_rate_hz = remote->policy_rate_hz();
     return remote;
   }

@@ -14,6 +14,10 @@
 
 namespace tandem {
 
+/// The API key from $TANDEM_API_KEY (empty when unset): a key kept out of `ps` and shell
+/// history, for RemotePolicy's callers.
+[[nodiscard]] std::string api_key_from_environment();
+
 /// A remote policy:
 ///
 ///   RemotePolicy remote("ws://127.0.0.1:8000");
