@@ -96,6 +96,61 @@ void BM_DitTrainStep(benchmark::State& state) {
 }
 BENCHMARK(BM_DitTrainStep)->Unit(benchmark::kMillisecond)->Iterations(3);
 
+// The two camera encoders of a vision policy at batch 64 x 2 frames: forward, backward of a
+// stand-in loss and AdamW, the part of a dit-vision step that grows with the images. Arguments:
+// trunk width, image side (cropped by 8 pixels, as 84 -> 76). bench/vision_reference.py times the
+// same in python3-torch.
+void BM_VisionEncoderTrainStep(benchmark::State& state) {
+  const auto width = static_cast<int>(state.range(0));
+  const auto side = static_cast<int>(state.range(1));
+  set_compute_threads(1);
+  torch::manual_seed(1);
+  const VisionConfig config{.width = width, .crop_height = side - 8, .crop_width = side - 8};
+  std::vector<VisualEncoder> cameras{VisualEncoder(config), VisualEncoder(config)};
+  std::vector<torch::Tensor> parameters;
+  for (VisualEncoder& c : cameras) {
+    c->train();
+    for (const torch::Tensor& p : c->parameters()) parameters.push_back(p);
+  }
+  torch::optim::AdamW optimizer(parameters, torch::optim::AdamWOptions(3e-4));
+  const torch::Tensor images = torch::rand({128, 3, side, side}) * 2 - 1;
+  for (auto _ : state) {
+    optimizer.zero_grad();
+    torch::Tensor loss = torch::zeros({});
+    for (VisualEncoder& c : cameras) loss = loss + c(images).square().mean();
+    loss.backward();
+    optimizer.step();
+  }
+  state.counters["images_per_s"] =
+      benchmark::Counter(256, benchmark::Counter::kIsIterationInvariantRate);
+}
+BENCHMARK(BM_VisionEncoderTrainStep)
+    ->Args({16, 84})
+    ->Args({16, 64})
+    ->Args({32, 84})
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(3);
+
+// What a vision policy's chunk adds: both cameras' two frames encoded once (centre crop).
+void BM_VisionEncode(benchmark::State& state) {
+  const auto width = static_cast<int>(state.range(0));
+  const auto side = static_cast<int>(state.range(1));
+  set_compute_threads(1);
+  const VisionConfig config{.width = width, .crop_height = side - 8, .crop_width = side - 8};
+  std::vector<VisualEncoder> cameras{VisualEncoder(config), VisualEncoder(config)};
+  for (VisualEncoder& c : cameras) c->eval();
+  const torch::Tensor images = torch::rand({2, 3, side, side}) * 2 - 1;
+  torch::InferenceMode guard;
+  for (auto _ : state) {
+    for (VisualEncoder& c : cameras) benchmark::DoNotOptimize(c(images));
+  }
+}
+BENCHMARK(BM_VisionEncode)
+    ->Args({16, 84})
+    ->Args({16, 64})
+    ->Args({32, 84})
+    ->Unit(benchmark::kMillisecond);
+
 }  // namespace
 }  // namespace tandem
 BENCHMARK_MAIN();

@@ -6,7 +6,9 @@ policy:
   obs_horizon: 2
   t_pred: 16
   policy_rate_hz: 10
-  # the robot, the person's hands and every task object; "*" patterns resolve against the dataset
+  # observation: privileged state, i.e. the robot, the exact positions of the person's hands and of
+  # every task object (no real robot knows these); "*" patterns resolve against the dataset.
+  # configs/dit-vision.yaml sees what the paper's robot sees instead.
   state_keys: [eef_pos, gripper, hand_left_pos, hand_right_pos, "*_pos"]
   image_keys: []
   action_mask: delta_position

@@ -51,6 +51,7 @@ if(TARGET tandem::policy)
   tandem_test(tandem_policy_tests LIBRARIES tandem::policy SOURCES
     policy/policy_test.cpp
     policy/samplers_test.cpp
+    policy/vision_test.cpp
     policy/synthetic_data.cpp
   )
   target_compile_definitions(tandem_policy_tests PRIVATE TANDEM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
+#include <algorithm>
 #include <fstream>
 #include <limits>
 #include <sstream>
@@ -197,6 +198,26 @@ void load_weights(torch::nn::Module& module, const fs::path& file) {
   }
   torch::NoGradGuard no_grad;
   load_module(module, archive, file, "");
+}
+
+std::vector<ImageSize> image_sizes(const CheckpointMeta& meta) {
+  const nlohmann::json shapes = meta.dataset.value("image_shapes", nlohmann::json::object());
+  std::vector<ImageSize> sizes;
+  for (const std::string& key : meta.config.policy.window.image_keys) {
+    const auto it = shapes.find(key);
+    const bool valid = it != shapes.end() && it->is_array() && it->size() == 3 &&
+                       std::all_of(it->begin(), it->end(),
+                                   [](const nlohmann::json& d) { return d.is_number_integer(); }) &&
+                       (*it)[0].get<int>() > 0 && (*it)[1].get<int>() > 0 && (*it)[2] == 3;
+    if (!valid) {
+      throw DataError(fmt::format(
+          "checkpoint: dataset.json image_shapes[\"{}\"] must be [height, width, 3], got {} "
+          "(retrain with this tandem version)",
+          key, it == shapes.end() ? std::string("nothing") : it->dump()));
+    }
+    sizes.push_back({(*it)[0].get<int>(), (*it)[1].get<int>()});
+  }
+  return sizes;
 }
 
 }  // namespace tandem

@@ -1,9 +1,13 @@
 #include "tandem/policy/networks.hpp"
 
+#include <fmt/format.h>
+
 #include <Eigen/Core>
 #include <cmath>
 #include <numbers>
 #include <string>
+
+#include "tandem/core/error.hpp"
 
 namespace tandem {
 
@@ -108,18 +112,118 @@ torch::Tensor attend_cpu(const torch::Tensor& q, const torch::Tensor& k, const t
   return y;
 }
 
+torch::Tensor crop_images(const torch::Tensor& images, int height, int width, bool random) {
+  const auto n = images.size(0);
+  const auto h = images.size(2);
+  const auto w = images.size(3);
+  if (height > h || width > w) {
+    throw DataError(
+        fmt::format("policy: a {} x {} crop does not fit {} x {} images", height, width, h, w));
+  }
+  if (height == h && width == w) return images;
+  if (!random) {
+    const auto top = static_cast<int64_t>(std::nearbyint(static_cast<double>(h - height) / 2.0));
+    const auto left = static_cast<int64_t>(std::nearbyint(static_cast<double>(w - width) / 2.0));
+    return images.narrow(2, top, height).narrow(3, left, width);
+  }
+  const torch::Tensor tops =
+      (torch::rand({n}, torch::kFloat64) * (h - height)).floor().to(torch::kInt64);
+  const torch::Tensor lefts =
+      (torch::rand({n}, torch::kFloat64) * (w - width)).floor().to(torch::kInt64);
+  std::vector<torch::Tensor> crops;
+  crops.reserve(static_cast<std::size_t>(n));
+  for (int64_t i = 0; i < n; ++i) {
+    crops.push_back(images[i]
+                        .narrow(1, tops[i].item<int64_t>(), height)
+                        .narrow(2, lefts[i].item<int64_t>(), width));
+  }
+  return torch::stack(crops);
+}
+
+namespace {
+
+nn::Conv2d conv(int in, int out, int kernel, int stride) {
+  nn::Conv2d c(nn::Conv2dOptions(in, out, kernel).stride(stride).padding(kernel / 2).bias(false));
+  // torchvision's ResNet initialisation (Diffusion Policy trains it from there)
+  torch::NoGradGuard guard;
+  nn::init::kaiming_normal_(c->weight, 0.0, torch::kFanOut, torch::kReLU);
+  return c;
+}
+
+nn::GroupNorm group_norm(int channels) {
+  return nn::GroupNorm(nn::GroupNormOptions(channels / 16, channels).eps(1e-5));
+}
+
+}  // namespace
+
+VisualEncoderImpl::VisualEncoderImpl(const VisionConfig& config) : config_(config) {
+  stem_ = register_module("stem", conv(3, config.width, 7, 2));
+  stem_norm_ = register_module("stem_norm", group_norm(config.width));
+  int in = config.width;
+  for (std::size_t stage = 0; stage < config.blocks.size(); ++stage) {
+    const int out = config.width << stage;
+    for (int b = 0; b < config.blocks[stage]; ++b) {
+      const int stride = stage > 0 && b == 0 ? 2 : 1;
+      const std::string n = fmt::format("stage{}_block{}", stage, b);
+      Block block;
+      block.conv1 = register_module(n + "_conv1", conv(in, out, 3, stride));
+      block.norm1 = register_module(n + "_norm1", group_norm(out));
+      block.conv2 = register_module(n + "_conv2", conv(out, out, 3, 1));
+      block.norm2 = register_module(n + "_norm2", group_norm(out));
+      if (stride != 1 || in != out) {
+        block.downsample = register_module(n + "_downsample", conv(in, out, 1, stride));
+        block.downsample_norm = register_module(n + "_downsample_norm", group_norm(out));
+      }
+      blocks_.push_back(block);
+      in = out;
+    }
+  }
+  keypoint_maps_ =
+      register_module("keypoint_maps", nn::Conv2d(nn::Conv2dOptions(in, config.keypoints, 1)));
+  projection_ = register_module("projection", nn::Linear(2 * config.keypoints, config.features));
+}
+
+torch::Tensor VisualEncoderImpl::keypoints(const torch::Tensor& images) {
+  torch::Tensor x = images;
+  if (config_.crop_height > 0) {
+    x = crop_images(x, config_.crop_height, config_.crop_width, is_training());
+  }
+  x = torch::relu(stem_norm_(stem_(x)));
+  x = torch::max_pool2d(x, 3, 2, 1);
+  for (Block& block : blocks_) {
+    const torch::Tensor identity =
+        block.downsample ? block.downsample_norm(block.downsample(x)) : x;
+    x = torch::relu(block.norm1(block.conv1(x)));
+    x = torch::relu(block.norm2(block.conv2(x)) + identity);
+  }
+  const torch::Tensor maps = keypoint_maps_(x);  // [N, K, h, w]
+  const auto n = maps.size(0);
+  const auto k = maps.size(1);
+  const auto h = maps.size(2);
+  const auto w = maps.size(3);
+  // softmax over each map's h * w cells (temperature 1), then the expected grid position
+  const torch::Tensor attention = torch::softmax(maps.reshape({n, k, h * w}), -1);
+  const auto options = maps.options();
+  const torch::Tensor xs = torch::linspace(-1.0, 1.0, w, options).repeat({h});
+  const torch::Tensor ys = torch::linspace(-1.0, 1.0, h, options).repeat_interleave(w);
+  const torch::Tensor expected_x = (attention * xs).sum(-1);
+  const torch::Tensor expected_y = (attention * ys).sum(-1);
+  return torch::stack({expected_x, expected_y}, -1).reshape({n, 2 * k});  // x0, y0, x1, ...
+}
+
+torch::Tensor VisualEncoderImpl::forward(const torch::Tensor& images) {
+  return torch::relu(projection_(keypoints(images)));
+}
+
 ObservationEncoderImpl::ObservationEncoderImpl(const PolicyConfig& config, int state_dim) {
   const int e = config.model.hidden;
   state_mlp_ = register_module(
       "state_mlp", nn::Sequential(nn::Linear(state_dim, e), nn::SiLU(), nn::Linear(e, e)));
-  const int c = config.model.image_channels;
   for (std::size_t i = 0; i < config.window.image_keys.size(); ++i) {
-    cameras_.push_back(register_module(
-        "camera" + std::to_string(i),
-        nn::Sequential(nn::Conv2d(nn::Conv2dOptions(3, 16, 5).stride(2).padding(2)), nn::ReLU(),
-                       nn::Conv2d(nn::Conv2dOptions(16, c, 3).stride(2).padding(1)), nn::ReLU(),
-                       nn::Conv2d(nn::Conv2dOptions(c, c, 3).stride(2).padding(1)), nn::ReLU(),
-                       nn::AdaptiveAvgPool2d(1), nn::Flatten(), nn::Linear(c, e))));
+    const std::string n = "camera" + std::to_string(i);
+    cameras_.push_back(register_module(n, VisualEncoder(config.model.vision)));
+    camera_tokens_.push_back(
+        register_module(n + "_token", nn::Linear(config.model.vision.features, e)));
   }
   const int tokens = config.window.obs_horizon * (1 + static_cast<int>(cameras_.size()));
   position_ = register_parameter("position", torch::randn({1, tokens, e}) * 0.02);
@@ -142,7 +246,7 @@ torch::Tensor ObservationEncoderImpl::forward(const ObservationTensors& obs) {
   for (std::size_t i = 0; i < cameras_.size(); ++i) {
     const torch::Tensor& img = obs.images.at(i);
     const torch::Tensor flat = img.reshape({b * h, img.size(2), img.size(3), img.size(4)});
-    tokens.push_back(cameras_[i]->forward(flat).view({b, h, -1}));
+    tokens.push_back(camera_tokens_[i](cameras_[i](flat)).view({b, h, -1}));
   }
   torch::Tensor x = torch::cat(tokens, 1) + position_;
   for (Layer& layer : layers_) {

@@ -38,7 +38,7 @@ ObservationTensors observation_tensors(const Normalizer& normalizer, int obs_hor
         torch::from_blob(const_cast<std::uint8_t*>(series.pixels.data()),
                          {b, obs_horizon, series.height, series.width, 3}, torch::kUInt8);
     out.images.push_back(
-        bytes.permute({0, 1, 4, 2, 3}).to(torch::kFloat32).div(255.0).contiguous());
+        bytes.permute({0, 1, 4, 2, 3}).to(torch::kFloat32).div(127.5).sub(1.0).contiguous());
   }
   return out;
 }
@@ -65,7 +65,9 @@ Policy Policy::load(const std::filesystem::path& path) {
 }
 
 Policy::Policy(CheckpointMeta meta, PolicyNetwork network)
-    : meta_(std::make_shared<const CheckpointMeta>(std::move(meta))), network_(std::move(network)) {
+    : meta_(std::make_shared<const CheckpointMeta>(std::move(meta))),
+      image_sizes_(tandem::image_sizes(*meta_)),
+      network_(std::move(network)) {
   network_->eval();
 }
 
@@ -100,6 +102,16 @@ std::unique_ptr<Sampler> Policy::bind(const PolicyObservation& observation,
   if (observation.images.size() != c.window.image_keys.size()) {
     throw DataError(fmt::format("policy: expected {} camera images per observation, got {}",
                                 c.window.image_keys.size(), observation.images.size()));
+  }
+  for (std::size_t i = 0; i < observation.images.size(); ++i) {
+    const ImageSeries& series = observation.images[i];
+    const ImageSize& trained = image_sizes_[i];
+    if (series.height != trained.height || series.width != trained.width) {
+      throw DataError(fmt::format(
+          "policy: camera image \"{}\" is {} x {} (height x width), the policy was trained on "
+          "{} x {}: render or resize the camera to the checkpoint's size",
+          c.window.image_keys[i], series.height, series.width, trained.height, trained.width));
+    }
   }
   torch::InferenceMode guard;
   const ObservationTensors obs = observation_tensors(meta_->states, c.window.obs_horizon,

@@ -1,8 +1,10 @@
 #include "tandem/policy/policy_config.hpp"
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 #include <yaml-cpp/yaml.h>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <set>
@@ -146,8 +148,23 @@ void PolicyConfig::validate() const {
           fmt::format("policy.model.decoder_layers must be >= 1, got {}", model.decoder_layers));
   require(model.mlp_ratio >= 1,
           fmt::format("policy.model.mlp_ratio must be >= 1, got {}", model.mlp_ratio));
-  require(model.image_channels >= 4,
-          fmt::format("policy.model.image_channels must be >= 4, got {}", model.image_channels));
+  const VisionConfig& v = model.vision;
+  require(v.width >= 16 && v.width % 16 == 0,
+          fmt::format("policy.model.vision.width must be a multiple of 16 (GroupNorm takes 16 "
+                      "channels per group), got {}",
+                      v.width));
+  require(!v.blocks.empty() && v.blocks.size() <= 4 &&
+              std::all_of(v.blocks.begin(), v.blocks.end(), [](int b) { return b >= 1; }),
+          fmt::format("policy.model.vision.blocks must list 1 to 4 stages of >= 1 block, got [{}]",
+                      fmt::join(v.blocks, ", ")));
+  require(v.keypoints >= 1,
+          fmt::format("policy.model.vision.keypoints must be >= 1, got {}", v.keypoints));
+  require(v.features >= 1,
+          fmt::format("policy.model.vision.features must be >= 1, got {}", v.features));
+  require(v.crop_height >= 0 && v.crop_width >= 0 && (v.crop_height == 0) == (v.crop_width == 0),
+          fmt::format("policy.model.vision.crop_height and crop_width must both be 0 (no crop) or "
+                      "both positive, got {} and {}",
+                      v.crop_height, v.crop_width));
   window.validate();
   diffusion.validate();
   require(flow_steps >= 1, fmt::format("policy.flow_steps must be >= 1, got {}", flow_steps));
@@ -223,6 +240,7 @@ RunConfig run_config_from_json(const nlohmann::json& j) {
   if (const auto* p = root.child("policy")) {
     Fields f(*p, "policy");
     PolicyConfig& pc = c.policy;
+    bool legacy_camera_cnn = false;
     if (const auto* m = f.child("model")) {
       Fields mf(*m, "policy.model");
       std::string type = "dit";
@@ -233,13 +251,30 @@ RunConfig run_config_from_json(const nlohmann::json& j) {
       mf.get("encoder_layers", pc.model.encoder_layers);
       mf.get("decoder_layers", pc.model.decoder_layers);
       mf.get("mlp_ratio", pc.model.mlp_ratio);
-      mf.get("image_channels", pc.model.image_channels);
+      // checkpoints before VisualEncoder saved the old camera CNN's width: harmless for state
+      // policies, whose weights are unchanged
+      legacy_camera_cnn = mf.child("image_channels") != nullptr;
+      if (const auto* v = mf.child("vision")) {
+        Fields vf(*v, "policy.model.vision");
+        VisionConfig& vc = pc.model.vision;
+        vf.get("width", vc.width);
+        vf.get("blocks", vc.blocks);
+        vf.get("keypoints", vc.keypoints);
+        vf.get("features", vc.features);
+        vf.get("crop_height", vc.crop_height);
+        vf.get("crop_width", vc.crop_width);
+      }
     }
     f.get("obs_horizon", pc.window.obs_horizon);
     f.get("t_pred", pc.window.t_pred);
     f.get("policy_rate_hz", pc.window.policy_rate_hz);
     f.get("state_keys", pc.window.state_keys);
     f.get("image_keys", pc.window.image_keys);
+    if (legacy_camera_cnn && !pc.window.image_keys.empty()) {
+      throw ConfigError(
+          "policy.model.image_channels: this image policy was trained with the camera CNN that "
+          "policy.model.vision (a ResNet encoder) replaced; retrain it with this tandem version");
+    }
     if (const auto* mask = f.child("action_mask")) pc.window.mask = parse_mask(*mask);
     std::string state_norm = to_string(pc.state_normalization);
     std::string action_norm = to_string(pc.action_normalization);
@@ -306,7 +341,13 @@ nlohmann::json to_json(const RunConfig& c) {
           {"encoder_layers", p.model.encoder_layers},
           {"decoder_layers", p.model.decoder_layers},
           {"mlp_ratio", p.model.mlp_ratio},
-          {"image_channels", p.model.image_channels}}},
+          {"vision",
+           {{"width", p.model.vision.width},
+            {"blocks", p.model.vision.blocks},
+            {"keypoints", p.model.vision.keypoints},
+            {"features", p.model.vision.features},
+            {"crop_height", p.model.vision.crop_height},
+            {"crop_width", p.model.vision.crop_width}}}}},
         {"obs_horizon", p.window.obs_horizon},
         {"t_pred", p.window.t_pred},
         {"policy_rate_hz", p.window.policy_rate_hz},

@@ -103,8 +103,16 @@ Trainer::Trainer(RunConfig config, WindowSet train, WindowSet valid, nlohmann::j
     for (std::size_t i = 0; i < p.window.state_keys.size(); ++i)
       meta_.dataset["state_widths"][p.window.state_keys[i]] = train_.state_widths[i];
   }
-  for (const auto& [key, series] : train_.images)
+  const VisionConfig& v = p.model.vision;
+  for (const auto& [key, series] : train_.images) {
     meta_.dataset["image_shapes"][key] = {series.height, series.width, 3};
+    if (v.crop_height > series.height || v.crop_width > series.width) {
+      throw ConfigError(fmt::format(
+          "policy.model.vision crop {} x {} does not fit the dataset's \"{}\" images of {} x {} "
+          "(height x width)",
+          v.crop_height, v.crop_width, key, series.height, series.width));
+    }
+  }
   const Eigen::MatrixXd raw_states =
       Eigen::Map<const FrameMatrix>(train_.states.data(),
                                     train_.states.rows() * p.window.obs_horizon, train_.state_dim)

@@ -9,20 +9,22 @@ namespace tandem {
 LocalPolicy::LocalPolicy(Policy policy, std::optional<FkSteering> steering)
     : policy_(std::move(policy)), steering_(std::move(steering)) {}
 
-std::vector<std::string> LocalPolicy::cameras() const {
-  return camera_names(policy_.config().window.image_keys);
+std::vector<Camera> LocalPolicy::cameras() const {
+  return policy_cameras(policy_.config().window.image_keys, policy_.image_sizes());
 }
 
-std::vector<std::string> camera_names(const std::vector<std::string>& image_keys) {
-  std::vector<std::string> names;
-  for (const std::string& key : image_keys) {
+std::vector<Camera> policy_cameras(const std::vector<std::string>& image_keys,
+                                   const std::vector<ImageSize>& sizes) {
+  std::vector<Camera> cameras;
+  for (std::size_t i = 0; i < image_keys.size(); ++i) {
+    const std::string& key = image_keys[i];
     if (!key.ends_with("_image")) {
       throw ConfigError(
           fmt::format("policy image key \"{}\" must name a camera as <camera>_image", key));
     }
-    names.push_back(key.substr(0, key.size() - 6));
+    cameras.push_back({key.substr(0, key.size() - 6), sizes.at(i).height, sizes.at(i).width});
   }
-  return names;
+  return cameras;
 }
 
 PolicyObservation policy_observation(const std::deque<ObservationFrame>& history,

@@ -32,8 +32,11 @@ RemotePolicy::RemotePolicy(const std::string& url, double timeout_s, const std::
     window_.policy_rate_hz = rate.get<double>();
   }
   for (const wire::Field& f : schema_.fields()) {
-    if (f.input != "state" && f.input != "prompt" && f.input != "eef_quat")
+    if (f.input != "state" && f.input != "prompt" && f.input != "eef_quat") {
       window_.image_keys.push_back(f.input);
+      // the schema checked image fields to be [H, height, width, 3]
+      image_sizes_.push_back({static_cast<int>(f.shape[1]), static_cast<int>(f.shape[2])});
+    }
   }
   if (!metadata.contains("action_horizon") || !metadata["action_horizon"].is_number_integer())
     throw ProtocolError(fmt::format("remote policy {}: metadata has no action_horizon", url));
@@ -41,7 +44,9 @@ RemotePolicy::RemotePolicy(const std::string& url, double timeout_s, const std::
 
 int RemotePolicy::horizon() const { return client_.metadata()["action_horizon"].get<int>(); }
 
-std::vector<std::string> RemotePolicy::cameras() const { return camera_names(window_.image_keys); }
+std::vector<Camera> RemotePolicy::cameras() const {
+  return policy_cameras(window_.image_keys, image_sizes_);
+}
 
 ChunkDecision RemotePolicy::decide(const std::deque<ObservationFrame>& history, Rng& /*rng*/) {
   const PolicyObservation obs = policy_observation(history, window_);

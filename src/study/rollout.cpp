@@ -33,8 +33,8 @@ ControllerConfig RolloutConfig::controller() const {
 
 namespace {
 
-sim::EnvOptions env_options(const RolloutConfig& c) {
-  sim::EnvOptions o = c.env;
+sim::EnvOptions env_options(const RolloutConfig& c, const ChunkPolicy& policy) {
+  sim::EnvOptions o = with_camera_size(c.env, policy.cameras());
   o.control_hz = c.ticks_per_action * c.executor.speed * c.executor.policy_rate_hz;
   return o;
 }
@@ -42,7 +42,7 @@ sim::EnvOptions env_options(const RolloutConfig& c) {
 }  // namespace
 
 Rollout::Rollout(const RolloutConfig& config, ChunkPolicy& policy)
-    : config_(config), policy_(policy), env_((config_.validate(), env_options(config_))) {
+    : config_(config), policy_(policy), env_((config_.validate(), env_options(config_, policy))) {
   if (policy_.horizon() < config_.executor.t_pred) {
     throw ConfigError(
         fmt::format("rollout: the policy predicts {} actions, the executor needs T_p = {}",

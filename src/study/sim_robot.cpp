@@ -1,7 +1,10 @@
 #include "tandem/study/sim_robot.hpp"
 
+#include <fmt/format.h>
+
 #include <thread>
 
+#include "tandem/core/error.hpp"
 #include "tandem/sim/recorder.hpp"
 
 namespace tandem {
@@ -14,7 +17,42 @@ double seconds_since(std::chrono::steady_clock::time_point start) {
 
 }  // namespace
 
+sim::EnvOptions with_camera_size(sim::EnvOptions options, const std::vector<Camera>& cameras) {
+  for (const Camera& c : cameras) {
+    if (c.height != cameras.front().height || c.width != cameras.front().width) {
+      throw ConfigError(fmt::format(
+          "the policy reads camera \"{}\" at {} x {} and \"{}\" at {} x {}; the simulator "
+          "renders every camera at one size",
+          cameras.front().name, cameras.front().height, cameras.front().width, c.name, c.height,
+          c.width));
+    }
+  }
+  if (!cameras.empty()) {
+    options.image_height = cameras.front().height;
+    options.image_width = cameras.front().width;
+  }
+  return options;
+}
+
 SimRobot::SimRobot(sim::Env& env, SimRobotOptions options) : env_(env), options_(options) {}
+
+void SimRobot::set_cameras(const std::vector<Camera>& cameras) {
+  const sim::EnvOptions& o = env_.options();
+  cameras_.clear();
+  for (const Camera& c : cameras) {
+    if (c.name != "scene" && c.name != "wrist") {
+      throw ConfigError(fmt::format(
+          "the policy reads camera \"{}\", the simulator has \"scene\" and \"wrist\"", c.name));
+    }
+    if (c.height != o.image_height || c.width != o.image_width) {
+      throw ConfigError(fmt::format(
+          "the policy reads camera \"{}\" at {} x {} (height x width), the simulator renders "
+          "{} x {}: build its EnvOptions with with_camera_size()",
+          c.name, c.height, c.width, o.image_height, o.image_width));
+    }
+    cameras_.push_back(c.name);
+  }
+}
 
 void SimRobot::start(std::uint64_t seed) {
   observation_ = env_.reset(seed);

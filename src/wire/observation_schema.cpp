@@ -135,14 +135,10 @@ ObservationSchema ObservationSchema::from_policy(const Policy& policy) {
     if (input == "state") {
       f.shape.push_back(s.state_dim_);
     } else {
-      const nlohmann::json shape = dataset.value("image_shapes", nlohmann::json::object());
-      if (!shape.contains(input)) {
-        throw ConfigError(fmt::format(
-            "checkpoint: dataset.json has no image_shapes for \"{}\" (retrain with this tandem "
-            "version)",
-            input));
-      }
-      for (const auto& d : shape[input]) f.shape.push_back(d.get<std::int64_t>());
+      const auto camera = static_cast<std::size_t>(
+          std::find(s.image_keys_.begin(), s.image_keys_.end(), input) - s.image_keys_.begin());
+      const ImageSize& size = policy.image_sizes()[camera];
+      f.shape.insert(f.shape.end(), {size.height, size.width, 3});
       f.dtype = "|u1";
     }
     s.fields_.push_back(std::move(f));
@@ -192,6 +188,18 @@ ObservationSchema ObservationSchema::from_metadata(const nlohmann::json& metadat
     }
   } catch (const nlohmann::json::exception& e) {
     throw ProtocolError(fmt::format("server metadata: {}", e.what()));
+  }
+  for (const Field& f : s.fields_) {
+    if (std::find(s.image_keys_.begin(), s.image_keys_.end(), f.input) == s.image_keys_.end())
+      continue;
+    const auto& d = f.shape;
+    if (d.size() != 4 || d[0] != s.obs_horizon_ || d[1] < 1 || d[1] > 4096 || d[2] < 1 ||
+        d[2] > 4096 || d[3] != 3) {
+      throw ProtocolError(fmt::format(
+          "server metadata: observation field \"{}\" ({}) has shape [{}], expected [{}, height, "
+          "width, 3] with sides of 1 to 4096 pixels",
+          f.key, f.input, fmt::join(d, ", "), s.obs_horizon_));
+    }
   }
   return s;
 }

@@ -172,7 +172,49 @@ def normalizer(req):
             "q01": np.percentile(x, 1, axis=0).tolist(), "q99": np.percentile(x, 99, axis=0).tolist()}
 
 
-OPS = {"diffusion_schedule": diffusion_schedule, "normalizer": normalizer, "h5_layout": h5_layout,
+def visual_encoder(req):
+    """Diffusion Policy's image encoder written from its recipe (robomimic's ResNet18Conv with
+    BatchNorm swapped for GroupNorm(C // 16, C), SpatialSoftmax with a numpy meshgrid, Linear +
+    ReLU) in python3-torch, run in eval mode (torchvision-style centre crop) on the given weights."""
+    import torch
+    import torch.nn.functional as F
+    p = {k: torch.tensor(v["data"], dtype=torch.float32).reshape(v["shape"])
+         for k, v in req["parameters"].items()}
+    x = torch.tensor(req["images"], dtype=torch.float32).reshape(req["images_shape"])
+    ch, cw = req["crop"]
+    if ch > 0:
+        h, w = x.shape[2], x.shape[3]
+        top, left = int(round((h - ch) / 2.0)), int(round((w - cw) / 2.0))
+        x = x[:, :, top:top + ch, left:left + cw]
+
+    def gn(t, name):
+        return F.group_norm(t, t.shape[1] // 16, p[name + ".weight"], p[name + ".bias"], 1e-5)
+
+    x = F.relu(gn(F.conv2d(x, p["stem.weight"], stride=2, padding=3), "stem_norm"))
+    x = F.max_pool2d(x, 3, 2, 1)
+    for stage, blocks in enumerate(req["blocks"]):
+        for b in range(blocks):
+            n = "stage%d_block%d" % (stage, b)
+            stride = 2 if stage > 0 and b == 0 else 1
+            identity = x
+            if n + "_downsample.weight" in p:
+                identity = gn(F.conv2d(x, p[n + "_downsample.weight"], stride=stride), n + "_downsample_norm")
+            y = F.relu(gn(F.conv2d(x, p[n + "_conv1.weight"], stride=stride, padding=1), n + "_norm1"))
+            y = gn(F.conv2d(y, p[n + "_conv2.weight"], padding=1), n + "_norm2")
+            x = F.relu(y + identity)
+    maps = F.conv2d(x, p["keypoint_maps.weight"], p["keypoint_maps.bias"])
+    n_img, k, h, w = maps.shape
+    pos_x, pos_y = np.meshgrid(np.linspace(-1.0, 1.0, w), np.linspace(-1.0, 1.0, h))
+    pos_x = torch.tensor(pos_x.reshape(1, h * w), dtype=torch.float32)
+    pos_y = torch.tensor(pos_y.reshape(1, h * w), dtype=torch.float32)
+    attention = F.softmax(maps.reshape(-1, h * w), dim=-1)
+    keypoints = torch.cat([(pos_x * attention).sum(1, keepdim=True),
+                           (pos_y * attention).sum(1, keepdim=True)], 1).reshape(n_img, 2 * k)
+    features = F.relu(F.linear(keypoints, p["projection.weight"], p["projection.bias"]))
+    return {"keypoints": keypoints.reshape(-1).tolist(), "features": features.reshape(-1).tolist()}
+
+
+OPS = {"visual_encoder": visual_encoder, "diffusion_schedule": diffusion_schedule, "normalizer": normalizer, "h5_layout": h5_layout,
        "h5_damage": h5_damage, "meanshift": meanshift, "bin_seeds": bin_seeds, "jerk": jerk, "kde": kde,
        "statistics": statistics, "ttest_rel": ttest_rel}
 

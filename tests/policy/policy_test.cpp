@@ -204,8 +204,20 @@ TEST(Trainer, ADataBudgetKeepsTheFirstDemosOnly) {
   EXPECT_THROW((void)load_training_data(file, config.policy, -1), ConfigError);
 }
 
+// `config` with the override `assignment` must be refused with a message naming `field`.
+void expect_refused(nlohmann::json config, const std::string& assignment,
+                    const std::string& field) {
+  apply_override(config, assignment);
+  try {
+    (void)run_config_from_json(config);
+    ADD_FAILURE() << assignment << " was accepted";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find(field), std::string::npos) << e.what();
+  }
+}
+
 TEST(PolicyConfig, YamlPresetsOverridesAndUnknownFields) {
-  for (const char* name : {"dit-small", "flow-small", "dit-paper"}) {
+  for (const char* name : {"dit-small", "flow-small", "dit-paper", "dit-vision", "flow-vision"}) {
     const RunConfig c = run_config_from_json(
         read_config_file(fs::path(TANDEM_SOURCE_DIR) / "configs" / (std::string(name) + ".yaml")));
     EXPECT_EQ(c.name, name);
@@ -213,6 +225,31 @@ TEST(PolicyConfig, YamlPresetsOverridesAndUnknownFields) {
     EXPECT_EQ(c.policy.window.obs_horizon, 2);
     EXPECT_EQ(c.policy.diffusion.train_steps, 100);
   }
+  // the vision presets see two cameras and proprioception, nothing else from the simulator
+  for (const char* name : {"dit-vision", "flow-vision"}) {
+    const RunConfig v = run_config_from_json(
+        read_config_file(fs::path(TANDEM_SOURCE_DIR) / "configs" / (std::string(name) + ".yaml")));
+    EXPECT_EQ(v.policy.window.image_keys, (std::vector<std::string>{"scene_image", "wrist_image"}));
+    EXPECT_EQ(v.policy.window.state_keys,
+              (std::vector<std::string>{"eef_pos", "eef_quat", "gripper"}));
+    EXPECT_EQ(v.policy.model.vision.crop_height, 76);
+    EXPECT_EQ(run_config_from_json(to_json(v)).policy.model.vision.blocks,
+              (std::vector<int>{2, 2, 2, 2}));
+  }
+  // a state checkpoint from before the ResNet encoder still loads; an image one is refused
+  nlohmann::json legacy = to_json(run_config_from_json(
+      read_config_file(fs::path(TANDEM_SOURCE_DIR) / "configs" / "dit-small.yaml")));
+  legacy["policy"]["model"].erase("vision");
+  legacy["policy"]["model"]["image_channels"] = 32;
+  EXPECT_NO_THROW((void)run_config_from_json(legacy));
+  legacy["policy"]["image_keys"] = {"scene_image"};
+  EXPECT_THROW((void)run_config_from_json(legacy), ConfigError);
+  const nlohmann::json vision =
+      read_config_file(fs::path(TANDEM_SOURCE_DIR) / "configs" / "dit-vision.yaml");
+  expect_refused(vision, "policy.model.vision.width=24", "policy.model.vision.width");
+  expect_refused(vision, "policy.model.vision.blocks=[]", "policy.model.vision.blocks");
+  expect_refused(vision, "policy.model.vision.crop_width=0", "policy.model.vision.crop_height");
+  expect_refused(vision, "policy.model.vision.depth=3", "policy.model.vision.depth");
   nlohmann::json j = read_config_file(fs::path(TANDEM_SOURCE_DIR) / "configs" / "dit-paper.yaml");
   const RunConfig paper = run_config_from_json(j);
   EXPECT_EQ(paper.policy.model.hidden, 768);
@@ -225,29 +262,14 @@ TEST(PolicyConfig, YamlPresetsOverridesAndUnknownFields) {
   EXPECT_EQ(c.train.steps, 12);
   EXPECT_EQ(c.policy.model.type, PolicyType::kFlow);
   EXPECT_EQ(run_config_from_json(to_json(c)).train.steps, 12);
-  nlohmann::json typo = j;
-  apply_override(typo, "train.stpes=3");
-  try {
-    (void)run_config_from_json(typo);
-    FAIL();
-  } catch (const ConfigError& e) {
-    EXPECT_NE(std::string(e.what()).find("train.stpes"), std::string::npos) << e.what();
-  }
+  expect_refused(j, "train.stpes=3", "train.stpes");
   nlohmann::json heads = j;
   apply_override(heads, "policy.model.heads=7");
   EXPECT_THROW((void)run_config_from_json(heads), ConfigError);
   EXPECT_THROW(apply_override(heads, "no-equals-sign"), ConfigError);
   // values that train "fine" but give NaN EMA weights, the ones a robot runs
   for (const char* bad : {"train.ema_power=-1", "train.adam_eps=0", "train.grad_clip=-1"}) {
-    nlohmann::json b = j;
-    apply_override(b, bad);
-    const std::string field = std::string(bad).substr(0, std::string(bad).find('='));
-    try {
-      (void)run_config_from_json(b);
-      ADD_FAILURE() << bad;
-    } catch (const ConfigError& e) {
-      EXPECT_NE(std::string(e.what()).find(field), std::string::npos) << e.what();
-    }
+    expect_refused(j, bad, std::string(bad).substr(0, std::string(bad).find('=')));
   }
 }
 

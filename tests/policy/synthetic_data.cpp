@@ -60,7 +60,7 @@ RunConfig tiny_config(PolicyType type) {
   c.policy.model.encoder_layers = 1;
   c.policy.model.decoder_layers = 2;
   c.policy.model.mlp_ratio = 2;
-  c.policy.model.image_channels = 8;
+  c.policy.model.vision = {.width = 16, .blocks = {1, 1}, .keypoints = 8, .features = 16};
   c.policy.window.t_pred = 8;
   c.policy.window.state_keys = {"eef_pos", "gripper", "*_pos"};
   c.train.steps = 300;

@@ -61,7 +61,7 @@ class FakeRobot final : public Robot {
     return RobotStatus::kRunning;
   }
   void emergency_stop(const std::string& reason) noexcept override { stopped = reason; }
-  void set_cameras(const std::vector<std::string>&) override {}
+  void set_cameras(const std::vector<Camera>&) override {}
 };
 
 // Chunks from a function of (call, reference); records what each call saw.

@@ -2,12 +2,14 @@
 
 #include "tandem/study/sim_robot.hpp"
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <limits>
 
 #include "oracle.hpp"
 #include "study/tiny_policy.hpp"
+#include "tandem/core/error.hpp"
 #include "tandem/data/dataset.hpp"
 #include "tandem/runtime/controller.hpp"
 
@@ -26,14 +28,35 @@ TEST(SimRobot, ReportsTheSimulatorsStateCamerasAndHandsOnAClockOfWholeSteps) {
   sim::Env env(options(0.6));
   SimRobot robot(env);
   robot.start(4);
-  robot.set_cameras({"wrist"});
+  const int h = env.options().image_height;
+  const int w = env.options().image_width;
+  robot.set_cameras({{"wrist", h, w}});
   const ObservationFrame f = robot.observe();
   EXPECT_EQ(f.time, 0.0);
   EXPECT_EQ(f.robot.vector(), env.observe().robot.vector());
   ASSERT_EQ(f.hands.size(), 2u);
   EXPECT_EQ(f.hands[1], env.observe().hands[1].position);
   ASSERT_TRUE(f.images.contains("wrist_image"));
-  EXPECT_EQ(f.images.at("wrist_image").width, env.options().image_width);
+  EXPECT_EQ(f.images.at("wrist_image").width, w);
+  // a policy trained on other images is refused by name and size, as is an unknown camera
+  try {
+    robot.set_cameras({{"wrist", h / 2, w}});
+    ADD_FAILURE() << "a camera at another size was accepted";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find(
+                  fmt::format("camera \"wrist\" at {} x {} (height x width), the simulator "
+                              "renders {} x {}",
+                              h / 2, w, h, w)),
+              std::string::npos)
+        << e.what();
+  }
+  EXPECT_THROW(robot.set_cameras({{"ceiling", h, w}}), ConfigError);
+  const sim::EnvOptions sized =
+      with_camera_size(env.options(), {{"scene", 40, 52}, {"wrist", 40, 52}});
+  EXPECT_EQ(sized.image_height, 40);
+  EXPECT_EQ(sized.image_width, 52);
+  EXPECT_THROW((void)with_camera_size(env.options(), {{"scene", 40, 52}, {"wrist", 52, 52}}),
+               ConfigError);
   EXPECT_EQ(f.features.at("eef_pos").cast<double>(),
             f.robot.pose.position.cast<float>().cast<double>());
   int steps = 0;

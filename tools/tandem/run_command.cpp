@@ -66,7 +66,7 @@ void run(const RunOptions& o) {
   config.max_observation_age_s = o.max_observation_age_ms / 1000.0;
   config.validate();
 
-  sim::EnvOptions env_options;
+  sim::EnvOptions env_options = with_camera_size({}, policy->cameras());
   env_options.task = o.task;
   env_options.profile = sim::profile_by_name(o.profile);
   env_options.idle = o.idle;

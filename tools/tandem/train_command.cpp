@@ -71,8 +71,10 @@ void add_train_command(CLI::App& app) {
       return;
     }
     const LossRecord& last = history.back();
-    fmt::print("step {}: loss {:.5f}, validation loss {:.5f} -> {}\n", last.step, last.loss,
-               last.valid_loss, o->out);
+    fmt::print("step {}: loss {:.5f}, {} -> {}\n", last.step, last.loss,
+               last.valid_loss >= 0 ? fmt::format("validation loss {:.5f}", last.valid_loss)
+                                    : std::string("no validation windows"),
+               o->out);
   });
 }
 

@@ -34,6 +34,18 @@ struct CheckpointMeta {
   std::vector<LossRecord> history;
 };
 
+/// Height and width of one camera's images (pixels).
+struct ImageSize {
+  int height = 0;
+  int width = 0;
+  bool operator==(const ImageSize&) const = default;
+};
+
+/// The image size of each image key of `meta`'s config, in the config's order, from
+/// dataset.json's image_shapes (the size the policy was trained on); throws DataError naming the
+/// key when the checkpoint lacks it or holds another shape than [height, width, 3].
+[[nodiscard]] std::vector<ImageSize> image_sizes(const CheckpointMeta& meta);
+
 /// The step directory `path` refers to: a step directory itself, or a run directory's `latest`.
 /// Throws DataError naming the path when neither holds a checkpoint.
 [[nodiscard]] std::filesystem::path resolve_checkpoint(const std::filesystem::path& path);

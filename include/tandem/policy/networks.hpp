@@ -12,8 +12,9 @@ namespace tandem {
 
 /// A batch of normalised observations.
 struct ObservationTensors {
-  torch::Tensor states;               ///< [B, H, state_dim] float
-  std::vector<torch::Tensor> images;  ///< per camera: [B, H, 3, h, w] float in [0, 1]
+  torch::Tensor states;  ///< [B, H, state_dim] float
+  std::vector<torch::Tensor>
+      images;  ///< per camera: [B, H, 3, h, w] float in [-1, 1] (2 x / 255 - 1)
 };
 
 /// softmax(q_h k_h^T / sqrt(d)) v_h for each head h (the h-th block of d = E / heads columns) of
@@ -36,8 +37,43 @@ class AttentionImpl : public torch::nn::Module {
 };
 TORCH_MODULE(Attention);
 
+/// Crops `images` [N, 3, h, w] to [N, 3, height, width]: with `random`, each image at its own
+/// offset floor((h - height) U), U ~ U[0, 1) from torch's generator (Diffusion Policy's
+/// CropRandomizer in training); otherwise all at the centre, offset round-half-even((h - height) /
+/// 2) as torchvision's CenterCrop. Throws DataError when the crop is larger than the images.
+[[nodiscard]] torch::Tensor crop_images(const torch::Tensor& images, int height, int width,
+                                        bool random);
+
+/// One camera's encoder after Diffusion Policy's image recipe (docs/policies.md): a ResNet trunk
+/// (7x7 stem and max-pool, basic blocks, widths w, 2w, 4w, 8w) with GroupNorm of 16 channels per
+/// group in place of BatchNorm, a spatial-softmax keypoint head (1x1 convolution to K maps,
+/// softmax over each map, expected (x, y) on a [-1, 1] grid) and Linear + ReLU to `features`.
+/// Width 64 with blocks 2, 2, 2, 2 is ResNet-18. Images are cropped first: at random in training
+/// mode, at the centre otherwise.
+class VisualEncoderImpl : public torch::nn::Module {
+ public:
+  explicit VisualEncoderImpl(const VisionConfig& config);
+  /// [N, features] for images [N, 3, h, w] scaled to [-1, 1].
+  torch::Tensor forward(const torch::Tensor& images);
+  /// The keypoints (x0, y0, x1, y1, ...) [N, 2K] before the projection.
+  torch::Tensor keypoints(const torch::Tensor& images);
+
+ private:
+  struct Block {
+    torch::nn::Conv2d conv1{nullptr}, conv2{nullptr}, downsample{nullptr};
+    torch::nn::GroupNorm norm1{nullptr}, norm2{nullptr}, downsample_norm{nullptr};
+  };
+  VisionConfig config_;
+  torch::nn::Conv2d stem_{nullptr};
+  torch::nn::GroupNorm stem_norm_{nullptr};
+  std::vector<Block> blocks_;
+  torch::nn::Conv2d keypoint_maps_{nullptr};
+  torch::nn::Linear projection_{nullptr};
+};
+TORCH_MODULE(VisualEncoder);
+
 /// Observation tokens (one state token and one token per camera for each of the H frames)
-/// through a pre-LN transformer encoder.
+/// through a pre-LN transformer encoder. Each camera has its own VisualEncoder.
 class ObservationEncoderImpl : public torch::nn::Module {
  public:
   ObservationEncoderImpl(const PolicyConfig& config, int state_dim);
@@ -51,7 +87,8 @@ class ObservationEncoderImpl : public torch::nn::Module {
     torch::nn::Sequential mlp{nullptr};
   };
   torch::nn::Sequential state_mlp_{nullptr};
-  std::vector<torch::nn::Sequential> cameras_;
+  std::vector<VisualEncoder> cameras_;
+  std::vector<torch::nn::Linear> camera_tokens_;
   torch::Tensor position_;
   std::vector<Layer> layers_;
   torch::nn::LayerNorm final_norm_{nullptr};

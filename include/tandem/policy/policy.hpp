@@ -49,7 +49,8 @@ class Policy {
   /// Loads runs/NAME (its latest checkpoint) or a step directory; throws DataError naming the
   /// file when the checkpoint is incomplete, truncated or from another architecture.
   static Policy load(const std::filesystem::path& path);
-  /// A policy from in-memory parts (the trainer's EMA network).
+  /// A policy from in-memory parts (the trainer's EMA network); throws DataError when `meta`
+  /// lacks a camera's image size.
   Policy(CheckpointMeta meta, PolicyNetwork network);
 
   /// A sampler (DDIM or flow Euler) for `observation`; M particles go through the network as one
@@ -67,6 +68,8 @@ class Policy {
   [[nodiscard]] const PolicyConfig& config() const { return meta_->config.policy; }
   /// Checkpoint metadata (normalisation, dataset fingerprint, training curve).
   [[nodiscard]] const CheckpointMeta& meta() const { return *meta_; }
+  /// The size of each camera's images (config image_keys order) the policy was trained on.
+  [[nodiscard]] const std::vector<ImageSize>& image_sizes() const { return image_sizes_; }
   /// The action mask of the chunks.
   [[nodiscard]] ActionMask mask() const { return config().window.mask; }
   /// The codec between normalised particles and chunks.
@@ -74,6 +77,7 @@ class Policy {
 
  private:
   std::shared_ptr<const CheckpointMeta> meta_;
+  std::vector<ImageSize> image_sizes_;
   PolicyNetwork network_;
 };
 

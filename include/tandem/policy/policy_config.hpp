@@ -18,15 +18,26 @@ enum class PolicyType {
   kFlow,  ///< pi0-style flow matching, Euler sampling
 };
 
+/// The per-camera image encoder (VisualEncoder; Diffusion Policy's recipe with a configurable
+/// trunk, so that one fitting a 2-core CPU can be chosen: docs/policies.md).
+struct VisionConfig {
+  int width = 16;                          ///< channels of the first stage (ResNet-18: 64)
+  std::vector<int> blocks = {2, 2, 2, 2};  ///< basic blocks per stage (ResNet-18: 2, 2, 2, 2)
+  int keypoints = 32;                      ///< spatial-softmax keypoints K
+  int features = 64;                       ///< projection width per camera
+  int crop_height = 0;  ///< random crop in training, centre crop at inference (0: no crop)
+  int crop_width = 0;
+};
+
 /// Network sizes.
 struct ModelConfig {
   PolicyType type = PolicyType::kDit;
-  int hidden = 128;         ///< token width
-  int heads = 4;            ///< attention heads (hidden must divide by it)
-  int encoder_layers = 2;   ///< transformer layers over observation tokens
-  int decoder_layers = 4;   ///< DiT adaLN-zero blocks or flow cross-attention blocks
-  int mlp_ratio = 4;        ///< feed-forward width / hidden
-  int image_channels = 32;  ///< width of the per-camera CNN's last convolution
+  int hidden = 128;        ///< token width
+  int heads = 4;           ///< attention heads (hidden must divide by it)
+  int encoder_layers = 2;  ///< transformer layers over observation tokens
+  int decoder_layers = 4;  ///< DiT adaLN-zero blocks or flow cross-attention blocks
+  int mlp_ratio = 4;       ///< feed-forward width / hidden
+  VisionConfig vision;     ///< the camera encoders (unused without image keys)
 };
 
 /// Everything that defines a policy's inputs, outputs and sampler.

@@ -24,6 +24,14 @@ struct ObservationFrame {
   std::vector<Eigen::Vector3d> hands;  ///< the person's hands (m); empty without a tracker
 };
 
+/// A camera a policy reads, at the image size it was trained on.
+struct Camera {
+  std::string name;  ///< e.g. "scene", "wrist"; frames carry its images as <name>_image
+  int height = 0;    ///< pixels
+  int width = 0;
+  bool operator==(const Camera&) const = default;
+};
+
 /// What a policy returned for one request, and why.
 struct ChunkDecision {
   ActionChunk chunk;     ///< T_p x 8 in the policy's action space
@@ -41,8 +49,8 @@ class ChunkPolicy {
   [[nodiscard]] virtual ActionMask mask() const = 0;
   /// T_p.
   [[nodiscard]] virtual int horizon() const = 0;
-  /// Cameras (e.g. "scene") whose images the policy needs in every frame.
-  [[nodiscard]] virtual std::vector<std::string> cameras() const { return {}; }
+  /// Cameras whose images the policy needs in every frame, each at its trained size.
+  [[nodiscard]] virtual std::vector<Camera> cameras() const { return {}; }
   /// A chunk for `history` (oldest first, newest = the current observation).
   [[nodiscard]] virtual ChunkDecision decide(const std::deque<ObservationFrame>& history,
                                              Rng& rng) = 0;

@@ -19,8 +19,10 @@ namespace tandem {
 [[nodiscard]] PolicyObservation policy_observation(const std::deque<ObservationFrame>& history,
                                                    const WindowSpec& window);
 
-/// The cameras of image keys named <camera>_image; throws ConfigError for other names.
-[[nodiscard]] std::vector<std::string> camera_names(const std::vector<std::string>& image_keys);
+/// The cameras of image keys named <camera>_image with their image sizes (the same order);
+/// throws ConfigError for other names.
+[[nodiscard]] std::vector<Camera> policy_cameras(const std::vector<std::string>& image_keys,
+                                                 const std::vector<ImageSize>& sizes);
 
 /// Runs a Policy in-process: builds its observation from the history (frames 1 / policy rate
 /// apart in simulated time, the oldest repeated at the start), then samples the base policy or
@@ -32,7 +34,7 @@ class LocalPolicy final : public ChunkPolicy {
 
   [[nodiscard]] ActionMask mask() const override { return policy_.mask(); }
   [[nodiscard]] int horizon() const override { return policy_.config().window.t_pred; }
-  [[nodiscard]] std::vector<std::string> cameras() const override;
+  [[nodiscard]] std::vector<Camera> cameras() const override;
   [[nodiscard]] ChunkDecision decide(const std::deque<ObservationFrame>& history,
                                      Rng& rng) override;
 

@@ -35,7 +35,7 @@ class RemotePolicy final : public ChunkPolicy {
   [[nodiscard]] ActionMask mask() const override { return ActionMask(); }
   /// Rows per reply (the metadata's action_horizon).
   [[nodiscard]] int horizon() const override;
-  [[nodiscard]] std::vector<std::string> cameras() const override;
+  [[nodiscard]] std::vector<Camera> cameras() const override;
   /// One request. The server samples (its seed, its steering); `rng` is not used. Throws Error
   /// with the server's message when it answers with an error frame, or on a timeout.
   [[nodiscard]] ChunkDecision decide(const std::deque<ObservationFrame>& history,
@@ -51,6 +51,7 @@ class RemotePolicy final : public ChunkPolicy {
   OpenpiClient client_;
   wire::ObservationSchema schema_;
   WindowSpec window_;
+  std::vector<ImageSize> image_sizes_;  ///< per image key, from the metadata
   double last_infer_ms_ = -1.0;
 };
 

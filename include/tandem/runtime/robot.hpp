@@ -33,8 +33,9 @@ class Robot {
   /// Emergency stop through the robot (brakes, or its own protective stop); the Controller calls
   /// it when it cannot go on, e.g. when the policy thread failed. Must not throw.
   virtual void emergency_stop(const std::string& reason) noexcept = 0;
-  /// Cameras it can render or capture, e.g. "scene", "wrist"; set the ones a policy needs.
-  virtual void set_cameras(const std::vector<std::string>& cameras) = 0;
+  /// The cameras observe() must deliver, each at its size (an adapter to a real camera resizes
+  /// or crops to it); throws ConfigError for a camera or size it cannot deliver.
+  virtual void set_cameras(const std::vector<Camera>& cameras) = 0;
 };
 
 }  // namespace tandem

@@ -24,6 +24,11 @@ struct SimRobotOptions {
   int stop_after_steps = 0;  ///< report kFinished once this many task steps are done (0: all)
 };
 
+/// `options` rendering at the size of `cameras` (the policy's trained size); throws ConfigError
+/// when the cameras differ in size, since the simulator renders every camera at one size.
+[[nodiscard]] sim::EnvOptions with_camera_size(sim::EnvOptions options,
+                                               const std::vector<Camera>& cameras);
+
 /// A sim::Env as a Robot: observe() renders the cameras a policy asked for and reports the
 /// person's hands; command() sets the target the simulated arm tracks; wait_until() steps.
 class SimRobot final : public Robot {
@@ -38,7 +43,9 @@ class SimRobot final : public Robot {
   [[nodiscard]] double now() override;
   RobotStatus wait_until(double time) override;
   void emergency_stop(const std::string& reason) noexcept override;
-  void set_cameras(const std::vector<std::string>& cameras) override { cameras_ = cameras; }
+  /// Throws ConfigError when a camera's size is not the one the Env renders (see
+  /// with_camera_size).
+  void set_cameras(const std::vector<Camera>& cameras) override;
 
   /// Called after every simulator step with its result (events, observation).
   void on_step(std::function<void(const sim::StepResult&)> observer) {
