@@ -114,13 +114,15 @@ void BM_VisionEncoderTrainStep(benchmark::State& state) {
   }
   torch::optim::AdamW optimizer(parameters, torch::optim::AdamWOptions(3e-4));
   const torch::Tensor images = torch::rand({128, 3, side, side}) * 2 - 1;
-  for (auto _ : state) {
+  const auto step = [&] {
     optimizer.zero_grad();
     torch::Tensor loss = torch::zeros({});
     for (VisualEncoder& c : cameras) loss = loss + c(images).square().mean();
     loss.backward();
     optimizer.step();
-  }
+  };
+  step();  // warm-up, as the Python reference's first step
+  for (auto _ : state) step();
   state.counters["images_per_s"] =
       benchmark::Counter(256, benchmark::Counter::kIsIterationInvariantRate);
 }
@@ -141,6 +143,7 @@ void BM_VisionEncode(benchmark::State& state) {
   for (VisualEncoder& c : cameras) c->eval();
   const torch::Tensor images = torch::rand({2, 3, side, side}) * 2 - 1;
   torch::InferenceMode guard;
+  for (VisualEncoder& c : cameras) (void)c(images);  // warm-up
   for (auto _ : state) {
     for (VisualEncoder& c : cameras) benchmark::DoNotOptimize(c(images));
   }

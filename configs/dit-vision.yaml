@@ -3,8 +3,9 @@
 #   tandem record --cameras scene,wrist --image-size 84 ...
 # The camera encoder follows Diffusion Policy's image recipe (ResNet trunk with GroupNorm,
 # spatial-softmax keypoints, random 76 x 76 crops of the 84 x 84 frames in training, the centre
-# crop at inference) at a quarter of ResNet-18's width, the widest that trains in about an hour
-# per 10 000 steps on this 2-core CPU (measured trade-off in docs/policies.md).
+# crop at inference) at a quarter of ResNet-18's width: its two encoders take about 1 s per step
+# of batch 64 on one core here, width 32 2.8x that and ResNet-18's full width 13 s
+# (docs/benchmarks.md "Policies from pixels"); 64 px frames would halve the cost.
 name: dit-vision
 policy:
   model: {type: dit, hidden: 64, heads: 4, encoder_layers: 1, decoder_layers: 3, mlp_ratio: 4,

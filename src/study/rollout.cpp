@@ -33,6 +33,8 @@ ControllerConfig RolloutConfig::controller() const {
 
 namespace {
 
+const std::map<std::string, Image> kNoImages;
+
 sim::EnvOptions env_options(const RolloutConfig& c, const ChunkPolicy& policy) {
   sim::EnvOptions o = with_camera_size(c.env, policy.cameras());
   o.control_hz = c.ticks_per_action * c.executor.speed * c.executor.policy_rate_hz;
@@ -70,7 +72,8 @@ RolloutEpisode Rollout::run(std::uint64_t seed, Rng& rng,
       out.executed.push_back(t.command);
       out.executed_time.push_back(robot.observation().time);  // the physics' clock, as the frames
     }
-    builder.add_frame(robot.observation(), t.frame.features, t.command, t.chunk, robot.views());
+    builder.add_frame(robot.observation(), t.frame.features, t.command, t.chunk,
+                      config_.record_images ? robot.views() : kNoImages);
     const auto info = [&](const char* key, double value) {
       builder.add_info(key, Eigen::VectorXf::Constant(1, static_cast<float>(value)));
     };

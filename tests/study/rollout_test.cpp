@@ -231,5 +231,47 @@ TEST(Rollout, IdleTrialsLabelEagerHandOversAndNothingForAStillRobot) {
   EXPECT_NE(ep.record.events_json.find("false-start"), std::string::npos);
 }
 
+// StillPolicy reading the scene camera at 24 x 32: it records the image size of every request.
+class SceneCameraPolicy final : public ChunkPolicy {
+ public:
+  [[nodiscard]] ActionMask mask() const override { return ActionMask::delta_position(); }
+  [[nodiscard]] int horizon() const override { return 16; }
+  [[nodiscard]] std::vector<Camera> cameras() const override { return {{"scene", 24, 32}}; }
+  ChunkDecision decide(const std::deque<ObservationFrame>& history, Rng& rng) override {
+    const Image& scene = history.back().images.at("scene_image");
+    sizes.emplace_back(scene.height, scene.width);
+    return still.decide(history, rng);
+  }
+  StillPolicy still;
+  std::vector<std::pair<int, int>> sizes;
+};
+
+TEST(Rollout, RendersAtThePolicysImageSizeAndRecordsImagesOnlyWhenAsked) {
+  RolloutConfig config;
+  config.env.task = "mini-chair";
+  config.env.idle = true;
+  config.env.time_limit = 2.0;
+  config.executor.t_exec = 8;
+  ASSERT_EQ(config.env.image_height, 96);  // the default the policy's size replaces
+  for (const bool record : {false, true}) {
+    config.record_images = record;
+    SceneCameraPolicy policy;
+    Rollout rollout(config, policy);
+    Rng rng(1);
+    const RolloutEpisode ep = rollout.run(2, rng);
+    ASSERT_FALSE(policy.sizes.empty());
+    for (const auto& size : policy.sizes) EXPECT_EQ(size, std::make_pair(24, 32));
+    if (!record) {
+      EXPECT_TRUE(ep.record.images.empty());
+      continue;
+    }
+    ASSERT_EQ(ep.record.images.size(), 1U);
+    const ImageSeries& scene = ep.record.images.at("scene_image");
+    EXPECT_EQ(scene.height, 24);
+    EXPECT_EQ(scene.width, 32);
+    EXPECT_EQ(scene.frames(), ep.record.size());
+  }
+}
+
 }  // namespace
 }  // namespace tandem

@@ -26,6 +26,7 @@ struct RolloutOptions {
   bool blocking = false;
   bool idle = false;
   bool overwrite = false;
+  bool record_images = false;
   double time_limit = 0.0;
   std::uint64_t seed = 1000;
   std::string out;
@@ -54,6 +55,7 @@ void run_rollouts(const RolloutOptions& o) {
   config.executor.mode =
       o.blocking || o.latency_ms == 0.0 ? InferenceMode::kBlocking : InferenceMode::kAsync;
   config.limits = o.safety.apply();
+  config.record_images = o.record_images;
   Rollout rollout(config, *policy);
   std::optional<DatasetWriter> writer;
   if (!o.out.empty())
@@ -137,6 +139,9 @@ void add_rollout_command(CLI::App& app) {
   cmd->add_option("--seed", o->seed, "first episode seed")->capture_default_str();
   cmd->add_option("--out", o->out, "rollout log (.h5)");
   cmd->add_flag("--overwrite", o->overwrite, "replace an existing --out file");
+  cmd->add_flag("--record-images", o->record_images,
+                "keep the policy's camera images in --out (about 1.7 MB per simulated second for "
+                "two 84 px cameras)");
   cmd->callback([o] { run_rollouts(*o); });
 }
 

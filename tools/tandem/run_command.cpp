@@ -32,6 +32,7 @@ struct RunOptions {
   std::uint64_t seed = 1000;
   std::string out;
   bool overwrite = false;
+  bool record_images = false;
 };
 
 // "median / p99" of a series in milliseconds
@@ -90,7 +91,8 @@ void run(const RunOptions& o) {
   Progress progress("run", static_cast<int>(o.duration_s));
   std::vector<SafetyEvent> last_events;
   controller.run([&](const ControlTick& t) {
-    builder.add_frame(robot.observation(), t.frame.features, t.command, t.chunk, robot.views());
+    builder.add_frame(robot.observation(), t.frame.features, t.command, t.chunk,
+                      o.record_images ? robot.views() : std::map<std::string, Image>{});
     builder.add_info("reward", Eigen::VectorXf::Constant(1, static_cast<float>(t.decision.reward)));
     for (const SafetyEvent& e : t.events) {
       if (e.kind == SafetyEventKind::kHold || e.kind == SafetyEventKind::kNonFiniteObservation)
@@ -152,6 +154,9 @@ void add_run_command(CLI::App& app) {
   cmd->add_option("--seed", o->seed, "simulator and sampling seed")->capture_default_str();
   cmd->add_option("--out", o->out, "log in the dataset layout (.h5)");
   cmd->add_flag("--overwrite", o->overwrite, "replace an existing --out file");
+  cmd->add_flag("--record-images", o->record_images,
+                "keep the policy's camera images in --out (about 1.7 MB per second for two 84 px "
+                "cameras)");
   cmd->callback([o] { run(*o); });
 }
 

@@ -25,6 +25,9 @@ struct RolloutConfig {
   int ticks_per_action = 2;  ///< simulator steps per executed action (20 Hz at speed 1)
   double history_s = 1.0;    ///< how much observation history to keep for the policy
   int stop_after_steps = 0;  ///< end the episode once this many task steps are done (0: all)
+  /// Keep the policy's camera images in the record: 2 cameras of 84 x 84 at 40 Hz add 1.7 MB
+  /// per simulated second (500 MB for a 5-minute idle trial), so they are off unless asked.
+  bool record_images = false;
   /// Throws ConfigError naming the field when a value is out of range.
   void validate() const;
   /// The Controller's settings for these (inline inference, one observation per simulator step).
@@ -33,7 +36,9 @@ struct RolloutConfig {
 
 /// One closed-loop episode.
 struct RolloutEpisode {
-  EpisodeRecord record;  ///< observations, commanded actions, phases, events, /info per frame
+  /// Observations, commanded actions, phases, events, /info per frame; camera images only with
+  /// RolloutConfig::record_images.
+  EpisodeRecord record;
   sim::EpisodeStats stats;
   int chunks = 0;                     ///< policy calls
   int resets = 0;                     ///< experimenter resets (the executor restarts after each)
