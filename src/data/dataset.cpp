@@ -132,6 +132,22 @@ std::vector<hsize_t> dims_of(hid_t d) {
   return dims;
 }
 
+// "4-byte floats", "2-byte unsigned integers", ...: an HDF5 element type as a reader would say it.
+std::string type_text(hid_t type) {
+  const std::size_t size = H5Tget_size(type);
+  switch (H5Tget_class(type)) {
+    case H5T_FLOAT:
+      return fmt::format("{}-byte floats", size);
+    case H5T_INTEGER:
+      return fmt::format("{}-byte {} integers", size,
+                         H5Tget_sign(type) == H5T_SGN_NONE ? "unsigned" : "signed");
+    case H5T_STRING:
+      return "strings";
+    default:
+      return "a non-numeric type";
+  }
+}
+
 std::string shape_text(const std::vector<hsize_t>& dims) {
   return dims.empty() ? "scalar" : fmt::format("{}", fmt::join(dims, " x "));
 }
@@ -515,6 +531,13 @@ EpisodeRecord Dataset::read(const std::string& demo, bool with_images) const {
       if (kd[3] != 3) {
         throw DataError(fmt::format("{}/obs: image '{}' is {}, expected N x H x W x 3 (RGB)", where,
                                     key, shape_text(kd)));
+      }
+      Handle type(H5Dget_type(d), H5Tclose);
+      if (H5Tget_class(type) != H5T_INTEGER || H5Tget_size(type) != 1 ||
+          H5Tget_sign(type) != H5T_SGN_NONE) {
+        // HDF5 would convert other types to uint8 silently, clipping float pixels to 0 and 1
+        throw DataError(fmt::format("{}/obs: image '{}' holds {}, expected uint8 RGB (0..255)",
+                                    where, key, type_text(type)));
       }
       if (!with_images) continue;
       ImageSeries s;

@@ -166,6 +166,8 @@ TEST(Dataset, DamagedFilesGiveErrorsNamingTheFileTheDatasetAndTheShape) {
       {"phase_short", ": /data/demo_0: episode: 'phase' has 5 frames, the timestamps 20"},
       {"image_4_channels",
        ": /data/demo_0/obs: image 'scene_image' is 20 x 4 x 5 x 4, expected N x H x W x 3 (RGB)"},
+      {"image_float",
+       ": /data/demo_0/obs: image 'scene_image' holds 4-byte floats, expected uint8 RGB (0..255)"},
   };
   nlohmann::json damages = nlohmann::json::array({"success_int64"});
   for (const Case& c : cases) damages.push_back(c.damage);

@@ -144,6 +144,8 @@ def damage_copy(source, out, damage):
         elif damage == "phase_short":
             p = demo["phase"][()]
             replace(demo, "phase", data=p[:5])
+        elif damage == "image_float":
+            replace(demo["obs"], "scene_image", data=np.zeros((demo["timestamps"].shape[0], 4, 5, 3), dtype=np.float32))
         elif damage == "image_4_channels":
             replace(demo["obs"], "scene_image", data=np.zeros((demo["timestamps"].shape[0], 4, 5, 4), dtype=np.uint8))
         else:
