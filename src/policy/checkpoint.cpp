@@ -201,17 +201,24 @@ void load_weights(torch::nn::Module& module, const fs::path& file) {
 }
 
 std::vector<ImageSize> image_sizes(const CheckpointMeta& meta) {
-  const nlohmann::json shapes = meta.dataset.value("image_shapes", nlohmann::json::object());
+  const nlohmann::json& dataset = meta.dataset;
+  const nlohmann::json shapes =
+      dataset.is_object() && dataset.contains("image_shapes") && dataset["image_shapes"].is_object()
+          ? dataset["image_shapes"]
+          : nlohmann::json::object();
   std::vector<ImageSize> sizes;
+  const auto side = [](const nlohmann::json& d) {
+    return d.is_number_integer() && d.get<std::int64_t>() >= 1 && d.get<std::int64_t>() <= 4096;
+  };
   for (const std::string& key : meta.config.policy.window.image_keys) {
     const auto it = shapes.find(key);
-    const bool valid = it != shapes.end() && it->is_array() && it->size() == 3 &&
-                       std::all_of(it->begin(), it->end(),
-                                   [](const nlohmann::json& d) { return d.is_number_integer(); }) &&
-                       (*it)[0].get<int>() > 0 && (*it)[1].get<int>() > 0 && (*it)[2] == 3;
+    const bool valid = it != shapes.end() && it->is_array() && it->size() == 3 && side((*it)[0]) &&
+                       side((*it)[1]) && (*it)[2].is_number_integer() &&
+                       (*it)[2].get<std::int64_t>() == 3;
     if (!valid) {
       throw DataError(fmt::format(
-          "checkpoint: dataset.json image_shapes[\"{}\"] must be [height, width, 3], got {} "
+          "checkpoint: dataset.json image_shapes[\"{}\"] must be [height, width, 3] with sides "
+          "of 1 to 4096 pixels, got {} "
           "(retrain with this tandem version)",
           key, it == shapes.end() ? std::string("nothing") : it->dump()));
     }

@@ -31,12 +31,12 @@ RemotePolicy::RemotePolicy(const std::string& url, double timeout_s, const std::
     }
     window_.policy_rate_hz = rate.get<double>();
   }
-  for (const wire::Field& f : schema_.fields()) {
-    if (f.input != "state" && f.input != "prompt" && f.input != "eef_quat") {
-      window_.image_keys.push_back(f.input);
-      // the schema checked image fields to be [H, height, width, 3]
-      image_sizes_.push_back({static_cast<int>(f.shape[1]), static_cast<int>(f.shape[2])});
-    }
+  window_.image_keys = schema_.image_keys();
+  for (const std::string& key : window_.image_keys) {
+    // from_metadata checked one field per image key, of shape [H, height, width, 3]
+    const auto f = std::find_if(schema_.fields().begin(), schema_.fields().end(),
+                                [&](const wire::Field& field) { return field.input == key; });
+    image_sizes_.push_back({static_cast<int>(f->shape[1]), static_cast<int>(f->shape[2])});
   }
   if (!metadata.contains("action_horizon") || !metadata["action_horizon"].is_number_integer())
     throw ProtocolError(fmt::format("remote policy {}: metadata has no action_horizon", url));

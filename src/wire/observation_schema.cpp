@@ -189,9 +189,26 @@ ObservationSchema ObservationSchema::from_metadata(const nlohmann::json& metadat
   } catch (const nlohmann::json::exception& e) {
     throw ProtocolError(fmt::format("server metadata: {}", e.what()));
   }
+  const auto is_image = [&](const std::string& input) {
+    return std::find(s.image_keys_.begin(), s.image_keys_.end(), input) != s.image_keys_.end();
+  };
+  for (const std::string& key : s.image_keys_) {
+    const auto fields = std::count_if(s.fields_.begin(), s.fields_.end(),
+                                      [&](const Field& f) { return f.input == key; });
+    if (fields != 1) {
+      throw ProtocolError(
+          fmt::format("server metadata: image key \"{}\" has {} observation fields, expected one",
+                      key, fields));
+    }
+  }
   for (const Field& f : s.fields_) {
-    if (std::find(s.image_keys_.begin(), s.image_keys_.end(), f.input) == s.image_keys_.end())
-      continue;
+    if (f.input == "state" || f.input == "prompt" || f.input == "eef_quat") continue;
+    if (!is_image(f.input)) {
+      throw ProtocolError(fmt::format(
+          "server metadata: observation field \"{}\" reads \"{}\", which is neither state, "
+          "prompt, eef_quat nor one of the image_keys",
+          f.key, f.input));
+    }
     const auto& d = f.shape;
     if (d.size() != 4 || d[0] != s.obs_horizon_ || d[1] < 1 || d[1] > 4096 || d[2] < 1 ||
         d[2] > 4096 || d[3] != 3) {

@@ -243,7 +243,13 @@ TEST(PolicyConfig, YamlPresetsOverridesAndUnknownFields) {
   legacy["policy"]["model"]["image_channels"] = 32;
   EXPECT_NO_THROW((void)run_config_from_json(legacy));
   legacy["policy"]["image_keys"] = {"scene_image"};
-  EXPECT_THROW((void)run_config_from_json(legacy), ConfigError);
+  try {
+    (void)run_config_from_json(legacy);
+    ADD_FAILURE() << "an image policy with the old camera CNN was accepted";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("policy.model.image_channels"), std::string::npos)
+        << e.what();
+  }
   const nlohmann::json vision =
       read_config_file(fs::path(TANDEM_SOURCE_DIR) / "configs" / "dit-vision.yaml");
   expect_refused(vision, "policy.model.vision.width=24", "policy.model.vision.width");

@@ -193,7 +193,7 @@ TEST(VisionPolicy, FollowsACueThatOnlyTheImageHoldsAndFlipsWithIt) {
   int right = 0, flipped = 0, trials = 0;
   for (int w = 0; w < data.train.size(); ++w) {
     const PolicyObservation obs = window_observation(data.train, w, {"scene_image"});
-    const int newest_x = data.train.state_dim;  // frames hold eef_pos, eef_quat, gripper
+    const int newest_x = data.train.state_dim;  // frames hold eef_pos, gripper
     if (std::abs(obs.states(0, 0)) > 0.0F || std::abs(obs.states(0, newest_x)) > 0.0F) continue;
     const std::uint8_t* px = obs.images[0].pixels.data();
     const bool red = px[0] > px[2];

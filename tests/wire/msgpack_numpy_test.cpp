@@ -205,6 +205,44 @@ ObservationSchema camera_policy_schema() {
           {"dtype", "|u1"}}}}});
 }
 
+TEST(ObservationSchema, MetadataWithoutOneWellShapedFieldPerCameraIsRefused) {
+  const ObservationSchema good = camera_policy_schema();
+  EXPECT_EQ(good.image_keys(), std::vector<std::string>{"scene_image"});
+  const nlohmann::json state = {
+      {"key", "observation/state"}, {"input", "state"}, {"shape", {2, 7}}, {"dtype", "<f4"}};
+  const auto metadata = [&](const nlohmann::json& image_keys, const nlohmann::json& fields) {
+    return nlohmann::json{{"obs_horizon", 2},
+                          {"state_keys", {"eef_pos", "eef_quat"}},
+                          {"state_widths", {{"eef_pos", 3}, {"eef_quat", 4}}},
+                          {"image_keys", image_keys},
+                          {"observation_fields", fields}};
+  };
+  const auto refused = [](const nlohmann::json& m) {
+    try {
+      (void)ObservationSchema::from_metadata(m);
+    } catch (const ProtocolError& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  const nlohmann::json image = {
+      {"key", "observation/image"}, {"input", "scene_image"}, {"dtype", "|u1"}};
+  nlohmann::json flat = image;
+  flat["shape"] = {2, 96};
+  nlohmann::json stranger = image;
+  stranger["input"] = "x";
+  stranger["shape"] = nlohmann::json::array();
+  EXPECT_NE(refused(metadata({"scene_image"}, {state, flat}))
+                .find("has shape [2, 96], expected [2, height"),
+            std::string::npos);
+  EXPECT_NE(refused(metadata({"scene_image"}, nlohmann::json::array({state})))
+                .find("\"scene_image\" has 0 observation fields"),
+            std::string::npos);
+  EXPECT_NE(refused(metadata(nlohmann::json::array(), {state, stranger}))
+                .find("reads \"x\", which is neither state"),
+            std::string::npos);
+}
+
 std::string refusal(const std::vector<std::uint8_t>& frame, const DecodeLimits& limits) {
   try {
     (void)decode_message(frame, limits);

@@ -155,8 +155,8 @@ void add_run_command(CLI::App& app) {
   cmd->add_option("--out", o->out, "log in the dataset layout (.h5)");
   cmd->add_flag("--overwrite", o->overwrite, "replace an existing --out file");
   cmd->add_flag("--record-images", o->record_images,
-                "keep the policy's camera images in --out (about 1.7 MB per second for two 84 px "
-                "cameras)");
+                "keep the policy's camera images in --out (0.85 MB per second for two 84 px "
+                "cameras at speed 1)");
   cmd->callback([o] { run(*o); });
 }
 

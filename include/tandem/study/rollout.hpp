@@ -25,8 +25,9 @@ struct RolloutConfig {
   int ticks_per_action = 2;  ///< simulator steps per executed action (20 Hz at speed 1)
   double history_s = 1.0;    ///< how much observation history to keep for the policy
   int stop_after_steps = 0;  ///< end the episode once this many task steps are done (0: all)
-  /// Keep the policy's camera images in the record: 2 cameras of 84 x 84 at 40 Hz add 1.7 MB
-  /// per simulated second (500 MB for a 5-minute idle trial), so they are off unless asked.
+  /// Keep the policy's camera images in the record: 2 cameras of 84 x 84 at 20 Hz (speed 1) add
+  /// 0.85 MB per simulated second (250 MB for a 5-minute idle trial; twice that at speed 2), so
+  /// they are off unless asked.
   bool record_images = false;
   /// Throws ConfigError naming the field when a value is out of range.
   void validate() const;

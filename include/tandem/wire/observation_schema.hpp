@@ -40,6 +40,9 @@ class ObservationSchema {
   [[nodiscard]] int obs_horizon() const { return obs_horizon_; }
   /// The state keys, in the order they are concatenated.
   [[nodiscard]] const std::vector<std::string>& state_keys() const { return state_keys_; }
+  /// The policy's image keys, in its order; each has exactly one field of shape
+  /// [H, height, width, 3].
+  [[nodiscard]] const std::vector<std::string>& image_keys() const { return image_keys_; }
   /// `observation_shapes` of the metadata: key -> {shape, dtype}.
   [[nodiscard]] nlohmann::json shapes_json() const;
   /// state_keys, state_widths, obs_horizon and observation_shapes, for the metadata.
