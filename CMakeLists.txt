@@ -120,6 +120,7 @@ if(TANDEM_WITH_TORCH AND TARGET tandem::data)
       src/policy/checkpoint.cpp
       src/policy/chunk_codec.cpp
       src/policy/ddim_sampler.cpp
+      src/policy/distributed.cpp
       src/policy/flow_sampler.cpp
       src/policy/forward_batch.cpp
       src/policy/networks.cpp

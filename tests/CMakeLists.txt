@@ -49,6 +49,7 @@ endif()
 
 if(TARGET tandem::policy)
   tandem_test(tandem_policy_tests LIBRARIES tandem::policy SOURCES
+    policy/distributed_test.cpp
     policy/policy_test.cpp
     policy/samplers_test.cpp
     policy/vision_test.cpp

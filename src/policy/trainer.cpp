@@ -7,6 +7,7 @@
 #include <numbers>
 
 #include "tandem/core/error.hpp"
+#include "tandem/policy/distributed.hpp"
 #include "tandem/policy/noise_schedule.hpp"
 #include "tandem/policy/threads.hpp"
 
@@ -185,11 +186,28 @@ double Trainer::learning_rate(int step) const {
   return t.final_lr + (t.lr - t.final_lr) * 0.5 * (1.0 + std::cos(std::numbers::pi * progress));
 }
 
-torch::Tensor Trainer::batch_loss(PolicyNetwork& network, const WindowSet& set,
-                                  const torch::Tensor& indices) {
+Trainer::NoiseDraw Trainer::draw_noise(std::int64_t count) const {
   const PolicyConfig& p = meta_.config.policy;
-  const auto* first = indices.data_ptr<std::int64_t>();
-  const std::vector<std::int64_t> idx(first, first + indices.numel());
+  NoiseDraw draw;
+  draw.noise = torch::randn({count, p.window.t_pred, kStateDim}, torch::kFloat32);
+  if (p.model.type == PolicyType::kDit) {
+    draw.time = torch::randint(p.diffusion.train_steps, {count}, torch::kInt64);
+    return draw;
+  }
+  const torch::Tensor ga =
+      torch::_standard_gamma(torch::full({count}, p.flow_beta_a, torch::kFloat32));
+  const torch::Tensor gb =
+      torch::_standard_gamma(torch::full({count}, p.flow_beta_b, torch::kFloat32));
+  draw.time = ga / (ga + gb) * 0.999 + 0.001;
+  return draw;
+}
+
+torch::Tensor Trainer::batch_loss(PolicyNetwork& network, const WindowSet& set,
+                                  const torch::Tensor& indices, const NoiseDraw& draw) {
+  const PolicyConfig& p = meta_.config.policy;
+  const torch::Tensor contiguous = indices.contiguous();
+  const auto* first = contiguous.data_ptr<std::int64_t>();
+  const std::vector<std::int64_t> idx(first, first + contiguous.numel());
   const auto b = static_cast<std::int64_t>(idx.size());
   const ObservationTensors obs =
       observation_tensors(meta_.states, p.window.obs_horizon, set.gather_states(idx),
@@ -203,23 +221,19 @@ torch::Tensor Trainer::batch_loss(PolicyNetwork& network, const WindowSet& set,
                                       {b, p.window.t_pred, kStateDim}, torch::kFloat32)
                          .clone();
   const torch::Tensor memory = network->encode(obs);
-  const torch::Tensor noise = torch::randn_like(x0);
+  const torch::Tensor& noise = draw.noise;
   if (p.model.type == PolicyType::kDit) {
     if (p.clip_sample) x0 = x0.clamp(-1.0, 1.0);
-    const torch::Tensor t = torch::randint(p.diffusion.train_steps, {b}, torch::kInt64);
     const torch::Tensor abar = torch::tensor(alphas_cumprod_, torch::kFloat64)
-                                   .index_select(0, t)
+                                   .index_select(0, draw.time)
                                    .to(torch::kFloat32)
                                    .view({b, 1, 1});
     const torch::Tensor xt = abar.sqrt() * x0 + (1 - abar).sqrt() * noise;
-    return torch::mse_loss(network->forward(xt, t.to(torch::kFloat32), memory), noise);
+    return torch::mse_loss(network->forward(xt, draw.time.to(torch::kFloat32), memory), noise);
   }
-  const torch::Tensor ga = torch::_standard_gamma(torch::full({b}, p.flow_beta_a, torch::kFloat32));
-  const torch::Tensor gb = torch::_standard_gamma(torch::full({b}, p.flow_beta_b, torch::kFloat32));
-  const torch::Tensor t = ga / (ga + gb) * 0.999 + 0.001;
-  const torch::Tensor tv = t.view({b, 1, 1});
+  const torch::Tensor tv = draw.time.view({b, 1, 1});
   const torch::Tensor xt = tv * noise + (1 - tv) * x0;
-  return torch::mse_loss(network->forward(xt, t, memory), noise - x0);
+  return torch::mse_loss(network->forward(xt, draw.time, memory), noise - x0);
 }
 
 void Trainer::update_ema() {
@@ -245,7 +259,8 @@ double Trainer::validation_loss() {
   for (int start = 0; start < count; start += meta_.config.train.batch_size) {
     const int end = std::min(count, start + meta_.config.train.batch_size);
     const torch::Tensor indices = torch::arange(start, end, torch::kInt64);
-    total += batch_loss(ema_, valid_, indices).item<double>() * (end - start);
+    const NoiseDraw draw = draw_noise(end - start);
+    total += batch_loss(ema_, valid_, indices, draw).item<double>() * (end - start);
     batches += end - start;
   }
   return total / batches;
@@ -254,6 +269,8 @@ double Trainer::validation_loss() {
 std::vector<LossRecord> Trainer::run(const std::filesystem::path& run_dir,
                                      const std::function<void(const TrainProgress&)>& progress) {
   const TrainConfig& t = meta_.config.train;
+  const int ranks = group_ ? group_->world_size() : 1;
+  const int rank = group_ ? group_->rank() : 0;
   set_compute_threads(t.threads);
   model_->train();
   double loss_sum = 0.0;
@@ -265,13 +282,34 @@ std::vector<LossRecord> Trainer::run(const std::filesystem::path& run_dir,
     for (auto& group : optimizer_->param_groups())
       static_cast<torch::optim::AdamWOptions&>(group.options()).lr(learning_rate(meta_.step));
     optimizer_->zero_grad();
-    double step_loss = 0.0;
+    torch::Tensor step_loss_sum = torch::zeros({1}, torch::kFloat32);
     for (int micro = 0; micro < t.grad_accumulation; ++micro) {
-      const torch::Tensor indices = torch::randint(train_.size(), {t.batch_size}, torch::kInt64);
-      torch::Tensor loss = batch_loss(model_, train_, indices) / t.grad_accumulation;
+      // the whole batch's draws on every rank, then this rank's rows of them
+      torch::Tensor indices = torch::randint(train_.size(), {t.batch_size}, torch::kInt64);
+      NoiseDraw draw = draw_noise(t.batch_size);
+      if (ranks > 1) {
+        const std::int64_t share = t.batch_size / ranks;
+        indices = indices.narrow(0, rank * share, share);
+        draw.noise = draw.noise.narrow(0, rank * share, share);
+        draw.time = draw.time.narrow(0, rank * share, share);
+        // augmentation draws (random crops) come from a stream of this rank's own
+        torch::manual_seed(
+            mix_seed(t.seed ^ (0xD1B54A32D192ED03ULL * static_cast<std::uint64_t>(rank)),
+                     static_cast<std::uint64_t>(meta_.step) * 1024 + micro));
+      }
+      torch::Tensor loss = batch_loss(model_, train_, indices, draw) / t.grad_accumulation;
       loss.backward();
-      step_loss += loss.item<double>();
+      step_loss_sum += loss.detach();
     }
+    if (ranks > 1) {
+      std::vector<torch::Tensor> shared{step_loss_sum};
+      for (torch::Tensor& p : model_->parameters()) {
+        if (!p.grad().defined()) p.mutable_grad() = torch::zeros_like(p);
+        shared.push_back(p.grad());
+      }
+      group_->average(shared);
+    }
+    const double step_loss = step_loss_sum.item<double>();
     if (!std::isfinite(step_loss)) {
       throw Error(fmt::format("training diverged at step {} (loss {}); lower train.lr", meta_.step,
                               step_loss));
@@ -285,7 +323,7 @@ std::vector<LossRecord> Trainer::run(const std::filesystem::path& run_dir,
     samples_since += t.batch_size * t.grad_accumulation;
     const bool last = meta_.step == t.steps;
     const bool validate = meta_.step % t.valid_every == 0 || last;
-    if (meta_.step % t.log_every == 0 || validate) {
+    if (rank == 0 && (meta_.step % t.log_every == 0 || validate)) {
       LossRecord record{meta_.step, loss_sum / loss_count, validate ? validation_loss() : -1.0};
       meta_.history.push_back(record);
       const auto now = std::chrono::steady_clock::now();
@@ -311,10 +349,21 @@ std::vector<LossRecord> Trainer::run(const std::filesystem::path& run_dir,
               meta_.step));
         }
       }
-      write_checkpoint(run_dir, meta_, *model_, *ema_, optimizer_.get());
+      if (rank == 0) write_checkpoint(run_dir, meta_, *model_, *ema_, optimizer_.get());
     }
   }
   return meta_.history;
+}
+
+void Trainer::set_process_group(std::shared_ptr<ProcessGroup> group) {
+  const int ranks = group ? group->world_size() : 1;
+  if (meta_.config.train.batch_size % ranks != 0) {
+    throw ConfigError(fmt::format(
+        "train.batch_size {} (the global batch) does not split over {} ranks; choose a multiple "
+        "of {}",
+        meta_.config.train.batch_size, ranks, ranks));
+  }
+  group_ = std::move(group);
 }
 
 Policy Trainer::policy() const {

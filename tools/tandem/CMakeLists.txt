@@ -22,7 +22,7 @@ if(TARGET tandem::sim)
   target_compile_definitions(tandem PRIVATE TANDEM_WITH_SIM)
 endif()
 if(TARGET tandem::policy)
-  target_sources(tandem PRIVATE train_command.cpp sample_command.cpp evaluate_command.cpp
+  target_sources(tandem PRIVATE train_command.cpp launch.cpp sample_command.cpp evaluate_command.cpp
                                 steering_options.cpp)
   target_link_libraries(tandem PRIVATE tandem::policy)
   target_compile_definitions(tandem PRIVATE TANDEM_WITH_TORCH)

@@ -13,6 +13,8 @@
 
 namespace tandem {
 
+class ProcessGroup;
+
 /// The windows a run trains and validates on, and what identifies the data.
 struct TrainingData {
   WindowSet train;
@@ -40,6 +42,8 @@ struct TrainProgress {
 
 /// Trains one policy. Every step draws its batch and noise from a generator seeded with
 /// (train.seed, step), so a resumed run continues the uninterrupted run's loss curve exactly.
+/// Data-parallel: every rank draws the whole batch's windows and noise from that generator and
+/// trains on its share; gradients are averaged, so N ranks follow one rank's loss curve.
 class Trainer {
  public:
   /// Fits the normalisation statistics on `train`; throws DataError when the windows do not fit
@@ -48,6 +52,10 @@ class Trainer {
   /// Continues from a checkpoint of the same architecture trained on the same data; throws
   /// DataError naming the mismatch otherwise.
   void resume(const std::filesystem::path& checkpoint);
+  /// Trains as one rank of `group` from now on: train.batch_size stays the global batch (it must
+  /// divide by the ranks; ConfigError otherwise) and only rank 0 validates, reports progress and
+  /// writes checkpoints.
+  void set_process_group(std::shared_ptr<ProcessGroup> group);
   /// Trains until train.steps, writing checkpoints into `run_dir` every train.checkpoint_every
   /// steps and at the end. Returns the whole loss history.
   std::vector<LossRecord> run(const std::filesystem::path& run_dir,
@@ -61,8 +69,14 @@ class Trainer {
   [[nodiscard]] int step() const { return meta_.step; }
 
  private:
+  /// The noise and diffusion/flow time of `count` training samples.
+  struct NoiseDraw {
+    torch::Tensor noise;  ///< [count, T_p, 8]
+    torch::Tensor time;   ///< DiT: int64 step in 0..train_steps-1; flow: t in (0.001, 1)
+  };
+  [[nodiscard]] NoiseDraw draw_noise(std::int64_t count) const;
   torch::Tensor batch_loss(PolicyNetwork& network, const WindowSet& set,
-                           const torch::Tensor& indices);
+                           const torch::Tensor& indices, const NoiseDraw& draw);
   void update_ema();
   [[nodiscard]] double learning_rate(int step) const;
 
@@ -71,6 +85,7 @@ class Trainer {
   PolicyNetwork model_{nullptr}, ema_{nullptr};
   std::unique_ptr<torch::optim::AdamW> optimizer_;
   std::vector<double> alphas_cumprod_;
+  std::shared_ptr<ProcessGroup> group_;
 };
 
 }  // namespace tandem
