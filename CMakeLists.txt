@@ -79,6 +79,7 @@ if(TANDEM_WITH_HDF5)
     SOURCES
       src/data/dataset.cpp
       src/data/episode.cpp
+      src/data/image_cache.cpp
       src/data/leakage.cpp
       src/data/normalizer.cpp
       src/data/windows.cpp

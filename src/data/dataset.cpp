@@ -246,6 +246,22 @@ std::vector<std::string> link_names(hid_t group) {
   return names;
 }
 
+// Images are N x H x W x 3 uint8: HDF5 would convert other types to uint8 silently, clipping
+// float pixels to 0 and 1.
+void check_rgb8(hid_t d, const std::string& key, const std::string& where) {
+  const std::vector<hsize_t> dims = dims_of(d);
+  if (dims.size() != 4 || dims[3] != 3) {
+    throw DataError(fmt::format("{}: image '{}' is {}, expected N x H x W x 3 (RGB)", where, key,
+                                shape_text(dims)));
+  }
+  Handle type(H5Dget_type(d), H5Tclose);
+  if (H5Tget_class(type) != H5T_INTEGER || H5Tget_size(type) != 1 ||
+      H5Tget_sign(type) != H5T_SGN_NONE) {
+    throw DataError(fmt::format("{}: image '{}' holds {}, expected uint8 RGB (0..255)", where, key,
+                                type_text(type)));
+  }
+}
+
 Handle open_dataset(hid_t loc, const std::string& name, const std::string& where) {
   if (H5Lexists(loc, name.c_str(), H5P_DEFAULT) <= 0) {
     throw DataError(fmt::format("{}: missing dataset '{}'", where, name));
@@ -528,17 +544,7 @@ EpisodeRecord Dataset::read(const std::string& demo, bool with_images) const {
     Handle d = open_dataset(obs, key, where + "/obs");
     const std::vector<hsize_t> kd = dims_of(d);
     if (kd.size() == 4) {
-      if (kd[3] != 3) {
-        throw DataError(fmt::format("{}/obs: image '{}' is {}, expected N x H x W x 3 (RGB)", where,
-                                    key, shape_text(kd)));
-      }
-      Handle type(H5Dget_type(d), H5Tclose);
-      if (H5Tget_class(type) != H5T_INTEGER || H5Tget_size(type) != 1 ||
-          H5Tget_sign(type) != H5T_SGN_NONE) {
-        // HDF5 would convert other types to uint8 silently, clipping float pixels to 0 and 1
-        throw DataError(fmt::format("{}/obs: image '{}' holds {}, expected uint8 RGB (0..255)",
-                                    where, key, type_text(type)));
-      }
+      check_rgb8(d, key, where + "/obs");
       if (!with_images) continue;
       ImageSeries s;
       s.height = static_cast<int>(kd[1]);
@@ -581,6 +587,56 @@ EpisodeRecord Dataset::read(const std::string& demo, bool with_images) const {
     throw DataError(fmt::format("{}: {}", where, error.what()));
   }
   return e;
+}
+
+namespace {
+
+// /data/<demo>/obs/<key>, checked to be an RGB uint8 image series
+Handle open_images(hid_t file, const std::string& path, const std::string& demo,
+                   const std::string& key) {
+  const std::string where = fmt::format("{}: /data/{}/obs", path, demo);
+  const std::string name = fmt::format("data/{}/obs", demo);
+  if (H5Lexists(file, "data", H5P_DEFAULT) <= 0 ||
+      H5Lexists(file, fmt::format("data/{}", demo).c_str(), H5P_DEFAULT) <= 0 ||
+      H5Lexists(file, name.c_str(), H5P_DEFAULT) <= 0) {
+    throw DataError(fmt::format("{} does not exist", where));
+  }
+  Handle obs(H5Gopen2(file, name.c_str(), H5P_DEFAULT), H5Gclose);
+  if (H5Lexists(obs, key.c_str(), H5P_DEFAULT) <= 0) {
+    throw DataError(fmt::format("{}: /data/{}: missing image key \"{}\" that the config needs",
+                                path, demo, key));
+  }
+  Handle d = open_dataset(obs, key, where);
+  check_rgb8(d, key, where);
+  return d;
+}
+
+}  // namespace
+
+ImageShape Dataset::image_shape(const std::string& demo, const std::string& key) const {
+  const Handle d = open_images(file_, path_.string(), demo, key);
+  const std::vector<hsize_t> dims = dims_of(d);
+  return {static_cast<int>(dims[0]), static_cast<int>(dims[1]), static_cast<int>(dims[2])};
+}
+
+void Dataset::read_image_frame(const std::string& demo, const std::string& key, int frame,
+                               std::uint8_t* out) const {
+  const Handle d = open_images(file_, path_.string(), demo, key);
+  const std::vector<hsize_t> dims = dims_of(d);
+  if (frame < 0 || static_cast<hsize_t>(frame) >= dims[0]) {
+    throw DataError(fmt::format("{}: /data/{}/obs/{} has {} frames, frame {} was asked for",
+                                path_.string(), demo, key, dims[0], frame));
+  }
+  const std::array<hsize_t, 4> start{static_cast<hsize_t>(frame), 0, 0, 0};
+  const std::array<hsize_t, 4> count{1, dims[1], dims[2], 3};
+  Handle file_space(H5Dget_space(d), H5Sclose);
+  check(
+      H5Sselect_hyperslab(file_space, H5S_SELECT_SET, start.data(), nullptr, count.data(), nullptr),
+      "selecting a frame of " + key);
+  const hsize_t bytes = dims[1] * dims[2] * 3;
+  Handle memory_space(H5Screate_simple(1, &bytes, nullptr), H5Sclose);
+  check(H5Dread(d, H5T_NATIVE_UINT8, memory_space, file_space, H5P_DEFAULT, out),
+        "reading a frame of " + key);
 }
 
 }  // namespace tandem

@@ -60,20 +60,37 @@ std::vector<ImageSeries> WindowSet::gather_images(const std::vector<std::string>
   std::vector<ImageSeries> out;
   for (const std::string& key : keys) {
     const ImageSeries& all = images.at(key);
+    const int camera = static_cast<int>(std::distance(images.begin(), images.find(key)));
     ImageSeries s{all.height, all.width, {}};
     const std::size_t bytes = static_cast<std::size_t>(all.height) * all.width * 3;
-    s.pixels.reserve(indices.size() * static_cast<std::size_t>(horizon) * bytes);
+    s.pixels.resize(indices.size() * static_cast<std::size_t>(horizon) * bytes);
+    std::uint8_t* target = s.pixels.data();
     for (const std::int64_t index : indices) {
       for (int f = 0; f < horizon; ++f) {
-        const auto frame =
-            static_cast<std::size_t>(image_frames[static_cast<std::size_t>(index * horizon + f)]);
-        const auto first = all.pixels.begin() + static_cast<std::ptrdiff_t>(frame * bytes);
-        s.pixels.insert(s.pixels.end(), first, first + static_cast<std::ptrdiff_t>(bytes));
+        const int frame = image_frames[static_cast<std::size_t>(index * horizon + f)];
+        if (image_cache) {
+          image_cache->copy(camera, frame, target);
+        } else {
+          std::copy_n(all.pixels.data() + static_cast<std::size_t>(frame) * bytes, bytes, target);
+        }
+        target += bytes;
       }
     }
     out.push_back(std::move(s));
   }
   return out;
+}
+
+void WindowSet::prefetch_images(const std::vector<std::int64_t>& indices) const {
+  if (!image_cache) return;
+  const int horizon = obs_horizon();
+  std::vector<int> frames;
+  frames.reserve(indices.size() * static_cast<std::size_t>(horizon));
+  for (const std::int64_t index : indices) {
+    for (int f = 0; f < horizon; ++f)
+      frames.push_back(image_frames[static_cast<std::size_t>(index * horizon + f)]);
+  }
+  image_cache->prefetch(frames);
 }
 
 std::vector<std::string> resolve_keys(const std::vector<std::string>& patterns,
@@ -115,7 +132,10 @@ FrameMatrix robot_states(const EpisodeRecord& episode, const std::string& where)
 }
 
 WindowSet make_windows(const Dataset& dataset, const std::vector<std::string>& demos,
-                       const WindowSpec& spec, const std::string& file_name) {
+                       const WindowSpec& spec, const std::string& file_name,
+                       std::size_t image_cache_bytes) {
+  const bool lazy = image_cache_bytes > 0;
+  std::vector<FrameLocation> frame_locations;
   spec.validate();
   const double ratio = dataset.info().fps / spec.policy_rate_hz;
   const int stride = static_cast<int>(std::lround(ratio));
@@ -133,7 +153,7 @@ WindowSet make_windows(const Dataset& dataset, const std::vector<std::string>& d
   int image_frames_so_far = 0;
   for (std::size_t d = 0; d < demos.size(); ++d) {
     const std::string where = fmt::format("{}: /data/{}", file_name, demos[d]);
-    const EpisodeRecord e = dataset.read(demos[d], !spec.image_keys.empty());
+    const EpisodeRecord e = dataset.read(demos[d], !spec.image_keys.empty() && !lazy);
     const auto n = static_cast<int>(e.size());
     if (n == 0) continue;
     if (e.actions.cols() != a_dim) {
@@ -184,23 +204,34 @@ WindowSet make_windows(const Dataset& dataset, const std::vector<std::string>& d
     }
     for (const std::string& key : spec.image_keys) {
       const auto it = e.images.find(key);
-      if (it == e.images.end()) {
+      if (!lazy && it == e.images.end()) {
         throw DataError(
             fmt::format("{}: missing image key \"{}\" that the config needs", where, key));
       }
+      const ImageShape shape = lazy ? dataset.image_shape(demos[d], key)
+                                    : ImageShape{static_cast<int>(it->second.frames()),
+                                                 it->second.height, it->second.width};
+      if (shape.frames != n) {
+        throw DataError(fmt::format("{}: image \"{}\" has {} frames, the episode {}", where, key,
+                                    shape.frames, n));
+      }
       ImageSeries& out = set.images[key];
       if (out.height == 0) {
-        out.height = it->second.height;
-        out.width = it->second.width;
-      } else if (out.height != it->second.height || out.width != it->second.width) {
+        out.height = shape.height;
+        out.width = shape.width;
+      } else if (out.height != shape.height || out.width != shape.width) {
         throw DataError(fmt::format("{}: image \"{}\" is {}x{}, other demos {}x{}", where, key,
-                                    it->second.height, it->second.width, out.height, out.width));
+                                    shape.height, shape.width, out.height, out.width));
       }
+      if (lazy) continue;
       const std::size_t bytes = static_cast<std::size_t>(out.height) * out.width * 3;
       for (int k = 0; k < frames; ++k) {
         const auto* first = it->second.pixels.data() + static_cast<std::size_t>(k) * stride * bytes;
         out.pixels.insert(out.pixels.end(), first, first + bytes);
       }
+    }
+    if (lazy && !spec.image_keys.empty()) {
+      for (int k = 0; k < frames; ++k) frame_locations.push_back({static_cast<int>(d), k * stride});
     }
     image_frames_so_far += frames;
     state_blocks.push_back(std::move(states));
@@ -222,6 +253,13 @@ WindowSet make_windows(const Dataset& dataset, const std::vector<std::string>& d
     set.actions.middleRows(row, rows) = action_blocks[b];
     set.reference.middleRows(row, rows) = reference_blocks[b];
     row += static_cast<int>(rows);
+  }
+  if (lazy && !set.images.empty()) {
+    std::vector<ImageCache::Camera> cameras;
+    for (const auto& [key, series] : set.images)
+      cameras.push_back({key, series.height, series.width});
+    set.image_cache = std::make_shared<const ImageCache>(
+        dataset.path(), demos, std::move(frame_locations), std::move(cameras), image_cache_bytes);
   }
   std::uint64_t h = 1469598103934665603ULL;
   fnv1a(h, set.states.data(), static_cast<std::size_t>(set.states.size()));

@@ -200,6 +200,9 @@ void TrainConfig::validate() const {
   require(std::isfinite(grad_clip) && grad_clip >= 0,
           fmt::format("train.grad_clip must be >= 0, got {}", grad_clip));
   require(threads >= 1, fmt::format("train.threads must be >= 1, got {}", threads));
+  require(image_cache_mb >= 0 && image_cache_mb <= (1 << 20),
+          fmt::format("train.image_cache_mb must be in 0..1048576 (0: frames in memory), got {}",
+                      image_cache_mb));
   require(log_every >= 1 && valid_every >= 1 && checkpoint_every >= 1,
           "train.log_every, train.valid_every and train.checkpoint_every must be >= 1");
 }
@@ -319,6 +322,7 @@ RunConfig run_config_from_json(const nlohmann::json& j) {
     f.get("grad_clip", tc.grad_clip);
     f.get("seed", tc.seed);
     f.get("threads", tc.threads);
+    f.get("image_cache_mb", tc.image_cache_mb);
     f.get("log_every", tc.log_every);
     f.get("valid_every", tc.valid_every);
     f.get("checkpoint_every", tc.checkpoint_every);
@@ -383,6 +387,7 @@ nlohmann::json to_json(const RunConfig& c) {
         {"grad_clip", t.grad_clip},
         {"seed", t.seed},
         {"threads", t.threads},
+        {"image_cache_mb", t.image_cache_mb},
         {"log_every", t.log_every},
         {"valid_every", t.valid_every},
         {"checkpoint_every", t.checkpoint_every}}}};

@@ -1,5 +1,6 @@
 #include "tandem/policy/trainer.hpp"
 
+#include <ATen/CPUGeneratorImpl.h>
 #include <fmt/format.h>
 
 #include <chrono>
@@ -49,7 +50,7 @@ void check_windows(const WindowSet& set, const PolicyConfig& config, const char*
 }  // namespace
 
 TrainingData load_training_data(const std::filesystem::path& file, PolicyConfig& config,
-                                int max_demos) {
+                                int max_demos, std::size_t image_cache_bytes) {
   const Dataset dataset(file);
   if (dataset.demos().empty())
     throw DataError(fmt::format("{}: the dataset holds no demos", file.string()));
@@ -76,8 +77,12 @@ TrainingData load_training_data(const std::filesystem::path& file, PolicyConfig&
   };
   const std::vector<std::string> train = within_budget(dataset.mask("train"));
   const std::vector<std::string> valid = within_budget(dataset.mask("valid"));
-  data.train = make_windows(dataset, train, config.window, file.string());
-  if (!valid.empty()) data.valid = make_windows(dataset, valid, config.window, file.string());
+  data.train = make_windows(dataset, train, config.window, file.string(), image_cache_bytes);
+  if (!valid.empty()) {
+    data.valid =
+        make_windows(dataset, valid, config.window, file.string(),
+                     image_cache_bytes == 0 ? 0 : std::max<std::size_t>(1, image_cache_bytes / 4));
+  }
   data.dataset = {{"file", std::filesystem::absolute(file).string()},
                   {"task", dataset.info().task},
                   {"train_demos", train.size()},
@@ -186,6 +191,13 @@ double Trainer::learning_rate(int step) const {
   return t.final_lr + (t.lr - t.final_lr) * 0.5 * (1.0 + std::cos(std::numbers::pi * progress));
 }
 
+torch::Tensor Trainer::batch_indices(int step, int micro) const {
+  const TrainConfig& t = meta_.config.train;
+  at::Generator generator = at::make_generator<at::CPUGeneratorImpl>(
+      mix_seed(t.seed ^ 0x2545F4914F6CDD1DULL, static_cast<std::uint64_t>(step) * 1024 + micro));
+  return torch::randint(train_.size(), {t.batch_size}, generator, torch::kInt64);
+}
+
 Trainer::NoiseDraw Trainer::draw_noise(std::int64_t count) const {
   const PolicyConfig& p = meta_.config.policy;
   NoiseDraw draw;
@@ -285,11 +297,17 @@ std::vector<LossRecord> Trainer::run(const std::filesystem::path& run_dir,
     torch::Tensor step_loss_sum = torch::zeros({1}, torch::kFloat32);
     for (int micro = 0; micro < t.grad_accumulation; ++micro) {
       // the whole batch's draws on every rank, then this rank's rows of them
-      torch::Tensor indices = torch::randint(train_.size(), {t.batch_size}, torch::kInt64);
+      const std::int64_t share = t.batch_size / ranks;
+      const torch::Tensor indices = batch_indices(meta_.step, micro).narrow(0, rank * share, share);
+      // the frames of the next micro-batch are read while this one computes
+      const bool last_micro = micro + 1 == t.grad_accumulation;
+      const torch::Tensor next =
+          batch_indices(last_micro ? meta_.step + 1 : meta_.step, last_micro ? 0 : micro + 1)
+              .narrow(0, rank * share, share);
+      train_.prefetch_images(std::vector<std::int64_t>(
+          next.data_ptr<std::int64_t>(), next.data_ptr<std::int64_t>() + next.numel()));
       NoiseDraw draw = draw_noise(t.batch_size);
       if (ranks > 1) {
-        const std::int64_t share = t.batch_size / ranks;
-        indices = indices.narrow(0, rank * share, share);
         draw.noise = draw.noise.narrow(0, rank * share, share);
         draw.time = draw.time.narrow(0, rank * share, share);
         // augmentation draws (random crops) come from a stream of this rank's own

@@ -5,11 +5,13 @@
 #include <filesystem>
 #include <fstream>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "oracle.hpp"
 #include "tandem/core/error.hpp"
 #include "tandem/data/leakage.hpp"
+#include "tandem/data/windows.hpp"
 
 namespace tandem {
 namespace {
@@ -186,6 +188,104 @@ TEST(Dataset, DamagedFilesGiveErrorsNamingTheFileTheDatasetAndTheShape) {
       EXPECT_EQ(std::string(e.what()), path + c.message) << c.damage;
     }
   }
+}
+
+// An episode make_windows can cut (robot pose and gripper), its frames distinct per demo.
+EpisodeRecord windowed_episode(int frames, int demo) {
+  EpisodeRecord e = episode(frames, static_cast<float>(demo));
+  e.obs["eef_quat"] = FrameMatrix::Zero(frames, 4);
+  e.obs["eef_quat"].col(3).setOnes();
+  e.obs["gripper"] = FrameMatrix::Zero(frames, 1);
+  for (std::size_t i = 0; i < e.images["scene_image"].pixels.size(); ++i)
+    e.images["scene_image"].pixels[i] = static_cast<std::uint8_t>((i * 7 + demo * 13) % 251);
+  return e;
+}
+
+WindowSpec camera_spec() {
+  WindowSpec spec;
+  spec.state_keys = {"eef_pos"};
+  spec.image_keys = {"scene_image"};
+  return spec;
+}
+
+TEST(ImageCache, LazyWindowsGiveTheInMemoryFramesAndHoldNoMoreThanTheirBound) {
+  const std::string path = test::temp_dir() + "/cameras.h5";
+  DatasetWriter writer(path, info());
+  for (int d = 0; d < 4; ++d) writer.append(windowed_episode(30 + 3 * d, d));
+  writer.close();
+  const Dataset dataset(path);
+  const WindowSet eager = make_windows(dataset, dataset.demos(), camera_spec(), path);
+  const std::size_t frame_bytes = 4 * 5 * 3;
+  const WindowSet lazy =
+      make_windows(dataset, dataset.demos(), camera_spec(), path, 5 * frame_bytes);
+  ASSERT_TRUE(lazy.image_cache);
+  EXPECT_FALSE(eager.image_cache);
+  EXPECT_TRUE(lazy.images.at("scene_image").pixels.empty());
+  EXPECT_EQ(lazy.images.at("scene_image").height, 4);
+  EXPECT_EQ(lazy.image_frames, eager.image_frames);
+  EXPECT_EQ(lazy.fingerprint, eager.fingerprint);
+  std::vector<std::int64_t> order;
+  for (int i = lazy.size() - 1; i >= 0; i -= 3) order.push_back(i);
+  for (int i = 0; i < lazy.size(); i += 2) order.push_back(i);
+  const auto expected = eager.gather_images({"scene_image"}, order);
+  const auto got = lazy.gather_images({"scene_image"}, order);
+  ASSERT_EQ(got[0].pixels.size(), order.size() * 2 * frame_bytes);
+  EXPECT_EQ(got[0].pixels, expected[0].pixels);
+  ImageCache::Stats s = lazy.image_cache->stats();
+  EXPECT_LE(s.bytes, 5 * frame_bytes);
+  EXPECT_EQ(s.capacity, 5 * frame_bytes);
+  EXPECT_GT(s.misses, static_cast<std::size_t>(lazy.size()) / 2);
+  // a window asked for twice in a row is read from the file once
+  (void)lazy.gather_images({"scene_image"}, {7});
+  const std::size_t misses = lazy.image_cache->stats().misses;
+  (void)lazy.gather_images({"scene_image"}, {7});
+  EXPECT_EQ(lazy.image_cache->stats().misses, misses);
+  EXPECT_GE(lazy.image_cache->stats().hits, s.hits + 2);
+
+  // read ahead: after the prefetch thread has read them, asking costs no file read
+  const WindowSet ahead =
+      make_windows(dataset, dataset.demos(), camera_spec(), path, std::size_t{1} << 20);
+  const std::vector<std::int64_t> batch{3, 9, 20, 41};
+  ahead.prefetch_images(batch);
+  for (int wait = 0; wait < 1000 && ahead.image_cache->stats().prefetched < 8; ++wait)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  EXPECT_EQ(ahead.image_cache->stats().prefetched, 8u);  // 4 windows x 2 frames, all distinct
+  EXPECT_EQ(ahead.gather_images({"scene_image"}, batch)[0].pixels,
+            eager.gather_images({"scene_image"}, batch)[0].pixels);
+  EXPECT_EQ(ahead.image_cache->stats().misses, 0u);
+}
+
+TEST(ImageCache, MissingShortOrNonUint8ImagesAreRefusedBeforeTraining) {
+  const std::string dir = test::temp_dir();
+  const std::string good = dir + "/good.h5";
+  {
+    DatasetWriter writer(good, info());
+    writer.append(windowed_episode(20, 0));
+    writer.append(windowed_episode(20, 1));
+    writer.close(2);
+  }
+  const nlohmann::json paths = test::run_oracle({{"op", "h5_damage"},
+                                                 {"source", good},
+                                                 {"dir", dir},
+                                                 {"damages", {"image_short", "image_float"}}});
+  const auto refused = [](const std::string& file, WindowSpec spec, const std::string& message) {
+    const Dataset dataset(file);
+    for (const std::size_t cache : {std::size_t{0}, std::size_t{1} << 20}) {
+      try {
+        (void)make_windows(dataset, dataset.demos(), spec, file, cache);
+        ADD_FAILURE() << file << ": accepted, cache " << cache;
+      } catch (const DataError& e) {
+        EXPECT_NE(std::string(e.what()).find(message), std::string::npos) << e.what();
+      }
+    }
+  };
+  WindowSpec wrist = camera_spec();
+  wrist.image_keys = {"wrist_image"};
+  refused(good, wrist, "/data/demo_0: missing image key \"wrist_image\" that the config needs");
+  refused(paths["image_short"].get<std::string>(), camera_spec(), "/data/demo_0");
+  refused(paths["image_short"].get<std::string>(), camera_spec(), "has 19 frames");
+  refused(paths["image_float"].get<std::string>(), camera_spec(),
+          "/data/demo_0/obs: image 'scene_image' holds 4-byte floats, expected uint8 RGB (0..255)");
 }
 
 TEST(DatasetWriter, NeverReplacesARecordingUnlessAskedTo) {

@@ -146,6 +146,8 @@ def damage_copy(source, out, damage):
             replace(demo, "phase", data=p[:5])
         elif damage == "image_float":
             replace(demo["obs"], "scene_image", data=np.zeros((demo["timestamps"].shape[0], 4, 5, 3), dtype=np.float32))
+        elif damage == "image_short":
+            replace(demo["obs"], "scene_image", data=demo["obs"]["scene_image"][()][:-1])
         elif damage == "image_4_channels":
             replace(demo["obs"], "scene_image", data=np.zeros((demo["timestamps"].shape[0], 4, 5, 4), dtype=np.uint8))
         else:

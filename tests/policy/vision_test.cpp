@@ -181,7 +181,9 @@ TEST(VisionPolicy, FollowsACueThatOnlyTheImageHoldsAndFlipsWithIt) {
                                 .crop_height = 14,
                                 .crop_width = 14};
   config.train.steps = 300;
-  TrainingData data = load_training_data(file, config.policy);
+  // frames read on demand through a cache of 32 of the 162 frames the windows use
+  TrainingData data = load_training_data(file, config.policy, 0, 32 * 16 * 16 * 3);
+  ASSERT_TRUE(data.train.image_cache);
   Trainer trainer(config, data.train, data.valid, data.dataset);
   (void)trainer.run(dir / "run");
   const Policy policy = Policy::load(dir / "run");

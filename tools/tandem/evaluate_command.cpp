@@ -34,7 +34,9 @@ void add_evaluate_command(CLI::App& app) {
     const Dataset dataset(o->dataset);
     const std::vector<std::string> valid = dataset.mask("valid");
     if (valid.empty()) throw DataError(fmt::format("{}: /mask/valid lists no demos", o->dataset));
-    const WindowSet windows = make_windows(dataset, valid, policy.config().window, o->dataset);
+    // camera frames are read as windows are evaluated (a 256 MiB cache), not all loaded first
+    const WindowSet windows =
+        make_windows(dataset, valid, policy.config().window, o->dataset, std::size_t{256} << 20);
     const int t_pred = policy.config().window.t_pred;
     // the mean-action baseline: the training mean of each action (per chunk step when the
     // statistics are per step)

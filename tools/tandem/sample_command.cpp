@@ -38,7 +38,8 @@ void add_sample_command(CLI::App& app) {
     const Policy policy = Policy::load(o->policy);
     const Dataset dataset(o->dataset);
     const WindowSet windows =
-        make_windows(dataset, dataset.demos(), policy.config().window, o->dataset);
+        make_windows(dataset, dataset.demos(), policy.config().window, o->dataset,
+                     std::size_t{16} << 20);  // one window's frames are read, not every demo's
     const PolicyObservation obs =
         window_observation(windows, o->index, policy.config().window.image_keys);
     const auto sampler = policy.bind(obs);

@@ -74,7 +74,9 @@ void add_train_command(CLI::App& app) {
     if (o->seed) j["train"]["seed"] = *o->seed;
     if (o->threads) j["train"]["threads"] = *o->threads;
     RunConfig config = run_config_from_json(j);
-    TrainingData data = load_training_data(o->dataset, config.policy, o->max_demos);
+    TrainingData data =
+        load_training_data(o->dataset, config.policy, o->max_demos,
+                           static_cast<std::size_t>(config.train.image_cache_mb) << 20);
     if (lead) {
       fmt::print("{}: {} training windows from {} demos, {} validation windows; state keys {}\n",
                  config.name, data.train.size(), data.dataset["train_demos"].get<int>(),

@@ -52,6 +52,13 @@ class DatasetWriter {
   std::int64_t frames_ = 0;  // frames in all appended episodes, for /data's `total`
 };
 
+/// The extent of one camera's images in a demo.
+struct ImageShape {
+  int frames = 0;
+  int height = 0;
+  int width = 0;
+};
+
 /// A dataset file opened for reading.
 class Dataset {
  public:
@@ -61,6 +68,8 @@ class Dataset {
   Dataset(const Dataset&) = delete;
   Dataset& operator=(const Dataset&) = delete;
 
+  /// The file.
+  [[nodiscard]] const std::filesystem::path& path() const { return path_; }
   /// File-level metadata.
   [[nodiscard]] const DatasetInfo& info() const { return info_; }
   /// Demo names (demo_0, demo_1, ...) in numeric order.
@@ -70,6 +79,13 @@ class Dataset {
   /// Reads one demo completely (images included when `with_images`); throws DataError naming the
   /// demo and key on a missing or malformed array.
   [[nodiscard]] EpisodeRecord read(const std::string& demo, bool with_images = false) const;
+  /// Frames, height and width of camera `key` of `demo` without reading a pixel; throws
+  /// DataError naming demo and key when it is missing or not N x H x W x 3 uint8.
+  [[nodiscard]] ImageShape image_shape(const std::string& demo, const std::string& key) const;
+  /// Reads frame `frame` of camera `key` of `demo` (height * width * 3 bytes) into `out`: one
+  /// HDF5 chunk with tandem's recordings. Throws DataError when out of range.
+  void read_image_frame(const std::string& demo, const std::string& key, int frame,
+                        std::uint8_t* out) const;
 
  private:
   std::filesystem::path path_;

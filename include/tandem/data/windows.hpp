@@ -4,11 +4,13 @@
 
 #include <cstdint>
 #include <map>
+#include <memory>
 #include <string>
 #include <vector>
 
 #include "tandem/core/action.hpp"
 #include "tandem/data/dataset.hpp"
+#include "tandem/data/image_cache.hpp"
 
 namespace tandem {
 
@@ -33,8 +35,11 @@ struct WindowSet {
   FrameMatrix reference;  ///< N x 8: the robot state [x y z qx qy qz qw g] of the newest frame
   std::vector<int> demo;  ///< N: index into `demos` of each window's demo
   std::vector<std::string> demos;
-  /// Per image key: every downsampled frame of every demo (frames x h x w x 3).
+  /// Per image key: every downsampled frame of every demo (frames x h x w x 3); only the size
+  /// when `image_cache` holds the frames.
   std::map<std::string, ImageSeries> images;
+  /// Frames read on demand from the dataset file (cameras in `images`' key order), or null.
+  std::shared_ptr<const ImageCache> image_cache;
   /// N x H indices into `images` frames (the same for every camera), oldest first.
   std::vector<int> image_frames;
   /// FNV-1a hash of the states and actions, to recognise the data a checkpoint was trained on.
@@ -51,6 +56,8 @@ struct WindowSet {
   /// Per image key, the H frames of each of windows `indices` (observation-major).
   [[nodiscard]] std::vector<ImageSeries> gather_images(
       const std::vector<std::string>& keys, const std::vector<std::int64_t>& indices) const;
+  /// Starts reading the frames of windows `indices` ahead (with an image cache; else nothing).
+  void prefetch_images(const std::vector<std::int64_t>& indices) const;
 };
 
 /// Cuts the windows of `demos` (names in `dataset`). Frame k of a demo (at the policy rate) is
@@ -59,9 +66,12 @@ struct WindowSet {
 /// frame (k + j) * stride + stride - 1 (the target for the end of that policy step), the last one
 /// repeated past the episode's end, made relative to the robot state of frame k on the mask's
 /// delta dimensions. Throws DataError naming the file, demo and key when a key is missing or has
-/// the wrong width, and ConfigError when fps is not a multiple of the policy rate.
+/// the wrong width, and ConfigError when fps is not a multiple of the policy rate. With
+/// `image_cache_bytes` > 0 camera frames stay in the file and are read through an ImageCache of
+/// that size; with 0 they are loaded into memory.
 [[nodiscard]] WindowSet make_windows(const Dataset& dataset, const std::vector<std::string>& demos,
-                                     const WindowSpec& spec, const std::string& file_name);
+                                     const WindowSpec& spec, const std::string& file_name,
+                                     std::size_t image_cache_bytes = 0);
 
 /// The keys named by `patterns` among `available`, in pattern order: a pattern is an exact key
 /// or holds one '*' matching any text (e.g. "*_pos": every position key, sorted). Throws

@@ -80,6 +80,8 @@ struct TrainConfig {
   double grad_clip = 1.0;     ///< max gradient norm (0 = off)
   std::uint64_t seed = 42;
   int threads = 1;  ///< torch intra-op threads (1 was fastest on 2 cores)
+  /// Camera frames stay in the dataset file behind a cache of this many MiB (0: all in memory).
+  int image_cache_mb = 512;
   int log_every = 50;
   int valid_every = 500;
   int checkpoint_every = 1000;

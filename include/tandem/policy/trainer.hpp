@@ -27,8 +27,11 @@ struct TrainingData {
 /// DataError naming the file, demo and key when the data does not fit the config. With
 /// `max_demos` > 0 only the file's first max_demos demos count (a data budget: with tandem
 /// record's per-episode seeds, the first N demos of a recording are an N-demo recording).
+/// Camera frames stay in the file behind caches of `image_cache_bytes` (training) and a quarter
+/// of it (validation); 0 loads them into memory.
 [[nodiscard]] TrainingData load_training_data(const std::filesystem::path& file,
-                                              PolicyConfig& config, int max_demos = 0);
+                                              PolicyConfig& config, int max_demos = 0,
+                                              std::size_t image_cache_bytes = 0);
 
 /// What the trainer reports every train.log_every steps.
 struct TrainProgress {
@@ -75,6 +78,9 @@ class Trainer {
     torch::Tensor time;   ///< DiT: int64 step in 0..train_steps-1; flow: t in (0.001, 1)
   };
   [[nodiscard]] NoiseDraw draw_noise(std::int64_t count) const;
+  /// The windows of micro-batch `micro` of step `step`, from a generator of their own so that
+  /// the next step's can be read ahead.
+  [[nodiscard]] torch::Tensor batch_indices(int step, int micro) const;
   torch::Tensor batch_loss(PolicyNetwork& network, const WindowSet& set,
                            const torch::Tensor& indices, const NoiseDraw& draw);
   void update_ema();
