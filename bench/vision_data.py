@@ -3,7 +3,7 @@
 peak RSS of `tandem train` with camera frames in memory vs read on demand, for 100 and 300
 Mini-Chair demos with both cameras, and samples/s with 1 and 2 data-parallel ranks.
 
-Usage: bench/vision_data.py BUILD_DIR WORK_DIR   (WORK_DIR/demos.h5: 100 demos recorded with
+Usage: bench/vision_data.py BUILD_DIR WORK_DIR [memory,ranks]   (WORK_DIR/demos.h5: 100 demos recorded with
 `tandem record --cameras scene,wrist --image-size 84`; the 300-demo file repeats them 3 times,
 which is the same for memory as 300 recordings)."""
 import os
@@ -15,6 +15,7 @@ import time
 import h5py
 
 build, work = sys.argv[1], sys.argv[2]
+parts = sys.argv[3].split(",") if len(sys.argv) > 3 else ["memory", "ranks"]
 tandem = os.path.join(build, "tools", "tandem", "tandem")
 demos100 = os.path.join(work, "demos.h5")
 demos300 = os.path.join(work, "demos300.h5")
@@ -54,20 +55,24 @@ def run(label, args):
     wall = time.monotonic() - start
     if status != 0:
         sys.exit(f"{label} failed:\n{output}")
-    rates = re.findall(r"([0-9.]+) samples/s", output)
-    print(f"{label:42s} peak RSS {usage.ru_maxrss / 1024:7.0f} MiB  wall {wall:6.1f} s  "
-          f"last {rates[-1] if rates else '?'} samples/s", flush=True)
+    # every report but the first (start-up and the first, cold reads)
+    rates = sorted(float(r) for r in re.findall(r"([0-9.]+) samples/s", output)[1:])
+    median = rates[len(rates) // 2] if rates else float("nan")
+    print(f"{label:44s} peak RSS {usage.ru_maxrss / 1024:7.0f} MiB  wall {wall:6.1f} s  "
+          f"median {median:5.1f} samples/s over {len(rates)} reports", flush=True)
 
 
-replicate(demos100, demos300, 3)
 vision = ["--config", "configs/dit-vision.yaml", "--set", "train.log_every=5",
           "--set", "train.valid_every=100000", "--set", "train.checkpoint_every=100000"]
-for name, path in (("100", demos100), ("300", demos300)):
-    for cache in (0, 512):
-        where = "in memory" if cache == 0 else f"cache {cache} MiB"
-        run(f"dit-vision {name} demos, frames {where}",
-            vision + ["--dataset", path, "--steps", "10", "--set", f"train.image_cache_mb={cache}"])
-for ranks in (1, 2):
+if "memory" in parts:
+    replicate(demos100, demos300, 3)
+    for name, path in (("100", demos100), ("300", demos300)):
+        for cache in (0, 512):
+            where = "in memory" if cache == 0 else f"cache {cache} MiB"
+            run(f"dit-vision {name} demos, frames {where}",
+                vision + ["--dataset", path, "--steps", "10", "--set",
+                          f"train.image_cache_mb={cache}"])
+for ranks in ((1, 2) if "ranks" in parts else ()):
     run(f"dit-vision 100 demos, {ranks} rank(s)",
         vision + ["--dataset", demos100, "--steps", "30", "--nproc", str(ranks)])
     run(f"dit-small (state) 100 demos, {ranks} rank(s)",

@@ -342,17 +342,18 @@ std::vector<LossRecord> Trainer::run(const std::filesystem::path& run_dir,
     const bool last = meta_.step == t.steps;
     const bool validate = meta_.step % t.valid_every == 0 || last;
     if (rank == 0 && (meta_.step % t.log_every == 0 || validate)) {
+      // the training rate, without the validation pass that follows
+      const double elapsed =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - last_report).count();
+      const double rate = elapsed > 0 ? samples_since / elapsed : 0.0;
       LossRecord record{meta_.step, loss_sum / loss_count, validate ? validation_loss() : -1.0};
       meta_.history.push_back(record);
-      const auto now = std::chrono::steady_clock::now();
-      const double elapsed = std::chrono::duration<double>(now - last_report).count();
-      const double rate = elapsed > 0 ? samples_since / elapsed : 0.0;
       if (progress) {
         progress(
             {meta_.step, t.steps, record.loss, record.valid_loss, rate,
              rate > 0 ? (t.steps - meta_.step) * t.batch_size * t.grad_accumulation / rate : 0.0});
       }
-      last_report = now;
+      last_report = std::chrono::steady_clock::now();
       samples_since = 0;
       loss_sum = 0.0;
       loss_count = 0;
