@@ -47,30 +47,32 @@ const std::vector<std::uint8_t>& ImageCache::fetch(int camera, int frame,
                                                    std::unique_lock<std::mutex>& lock,
                                                    bool prefetching) const {
   const Key key = (static_cast<Key>(camera) << 32) | static_cast<std::uint32_t>(frame);
-  if (const auto it = index_.find(key); it != index_.end()) {
+  const auto held = [&]() -> const std::vector<std::uint8_t>* {
+    const auto it = index_.find(key);
+    if (it == index_.end()) return nullptr;
     lru_.splice(lru_.begin(), lru_, it->second);
     if (!prefetching) ++stats_.hits;
-    return it->second->second;
-  }
+    return &it->second->second;
+  };
+  if (const auto* pixels = held()) return *pixels;
+  // Frames enter the cache only under file_mutex_, so once it is held the index tells whether the
+  // other thread has just read this frame; reading it again would be the same file read twice.
+  lock.unlock();
+  const std::lock_guard<std::mutex> file_lock(file_mutex_);
+  lock.lock();
+  if (const auto* pixels = held()) return *pixels;
   std::vector<std::uint8_t> pixels(frame_bytes(camera));
   lock.unlock();
-  {
-    const std::lock_guard<std::mutex> file_lock(file_mutex_);
-    const FrameLocation& where = frames_[static_cast<std::size_t>(frame)];
-    try {
-      dataset_->read_image_frame(demos_[static_cast<std::size_t>(where.demo)],
-                                 cameras_[static_cast<std::size_t>(camera)].key, where.frame,
-                                 pixels.data());
-    } catch (...) {
-      lock.lock();
-      throw;
-    }
+  const FrameLocation& where = frames_[static_cast<std::size_t>(frame)];
+  try {
+    dataset_->read_image_frame(demos_[static_cast<std::size_t>(where.demo)],
+                               cameras_[static_cast<std::size_t>(camera)].key, where.frame,
+                               pixels.data());
+  } catch (...) {
+    lock.lock();
+    throw;
   }
   lock.lock();
-  if (const auto it = index_.find(key); it != index_.end()) {  // read meanwhile by the other side
-    lru_.splice(lru_.begin(), lru_, it->second);
-    return it->second->second;
-  }
   ++(prefetching ? stats_.prefetched : stats_.misses);
   bytes_ += pixels.size();
   lru_.emplace_front(key, std::move(pixels));

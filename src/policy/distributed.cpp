@@ -36,6 +36,13 @@ int parse_int(const char* value, const std::string& name, int low, int high) {
   return parsed;
 }
 
+// What went wrong in a c10d or Gloo call, in one line (c10::Error carries a C++ backtrace).
+std::string first_line(const std::exception& e) {
+  const auto* c10 = dynamic_cast<const c10::Error*>(&e);
+  const std::string text = c10 != nullptr ? c10->what_without_backtrace() : e.what();
+  return text.substr(0, text.find('\n'));
+}
+
 bool is_loopback(const std::string& address) {
   return address == "localhost" || address.rfind("127.", 0) == 0 || address == "::1";
 }
@@ -102,9 +109,6 @@ ProcessGroup::ProcessGroup(const DistributedConfig& config)
     backend_->group = c10::make_intrusive<c10d::ProcessGroupGloo>(backend_->store, config.rank,
                                                                   config.world_size, gloo);
   } catch (const std::exception& e) {
-    std::string reason = e.what();
-    if (const auto* c10 = dynamic_cast<const c10::Error*>(&e))
-      reason = c10->what_without_backtrace();
     const std::string hint =
         config.rank == 0
             ? fmt::format(
@@ -118,8 +122,7 @@ ProcessGroup::ProcessGroup(const DistributedConfig& config)
         "rank {} of {}: the rendezvous at {} (MASTER_ADDR:MASTER_PORT) did not complete "
         "(time-out {:g} s per stage: {}); {}",
         config.rank, config.world_size, where,
-        std::chrono::duration<double>(config.rendezvous_timeout).count(),
-        reason.substr(0, reason.find('\n')), hint));
+        std::chrono::duration<double>(config.rendezvous_timeout).count(), first_line(e), hint));
   }
 }
 
@@ -137,11 +140,8 @@ void ProcessGroup::average(const std::vector<torch::Tensor>& tensors) {
     options.timeout = config_.collective_timeout;
     backend_->group->allreduce(buffer, options)->wait();
   } catch (const std::exception& e) {
-    std::string reason = e.what();
-    if (const auto* c10 = dynamic_cast<const c10::Error*>(&e))
-      reason = c10->what_without_backtrace();
     throw Error(fmt::format("rank {} of {}: all-reduce failed (a rank stopped?): {}", config_.rank,
-                            config_.world_size, reason.substr(0, reason.find('\n'))));
+                            config_.world_size, first_line(e)));
   }
   buffer[0].div_(config_.world_size);
   torch::NoGradGuard guard;
