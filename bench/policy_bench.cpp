@@ -32,6 +32,19 @@ WindowSet synthetic_windows(int count) {
   return w;
 }
 
+// Random camera frames for every window's image keys: window i reads frames max(i - 1, 0) and i.
+void add_synthetic_images(WindowSet& w, const std::vector<std::string>& keys, int side) {
+  Rng rng(3);
+  const auto frames = static_cast<std::size_t>(w.size());
+  for (const std::string& key : keys) {
+    ImageSeries s{side, side, std::vector<std::uint8_t>(frames * side * side * 3)};
+    for (std::uint8_t& p : s.pixels) p = static_cast<std::uint8_t>(rng.below(256));
+    w.images[key] = std::move(s);
+  }
+  for (int i = 0; i < w.size(); ++i)
+    w.image_frames.insert(w.image_frames.end(), {std::max(i - 1, 0), i});
+}
+
 RunConfig preset(const char* name, int steps) {
   RunConfig c = run_config_from_json(
       read_config_file(std::filesystem::path(TANDEM_SOURCE_DIR) / "configs" / name));
@@ -44,10 +57,18 @@ RunConfig preset(const char* name, int steps) {
 }
 
 void chunk_latency(benchmark::State& state, const char* config, bool steer) {
-  Trainer trainer(preset(config, 1), synthetic_windows(256), {}, {});
+  const RunConfig run = preset(config, 1);
+  const std::vector<std::string>& cameras = run.policy.window.image_keys;
+  const int side = run.policy.model.vision.crop_height + 8;  // 84 px frames for 76 px crops
+  WindowSet training = synthetic_windows(256);
+  WindowSet windows = synthetic_windows(8);
+  if (!cameras.empty()) {
+    add_synthetic_images(training, cameras, side);
+    add_synthetic_images(windows, cameras, side);
+  }
+  Trainer trainer(run, training, {}, {});
   const Policy policy = trainer.policy();
-  const WindowSet windows = synthetic_windows(8);
-  const PolicyObservation obs = window_observation(windows, 3, {});
+  const PolicyObservation obs = window_observation(windows, 3, cameras);
   SteeringConfig sc;
   sc.particles = static_cast<int>(state.range(0));
   sc.base_outside_basin = false;
@@ -70,6 +91,10 @@ void BM_DitChunk(benchmark::State& state) {
 void BM_FlowChunk(benchmark::State& state) {
   chunk_latency(state, "flow-small.yaml", state.range(0) > 1);
 }
+// Both cameras' two frames encoded once per chunk, then the DiT's 10 DDIM steps for M particles.
+void BM_VisionChunk(benchmark::State& state) {
+  chunk_latency(state, "dit-vision.yaml", state.range(0) > 1);
+}
 // arguments: M, torch threads, OpenBLAS threads (2: its default on this machine)
 BENCHMARK(BM_DitChunk)
     ->Args({1, 1, 1})
@@ -78,6 +103,7 @@ BENCHMARK(BM_DitChunk)
     ->Args({16, 2, 1})
     ->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_FlowChunk)->Args({1, 1, 1})->Args({16, 1, 1})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_VisionChunk)->Args({1, 1, 1})->Args({16, 1, 1})->Unit(benchmark::kMillisecond);
 
 void BM_DitTrainStep(benchmark::State& state) {
   constexpr int kSteps = 50;

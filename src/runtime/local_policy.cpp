@@ -61,12 +61,11 @@ PolicyObservation policy_observation(const std::deque<ObservationFrame>& history
   for (const std::string& key : w.image_keys) {
     ImageSeries s;
     for (const ObservationFrame* f : frames) {
-      const auto it = f->images.find(key);
-      if (it == f->images.end())
-        throw DataError(fmt::format("policy: no camera image \"{}\"", key));
-      s.height = it->second.height;
-      s.width = it->second.width;
-      s.pixels.insert(s.pixels.end(), it->second.pixels.begin(), it->second.pixels.end());
+      const Image* image = f->image(key);
+      if (!image) throw DataError(fmt::format("policy: no camera image \"{}\"", key));
+      s.height = image->height;
+      s.width = image->width;
+      s.pixels.insert(s.pixels.end(), image->pixels.begin(), image->pixels.end());
     }
     o.images.push_back(std::move(s));
   }

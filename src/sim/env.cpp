@@ -49,7 +49,10 @@ Env::Env(const EnvOptions& options)
   free_.resize(scene_.spec().objects.size());
 }
 
-Env::~Env() { mj_deleteData(data_); }
+Env::~Env() {
+  if (snapshot_data_) mj_deleteData(snapshot_data_);
+  mj_deleteData(data_);
+}
 
 double Env::time_limit() const {
   if (options_.time_limit > 0.0) return options_.time_limit;
@@ -524,7 +527,52 @@ StepResult Env::step(const StateVector& action) {
 
 Image Env::render(const std::string& camera) {
   if (!renderer_) renderer_ = std::make_unique<Renderer>(scene_);
-  return renderer_->render(*this, camera);
+  return renderer_->render(scene_, data_, camera);
+}
+
+namespace {
+
+std::vector<double> copy_of(const mjtNum* values, int count) {
+  return std::vector<double>(values, values + count);
+}
+
+void restore(const std::vector<double>& from, mjtNum* to, int count, const char* field) {
+  if (from.size() != static_cast<std::size_t>(count)) {
+    throw ConfigError(fmt::format(
+        "render: the pose snapshot's {} has {} values, this scene needs {} (a snapshot of "
+        "another task's Env?)",
+        field, from.size(), count));
+  }
+  std::copy(from.begin(), from.end(), to);
+}
+
+}  // namespace
+
+PoseSnapshot Env::pose_snapshot() const {
+  const mjModel* m = scene_.model();
+  return {copy_of(data_->qpos, m->nq),
+          copy_of(data_->mocap_pos, 3 * m->nmocap),
+          copy_of(data_->mocap_quat, 4 * m->nmocap),
+          copy_of(data_->cam_xpos, 3 * m->ncam),
+          copy_of(data_->cam_xmat, 9 * m->ncam),
+          copy_of(data_->light_xpos, 3 * m->nlight),
+          copy_of(data_->light_xdir, 3 * m->nlight)};
+}
+
+Image Env::render(const std::string& camera, const PoseSnapshot& snapshot) {
+  const mjModel* m = scene_.model();
+  if (!snapshot_data_) snapshot_data_ = mj_makeData(m);
+  restore(snapshot.qpos, snapshot_data_->qpos, m->nq, "qpos");
+  restore(snapshot.mocap_pos, snapshot_data_->mocap_pos, 3 * m->nmocap, "mocap_pos");
+  restore(snapshot.mocap_quat, snapshot_data_->mocap_quat, 4 * m->nmocap, "mocap_quat");
+  mj_kinematics(m, snapshot_data_);
+  // the cameras and lights as step() left them: its mj_kinematics does not move them
+  restore(snapshot.cam_xpos, snapshot_data_->cam_xpos, 3 * m->ncam, "cam_xpos");
+  restore(snapshot.cam_xmat, snapshot_data_->cam_xmat, 9 * m->ncam, "cam_xmat");
+  restore(snapshot.light_xpos, snapshot_data_->light_xpos, 3 * m->nlight, "light_xpos");
+  restore(snapshot.light_xdir, snapshot_data_->light_xdir, 3 * m->nlight, "light_xdir");
+  if (!renderer_) renderer_ = std::make_unique<Renderer>(scene_);
+  return renderer_->render(scene_, snapshot_data_, camera);
 }
 
 Observation Env::observe() const {

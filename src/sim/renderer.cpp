@@ -111,7 +111,11 @@ Renderer::~Renderer() {
 }
 
 Image Renderer::render(const Env& env, const std::string& camera) {
-  const mjModel* m = env.scene().model();
+  return render(env.scene(), env.data(), camera);
+}
+
+Image Renderer::render(const Scene& scene, mjData* data, const std::string& camera) {
+  const mjModel* m = scene.model();
   const int id = mj_name2id(m, mjOBJ_CAMERA, camera.c_str());
   if (id < 0)
     throw ConfigError(fmt::format("renderer: no camera '{}' (cameras: scene, wrist)", camera));
@@ -121,7 +125,7 @@ Image Renderer::render(const Env& env, const std::string& camera) {
   mjv_defaultCamera(&cam);
   cam.type = mjCAMERA_FIXED;
   cam.fixedcamid = id;
-  mjv_updateScene(m, env.data(), &impl_->option, nullptr, &cam, mjCAT_ALL, &impl_->scene);
+  mjv_updateScene(m, data, &impl_->option, nullptr, &cam, mjCAT_ALL, &impl_->scene);
   const mjrRect viewport = {0, 0, impl_->width, impl_->height};
   mjr_render(viewport, &impl_->scene, &impl_->gl);
   Image image;

@@ -55,7 +55,8 @@ Rollout::Rollout(const RolloutConfig& config, ChunkPolicy& policy)
 RolloutEpisode Rollout::run(std::uint64_t seed, Rng& rng,
                             const std::function<void(double)>& on_step) {
   RolloutEpisode out;
-  SimRobot robot(env_, {.stop_after_steps = config_.stop_after_steps});
+  SimRobot robot(env_, {.defer_rendering = config_.defer_rendering,
+                        .stop_after_steps = config_.stop_after_steps});
   robot.start(seed);
   sim::EpisodeBuilder builder(env_, seed);
   robot.on_step([&](const sim::StepResult& r) {
@@ -85,6 +86,7 @@ RolloutEpisode Rollout::run(std::uint64_t seed, Rng& rng,
   out.chunks = controller.stats().chunks;
   out.policy_wall_s = controller.stats().policy_wall_s();
   out.simulator_wall_s = robot.simulator_wall_s();
+  out.images_rendered = robot.images_rendered();
   out.record = builder.finish();
   out.stats = env_.stats();
   return out;

@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <mutex>
 #include <thread>
 
 #include "tandem/core/error.hpp"
@@ -16,6 +17,49 @@ double seconds_since(std::chrono::steady_clock::time_point start) {
 }
 
 }  // namespace
+
+// One Env's renderer, shared by the SimRobot and the frames that render later: one at a time,
+// since the offscreen context and the Env's scratch pose are one.
+struct SimRobot::Rendering {
+  explicit Rendering(sim::Env& e) : env(e) {}
+  Image render(const std::string& camera, const sim::PoseSnapshot* at) {
+    std::lock_guard lock(mutex);
+    const auto start = std::chrono::steady_clock::now();
+    Image image = at ? env.render(camera, *at) : env.render(camera);
+    wall_s += seconds_since(start);
+    ++images;
+    return image;
+  }
+  sim::Env& env;
+  std::mutex mutex;
+  double wall_s = 0.0;
+  long images = 0;
+};
+
+// A frame's cameras, rendered from the poses of its tick when first read.
+class SimRobot::SnapshotImages final : public DeferredImages {
+ public:
+  SnapshotImages(std::shared_ptr<Rendering> rendering, sim::PoseSnapshot pose,
+                 std::vector<std::string> cameras)
+      : rendering_(std::move(rendering)), pose_(std::move(pose)), cameras_(std::move(cameras)) {}
+
+  [[nodiscard]] const Image* get(const std::string& key) const override {
+    std::lock_guard lock(mutex_);
+    if (const auto it = rendered_.find(key); it != rendered_.end()) return &it->second;
+    for (const std::string& camera : cameras_) {
+      if (camera + "_image" == key)
+        return &rendered_.emplace(key, rendering_->render(camera, &pose_)).first->second;
+    }
+    return nullptr;
+  }
+
+ private:
+  std::shared_ptr<Rendering> rendering_;
+  sim::PoseSnapshot pose_;
+  std::vector<std::string> cameras_;
+  mutable std::mutex mutex_;
+  mutable std::map<std::string, Image> rendered_;
+};
 
 sim::EnvOptions with_camera_size(sim::EnvOptions options, const std::vector<Camera>& cameras) {
   for (const Camera& c : cameras) {
@@ -34,7 +78,8 @@ sim::EnvOptions with_camera_size(sim::EnvOptions options, const std::vector<Came
   return options;
 }
 
-SimRobot::SimRobot(sim::Env& env, SimRobotOptions options) : env_(env), options_(options) {}
+SimRobot::SimRobot(sim::Env& env, SimRobotOptions options)
+    : env_(env), options_(options), rendering_(std::make_shared<Rendering>(env)) {}
 
 void SimRobot::set_cameras(const std::vector<Camera>& cameras) {
   const sim::EnvOptions& o = env_.options();
@@ -65,20 +110,41 @@ void SimRobot::start(std::uint64_t seed) {
 
 ObservationFrame SimRobot::observe() {
   if (!frame_) {
-    const auto start = std::chrono::steady_clock::now();
-    views_.clear();
-    for (const std::string& camera : cameras_) views_[camera] = env_.render(camera);
-    simulator_wall_s_ += seconds_since(start);
-    ObservationFrame f{options_.real_time ? observation_.time : now(),
-                       observation_.robot,
-                       sim::observation_features(env_, observation_),
-                       {},
-                       {}};
-    for (const auto& [camera, image] : views_) f.images[camera + "_image"] = image;
+    ObservationFrame f;
+    f.time = options_.real_time ? observation_.time : now();
+    f.robot = observation_.robot;
+    f.features = sim::observation_features(env_, observation_);
+    if (!cameras_.empty()) {
+      if (options_.defer_rendering && !options_.real_time) {
+        f.deferred_images =
+            std::make_shared<SnapshotImages>(rendering_, env_.pose_snapshot(), cameras_);
+      } else {
+        for (const std::string& camera : cameras_)
+          f.images[camera + "_image"] = rendering_->render(camera, nullptr);
+      }
+    }
     for (const EePose& hand : observation_.hands) f.hands.push_back(hand.position);
     frame_ = std::move(f);
   }
   return *frame_;
+}
+
+std::map<std::string, Image> SimRobot::views() {
+  if (!frame_) (void)observe();
+  const ObservationFrame& f = *frame_;
+  std::map<std::string, Image> views;
+  for (const std::string& camera : cameras_) views[camera] = *f.image(camera + "_image");
+  return views;
+}
+
+double SimRobot::simulator_wall_s() const {
+  std::lock_guard lock(rendering_->mutex);  // a frame may be rendering on the inference thread
+  return simulator_wall_s_ + rendering_->wall_s;
+}
+
+long SimRobot::images_rendered() const {
+  std::lock_guard lock(rendering_->mutex);
+  return rendering_->images;
 }
 
 double SimRobot::now() {

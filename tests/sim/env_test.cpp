@@ -69,6 +69,43 @@ TEST(Env, RendersBothCameras) {
   EXPECT_THROW((void)env.render("ceiling"), ConfigError);
 }
 
+TEST(Env, RendersAPoseSnapshotLaterWithThePixelsOfItsInstant) {
+  EnvOptions options;
+  options.image_width = 40;
+  options.image_height = 32;
+  Env env(options);
+  Observation o = env.reset(3);
+  StateVector target = o.robot.vector();
+  const auto step_towards = [&](double dx, int steps) {
+    for (int i = 0; i < steps; ++i) {
+      target(0) += dx;
+      o = env.step(target).observation;
+    }
+  };
+  step_towards(0.004, 15);
+  const PoseSnapshot then = env.pose_snapshot();
+  const Image scene_then = env.render("scene");
+  const Image wrist_then = env.render("wrist");
+  step_towards(-0.006, 25);  // the arm and the person have moved on
+  const Image wrist_now = env.render("wrist");
+  EXPECT_NE(wrist_now.pixels, wrist_then.pixels);
+  EXPECT_EQ(env.render("scene", then).pixels, scene_then.pixels);
+  EXPECT_EQ(env.render("wrist", then).pixels, wrist_then.pixels);
+  EXPECT_EQ(env.render("wrist").pixels, wrist_now.pixels);  // the live state is untouched
+  (void)env.reset(4);  // a snapshot of an earlier episode still renders as it was
+  EXPECT_EQ(env.render("wrist", then).pixels, wrist_then.pixels);
+
+  PoseSnapshot torn = then;
+  torn.qpos.pop_back();
+  try {
+    (void)env.render("scene", torn);
+    ADD_FAILURE() << "a snapshot with too few joint positions was rendered";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("qpos has"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW((void)env.render("ceiling", then), ConfigError);
+}
+
 TEST(Env, RejectsBadOptions) {
   EnvOptions o;
   o.task = "chess";

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include "tandem/control/aligner.hpp"
+#include "tandem/core/error.hpp"
 #include "tandem/runtime/local_policy.hpp"
 
 namespace tandem {
@@ -238,12 +239,15 @@ class SceneCameraPolicy final : public ChunkPolicy {
   [[nodiscard]] int horizon() const override { return 16; }
   [[nodiscard]] std::vector<Camera> cameras() const override { return {{"scene", 24, 32}}; }
   ChunkDecision decide(const std::deque<ObservationFrame>& history, Rng& rng) override {
-    const Image& scene = history.back().images.at("scene_image");
-    sizes.emplace_back(scene.height, scene.width);
+    const Image* scene = history.back().image("scene_image");
+    if (!scene) throw DataError("no scene image");
+    sizes.emplace_back(scene->height, scene->width);
+    seen.push_back(scene->pixels);
     return still.decide(history, rng);
   }
   StillPolicy still;
   std::vector<std::pair<int, int>> sizes;
+  std::vector<std::vector<std::uint8_t>> seen;  ///< the pixels of every request
 };
 
 TEST(Rollout, RendersAtThePolicysImageSizeAndRecordsImagesOnlyWhenAsked) {
@@ -271,6 +275,33 @@ TEST(Rollout, RendersAtThePolicysImageSizeAndRecordsImagesOnlyWhenAsked) {
     EXPECT_EQ(scene.width, 32);
     EXPECT_EQ(scene.frames(), ep.record.size());
   }
+}
+
+TEST(Rollout, RendersOnlyTheFramesThePolicyReadsWithThePixelsOfTheirTicks) {
+  RolloutConfig config;
+  config.env.task = "mini-chair";
+  config.env.time_limit = 4.0;
+  config.executor.t_exec = 8;
+  std::vector<std::vector<std::uint8_t>> eager_seen;
+  for (const bool defer : {false, true}) {
+    config.defer_rendering = defer;
+    SceneCameraPolicy policy;
+    Rollout rollout(config, policy);
+    Rng rng(1);
+    const RolloutEpisode ep = rollout.run(2, rng);
+    const auto ticks = static_cast<long>(ep.record.size());
+    ASSERT_GE(ep.chunks, 4);
+    if (!defer) {
+      eager_seen = policy.seen;
+      EXPECT_GE(ep.images_rendered, ticks);  // every tick, as a camera delivers them
+      continue;
+    }
+    EXPECT_EQ(policy.seen, eager_seen);        // the same pixels
+    EXPECT_EQ(ep.images_rendered, ep.chunks);  // one camera, the newest frame of each request
+    EXPECT_LT(ep.images_rendered * 10, ticks);
+  }
+  // the person moved: requests saw different pictures, so equality above says something
+  EXPECT_NE(eager_seen.front(), eager_seen.back());
 }
 
 }  // namespace

@@ -36,8 +36,15 @@ TEST(SimRobot, ReportsTheSimulatorsStateCamerasAndHandsOnAClockOfWholeSteps) {
   EXPECT_EQ(f.robot.vector(), env.observe().robot.vector());
   ASSERT_EQ(f.hands.size(), 2u);
   EXPECT_EQ(f.hands[1], env.observe().hands[1].position);
-  ASSERT_TRUE(f.images.contains("wrist_image"));
-  EXPECT_EQ(f.images.at("wrist_image").width, w);
+  // in simulated time a frame renders its cameras when read, with the pixels of its tick
+  EXPECT_TRUE(f.images.empty());
+  EXPECT_EQ(robot.images_rendered(), 0);
+  const Image live = env.render("wrist");
+  ASSERT_NE(f.image("wrist_image"), nullptr);
+  EXPECT_EQ(f.image("wrist_image")->pixels, live.pixels);
+  EXPECT_EQ(f.image("wrist_image")->width, w);
+  EXPECT_EQ(f.image("scene_image"), nullptr);  // not asked for
+  EXPECT_EQ(robot.images_rendered(), 1);       // once, however often it is read
   // a policy trained on other images is refused by name and size, as is an unknown camera
   try {
     robot.set_cameras({{"wrist", h / 2, w}});

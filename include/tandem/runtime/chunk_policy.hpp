@@ -4,6 +4,7 @@
 #include <Eigen/Core>
 #include <deque>
 #include <map>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -14,14 +15,33 @@
 
 namespace tandem {
 
+/// Camera images of one frame that are made when first read: a simulator renders only the frames
+/// a policy reads, since rendering every tick costs more than the policy (docs/policies.md).
+class DeferredImages {
+ public:
+  virtual ~DeferredImages() = default;
+  /// The image of `key` (<camera>_image), made on the first call; nullptr for a camera it does
+  /// not have.
+  [[nodiscard]] virtual const Image* get(const std::string& key) const = 0;
+};
+
 /// One observation: the robot's measured state, the dataset's low-dimensional keys, camera images
 /// and, where a tracker reports them, the person's hands.
 struct ObservationFrame {
   double time = 0.0;  ///< when it was measured, on the robot's clock (s)
   RobotState robot;
   std::map<std::string, Eigen::VectorXf> features;  ///< eef_pos, hand_left_pos, <object>_pos, ...
-  std::map<std::string, Image> images;              ///< <camera>_image
+  std::map<std::string, Image> images;              ///< <camera>_image, taken with the frame
+  /// Makes the <camera>_image keys that `images` lacks; null when `images` holds them all.
+  std::shared_ptr<const DeferredImages> deferred_images;
   std::vector<Eigen::Vector3d> hands;  ///< the person's hands (m); empty without a tracker
+
+  /// The image of `key` from `images` or else `deferred_images`; nullptr when neither has it.
+  [[nodiscard]] const Image* image(const std::string& key) const {
+    const auto it = images.find(key);
+    if (it != images.end()) return &it->second;
+    return deferred_images ? deferred_images->get(key) : nullptr;
+  }
 };
 
 /// A camera a policy reads, at the image size it was trained on.

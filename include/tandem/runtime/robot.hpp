@@ -21,7 +21,7 @@ class Robot {
  public:
   virtual ~Robot() = default;
   /// The newest measurement; its `time` is when it was taken, on now()'s clock. Cameras named by
-  /// cameras() must be in `images`; hands only where a tracker sees them.
+  /// set_cameras() must be in `images` or `deferred_images`; hands only where a tracker sees them.
   [[nodiscard]] virtual ObservationFrame observe() = 0;
   /// One absolute target [x y z qx qy qz qw g] for the arm's own controller to track until the
   /// next command. The Controller only ever sends finite targets inside the safety limits.

@@ -80,6 +80,19 @@ struct EpisodeStats {
   bool success = false;  ///< every step done within the time limit
 };
 
+/// What the cameras see at one instant: joint positions, mocap poses and the camera and light
+/// poses of the last step (the model is the same in every episode). Env::pose_snapshot() takes
+/// one per tick for a few hundred bytes; Env::render(camera, snapshot) renders it later.
+struct PoseSnapshot {
+  std::vector<double> qpos;
+  std::vector<double> mocap_pos;
+  std::vector<double> mocap_quat;
+  std::vector<double> cam_xpos;
+  std::vector<double> cam_xmat;
+  std::vector<double> light_xpos;
+  std::vector<double> light_xdir;
+};
+
 /// One step's outcome.
 struct StepResult {
   Observation observation;
@@ -111,6 +124,12 @@ class Env {
   /// The named camera's view ("scene" or "wrist") at the configured image size; the offscreen
   /// context is created on first use. Throws ConfigError for an unknown camera.
   [[nodiscard]] Image render(const std::string& camera);
+  /// The named camera's view at `snapshot` (of this Env, any episode): the same pixels render()
+  /// gave at that instant. Throws ConfigError for an unknown camera or a snapshot of another
+  /// model.
+  [[nodiscard]] Image render(const std::string& camera, const PoseSnapshot& snapshot);
+  /// The poses render() would draw now.
+  [[nodiscard]] PoseSnapshot pose_snapshot() const;
   /// The latent truth now.
   [[nodiscard]] GroundTruth ground_truth() const;
   /// Figures of the episode so far.
@@ -164,6 +183,7 @@ class Env {
   CartesianTracker tracker_;
   std::unique_ptr<Collaborator> collaborator_;
   std::unique_ptr<Renderer> renderer_;
+  mjData* snapshot_data_ = nullptr;  ///< where render(camera, snapshot) poses the scene
   HandsState hands_;
   std::string intent_;
   std::vector<TaskStep> steps_;

@@ -9,6 +9,8 @@
 
 #include "tandem/core/image.hpp"
 
+struct mjData_;
+
 namespace tandem::sim {
 
 class Env;
@@ -31,6 +33,8 @@ class Renderer {
 
   /// The camera's view of the current state; throws ConfigError for an unknown camera.
   [[nodiscard]] Image render(const Env& env, const std::string& camera);
+  /// The camera's view of `data`, a state of `scene`'s model.
+  [[nodiscard]] Image render(const Scene& scene, mjData_* data, const std::string& camera);
 
  private:
   struct Impl;

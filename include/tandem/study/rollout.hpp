@@ -29,6 +29,8 @@ struct RolloutConfig {
   /// 0.85 MB per simulated second (250 MB for a 5-minute idle trial; twice that at speed 2), so
   /// they are off unless asked.
   bool record_images = false;
+  /// Render only the frames the policy reads (SimRobotOptions::defer_rendering; the same pixels).
+  bool defer_rendering = true;
   /// Throws ConfigError naming the field when a value is out of range.
   void validate() const;
   /// The Controller's settings for these (inline inference, one observation per simulator step).
@@ -47,6 +49,7 @@ struct RolloutEpisode {
   std::vector<double> executed_time;  ///< simulated (physics) time of each executed command
   double policy_wall_s = 0.0;         ///< wall time inside the policy (network and steering)
   double simulator_wall_s = 0.0;      ///< wall time inside the simulator's step and render
+  long images_rendered = 0;  ///< camera images rendered (one per camera and frame that was read)
 };
 
 /// Runs episodes of a ChunkPolicy in the simulator through the Controller. The simulator steps at

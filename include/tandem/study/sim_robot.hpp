@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <functional>
 #include <map>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -21,6 +22,10 @@ struct SimRobotOptions {
   /// start() and the physics catches up with it. Otherwise now() is simulated time, counted in
   /// steps of 1 / control_hz, and wait_until() steps at once.
   bool real_time = false;
+  /// Render a frame's cameras only when the policy reads them, from the poses of its tick
+  /// (simulated time only: in real time every frame is rendered on the control thread, as a
+  /// camera delivers it). Same pixels either way; a rollout renders ~T_a / obs_horizon times less.
+  bool defer_rendering = true;
   int stop_after_steps = 0;  ///< report kFinished once this many task steps are done (0: all)
 };
 
@@ -29,8 +34,10 @@ struct SimRobotOptions {
 [[nodiscard]] sim::EnvOptions with_camera_size(sim::EnvOptions options,
                                                const std::vector<Camera>& cameras);
 
-/// A sim::Env as a Robot: observe() renders the cameras a policy asked for and reports the
-/// person's hands; command() sets the target the simulated arm tracks; wait_until() steps.
+/// A sim::Env as a Robot: observe() reports the person's hands and the cameras a policy asked
+/// for (rendered when read, see SimRobotOptions::defer_rendering); command() sets the target the
+/// simulated arm tracks; wait_until() steps. Its frames render through the Env, which must
+/// outlive them.
 class SimRobot final : public Robot {
  public:
   /// The Env must outlive the SimRobot.
@@ -53,14 +60,18 @@ class SimRobot final : public Robot {
   }
   /// The simulator's current observation (what observe() turned into a frame).
   [[nodiscard]] const sim::Observation& observation() const { return observation_; }
-  /// The camera images of the last observe(), by camera name.
-  [[nodiscard]] const std::map<std::string, Image>& views() const { return views_; }
+  /// The camera images of the last observe(), by camera name (rendered now if deferred).
+  [[nodiscard]] std::map<std::string, Image> views();
   /// Why the robot stopped, if emergency_stop() was called.
   [[nodiscard]] const std::optional<std::string>& stop_reason() const { return stop_reason_; }
   /// Wall time spent rendering and stepping (s).
-  [[nodiscard]] double simulator_wall_s() const { return simulator_wall_s_; }
+  [[nodiscard]] double simulator_wall_s() const;
+  /// Camera images rendered so far (one per camera and frame read).
+  [[nodiscard]] long images_rendered() const;
 
  private:
+  struct Rendering;
+  class SnapshotImages;
   RobotStatus step_once();
 
   sim::Env& env_;
@@ -68,7 +79,7 @@ class SimRobot final : public Robot {
   std::vector<std::string> cameras_;
   sim::Observation observation_;
   std::optional<ObservationFrame> frame_;  ///< observe()'s result for the current step
-  std::map<std::string, Image> views_;
+  std::shared_ptr<Rendering> rendering_;   ///< shared with the frames that render later
   StateVector target_ = StateVector::Zero();
   std::function<void(const sim::StepResult&)> observer_;
   std::optional<std::string> stop_reason_;
