@@ -91,6 +91,7 @@ if(TANDEM_WITH_SIM AND TARGET tandem::data)
   find_package(mujoco REQUIRED)
   find_package(PNG REQUIRED)
   find_library(OSMESA_LIBRARY OSMesa REQUIRED)
+  find_package(yaml-cpp REQUIRED)
   tandem_module(sim
     SOURCES
       src/sim/abstract_assembly.cpp
@@ -101,6 +102,7 @@ if(TANDEM_WITH_SIM AND TARGET tandem::data)
       src/sim/events.cpp
       src/sim/mini_chair.cpp
       src/sim/handover_teleoperator.cpp
+      src/sim/population.cpp
       src/sim/profile.cpp
       src/sim/radio.cpp
       src/sim/recorder.cpp
@@ -109,7 +111,7 @@ if(TANDEM_WITH_SIM AND TARGET tandem::data)
       src/sim/task.cpp
       src/sim/teleoperator.cpp
     PUBLIC tandem::data mujoco::mujoco
-    PRIVATE PNG::PNG ${OSMESA_LIBRARY})
+    PRIVATE PNG::PNG yaml-cpp ${OSMESA_LIBRARY})
   target_include_directories(tandem_sim PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 endif()
 
@@ -157,6 +159,7 @@ if(TARGET tandem::runtime AND TARGET tandem::sim)
       src/study/false_commitment_study.cpp
       src/study/jerk_study.cpp
       src/study/models_speed_study.cpp
+      src/study/people_report.cpp
       src/study/report_page.cpp
       src/study/rollout.cpp
       src/study/sim_robot.cpp

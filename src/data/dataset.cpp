@@ -409,6 +409,7 @@ void DatasetWriter::append(const EpisodeRecord& e) {
   attr_number(demo, "num_samples", H5T_STD_I64LE, H5T_NATIVE_INT64, static_cast<std::int64_t>(n));
   attr_string(demo, "task", e.task);
   attr_string(demo, "profile", e.profile);
+  attr_string(demo, "collaborator", e.collaborator_json);
   attr_number(demo, "seed", H5T_STD_U64LE, H5T_NATIVE_UINT64, e.seed);
   attr_bool(demo, "success", e.success);
   attr_number(demo, "progress", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, e.progress);
@@ -569,6 +570,9 @@ EpisodeRecord Dataset::read(const std::string& demo, bool with_images) const {
   }
   e.task = read_attr_string(g, "task", where);
   e.profile = read_attr_string(g, "profile", where);
+  // files recorded before populations existed have no parameters
+  if (H5Aexists(g, "collaborator") > 0)
+    e.collaborator_json = read_attr_string(g, "collaborator", where);
   e.progress = read_attr_double(g, "progress", where);
   {
     Handle a(H5Aopen(g, "seed", H5P_DEFAULT), H5Aclose);

@@ -76,7 +76,8 @@ double Collaborator::draw(const Range& range, std::vector<double>& log) {
 }
 
 Eigen::Vector3d Collaborator::handover_point(int hand) const {
-  return {zone_.x() + (hand == 0 ? -0.035 : 0.035), reach_, hand_height_};
+  return {zone_.x() + profile_.handover_offset + (hand == 0 ? -0.035 : 0.035), reach_,
+          hand_height_};
 }
 
 Eigen::Vector3d Collaborator::sway(int hand, double time) const {

@@ -136,6 +136,11 @@ Observation Env::reset(std::uint64_t seed, const ResetOptions& overrides) {
   EpisodePlan plan = task_->plan(rng);
   const TaskLayout& layout = task_->layout();
   if (options_.idle) plan = {{}, task_->idle_script(), "idle"};
+  if (options_.profile.left_handed) {
+    // a left-handed person does with the left hand what the scripts give the right one
+    for (TaskStep& step : plan.steps) step.hand = 1 - step.hand;
+    for (ScriptStep& step : plan.script) step.hand = 1 - step.hand;
+  }
   intent_ = plan.intent;
   steps_ = plan.steps;
   std::vector<ScriptStep> script = std::move(plan.script);

@@ -81,6 +81,8 @@ void HandoverTeleoperator::decide(const Observation& o, double now) {
       phase_ = TeleopPhase::kWait;
       break;
     case TeleopPhase::kWait:
+      // deliver to the hand that is held out: a left-handed person asks with the other one
+      if (!hand_ready(o, job_->hand) && hand_ready(o, 1 - job_->hand)) job_->hand = 1 - job_->hand;
       if (react(hand_ready(o, job_->hand), now)) {
         const Eigen::Vector3d palm = o.hands[job_->hand].position;
         plan({{palm + Eigen::Vector3d(0.0, -0.02, 0.05), 0.0, 0.0, false}}, now);
@@ -174,12 +176,13 @@ std::optional<TeleopJob> MiniChairTeleoperator::next_job(const Observation& o, d
     phase_ = TeleopPhase::kDone;
     return std::nullopt;
   }
-  if (!react(handing_back(o, 1), now)) return std::nullopt;
-  // the screwdriver the right hand holds out
+  // the hand that holds a screwdriver out (the right one, unless the person is left-handed)
+  const int hand = handing_back(o, 1) || !handing_back(o, 0) ? 1 : 0;
+  if (!react(handing_back(o, hand), now)) return std::nullopt;
   for (int item : {MiniChair::kSeatScrewdriver, MiniChair::kBackScrewdriver}) {
-    if ((o.objects[static_cast<std::size_t>(item)].position - o.hands[1].position).norm() < 0.12) {
-      return TeleopJob{TaskStep::Kind::kTakeBack, item, 1};
-    }
+    const Eigen::Vector3d& at = o.objects[static_cast<std::size_t>(item)].position;
+    if ((at - o.hands[hand].position).norm() < 0.12)
+      return TeleopJob{TaskStep::Kind::kTakeBack, item, hand};
   }
   return std::nullopt;
 }

@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
+#include <nlohmann/json.hpp>
 #include <sstream>
 
 #include "tandem/core/error.hpp"
@@ -23,6 +24,47 @@ CollaboratorProfile make(std::string name, double height, double reach, double s
   return p;
 }
 }  // namespace
+
+std::string profile_json(const CollaboratorProfile& p) {
+  const auto range = [](const Range& r) { return nlohmann::json::array({r.low, r.high}); };
+  return nlohmann::json{{"name", p.name},
+                        {"hand_height", p.hand_height},
+                        {"reach", p.reach},
+                        {"speed", p.speed},
+                        {"work", range(p.work)},
+                        {"pause", range(p.pause)},
+                        {"reaction", range(p.reaction)},
+                        {"sway", p.sway},
+                        {"left_handed", p.left_handed},
+                        {"handover_offset", p.handover_offset}}
+      .dump();
+}
+
+CollaboratorProfile recorded_profile(const std::string& name, const std::string& collaborator_json,
+                                     const std::string& where) {
+  try {
+    const nlohmann::json j = nlohmann::json::parse(collaborator_json);
+    if (!j.contains("hand_height")) return profile_by_name(name);  // recorded before populations
+    const auto range = [&j](const char* key) {
+      return Range{j.at(key).at(0).get<double>(), j.at(key).at(1).get<double>()};
+    };
+    CollaboratorProfile p;
+    p.name = j.at("name").get<std::string>();
+    p.hand_height = j.at("hand_height").get<double>();
+    p.reach = j.at("reach").get<double>();
+    p.speed = j.at("speed").get<double>();
+    p.work = range("work");
+    p.pause = range("pause");
+    p.reaction = range("reaction");
+    p.sway = j.at("sway").get<double>();
+    p.left_handed = j.at("left_handed").get<bool>();
+    p.handover_offset = j.at("handover_offset").get<double>();
+    return p;
+  } catch (const nlohmann::json::exception& e) {
+    throw DataError(fmt::format("{}: attribute 'collaborator' is not a profile's parameters: {}",
+                                where, e.what()));
+  }
+}
 
 const std::vector<CollaboratorProfile>& training_profiles() {
   static const std::vector<CollaboratorProfile> profiles = {

@@ -130,13 +130,18 @@ EpisodeRecord EpisodeBuilder::finish() {
   record_.events_json = events_.dump();
   record_.success = env_.stats().success;
   record_.progress = env_.stats().progress;
+  const Collaborator& person = env_.collaborator();
+  nlohmann::json collaborator = nlohmann::json::parse(profile_json(person.profile()));
+  collaborator["episode"] = {
+      {"hand_height", person.hand_height()}, {"reach", person.reach()}, {"speed", person.speed()}};
+  record_.collaborator_json = collaborator.dump();
   return std::move(record_);
 }
 
 EpisodeRecord record_episode(Env& env, std::uint64_t seed, const Driver& driver, Renderer* renderer,
-                             const std::vector<std::string>& cameras) {
+                             const std::vector<std::string>& cameras, const ResetOptions& reset) {
+  Observation o = env.reset(seed, reset);
   EpisodeBuilder builder(env, seed);
-  Observation o = env.reset(seed);
   bool done = false;
   while (!done) {
     int phase = -1;

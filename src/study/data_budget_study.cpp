@@ -53,9 +53,9 @@ std::vector<BudgetRollout> run_data_budget_study(const DataBudgetConfig& c,
       r.episode = k;
       r.seed = c.seed + static_cast<std::uint64_t>(k);
       rows.push_back(r);
-      specs.push_back(task_trial(policy, id.task, sim::profile_by_name(c.profile), c.duration_s,
-                                 c.t_exec, parse_condition(c.condition, c.speed), c.particles,
-                                 r.seed));
+      specs.push_back(task_trial(policy, id.task, trial_person(c.profile, c.population, k, c.seed),
+                                 c.duration_s, c.t_exec, parse_condition(c.condition, c.speed),
+                                 c.particles, r.seed));
     }
   }
   run_trials(

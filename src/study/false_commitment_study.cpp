@@ -82,7 +82,8 @@ std::vector<IdleTrialResult> run_false_commitment_study(
   std::vector<IdleTrialResult> results = false_commitment_trials(c);
   std::vector<TrialSpec> specs;
   for (const IdleTrialResult& r : results) {
-    TrialSpec t = task_trial(c.policy, "mini-chair", sim::profile_by_name(c.profile), c.duration_s,
+    TrialSpec t = task_trial(c.policy, "mini-chair",
+                             trial_person(c.profile, c.population, r.trial, c.seed), c.duration_s,
                              r.t_exec, parse_condition(r.condition, c.speed), c.particles, r.seed);
     t.idle = true;
     specs.push_back(std::move(t));

@@ -66,8 +66,8 @@ std::vector<HandoverJerk> run_jerk_study(const JerkStudyConfig& c,
       r.seed = c.seed + static_cast<std::uint64_t>(k);
       results.push_back(r);
       TrialSpec s =
-          task_trial(c.policy, "mini-chair", sim::profile_by_name(c.profile), c.duration_s, t,
-                     parse_condition(c.condition, c.speed), c.particles, r.seed);
+          task_trial(c.policy, "mini-chair", trial_person(c.profile, c.population, k, c.seed),
+                     c.duration_s, t, parse_condition(c.condition, c.speed), c.particles, r.seed);
       s.stop_after_steps = 1;  // the first delivery: the screwdriver hand-over
       s.align = c.align;
       specs.push_back(std::move(s));

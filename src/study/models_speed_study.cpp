@@ -50,9 +50,9 @@ std::vector<ModelRollout> run_models_speed_study(const ModelsSpeedConfig& c,
         r.episode = k;
         r.seed = c.seed + static_cast<std::uint64_t>(k);
         rows.push_back(r);
-        specs.push_back(task_trial(policy, id.task, sim::profile_by_name(c.profile), c.duration_s,
-                                   c.t_exec, parse_condition(condition, c.speed), c.particles,
-                                   r.seed));
+        specs.push_back(task_trial(
+            policy, id.task, trial_person(c.profile, c.population, k, c.seed), c.duration_s,
+            c.t_exec, parse_condition(condition, c.speed), c.particles, r.seed));
       }
     }
   }

@@ -53,11 +53,12 @@ Rollout::Rollout(const RolloutConfig& config, ChunkPolicy& policy)
 }
 
 RolloutEpisode Rollout::run(std::uint64_t seed, Rng& rng,
-                            const std::function<void(double)>& on_step) {
+                            const std::function<void(double)>& on_step,
+                            const sim::ResetOptions& reset) {
   RolloutEpisode out;
   SimRobot robot(env_, {.defer_rendering = config_.defer_rendering,
                         .stop_after_steps = config_.stop_after_steps});
-  robot.start(seed);
+  robot.start(seed, reset);
   sim::EpisodeBuilder builder(env_, seed);
   robot.on_step([&](const sim::StepResult& r) {
     builder.add_events(r.events);

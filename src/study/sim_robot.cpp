@@ -99,8 +99,8 @@ void SimRobot::set_cameras(const std::vector<Camera>& cameras) {
   }
 }
 
-void SimRobot::start(std::uint64_t seed) {
-  observation_ = env_.reset(seed);
+void SimRobot::start(std::uint64_t seed, const sim::ResetOptions& reset) {
+  observation_ = env_.reset(seed, reset);
   target_ = observation_.robot.vector();
   steps_ = 0;
   frame_.reset();

@@ -13,6 +13,7 @@
 #include "tandem/policy/checkpoint.hpp"
 #include "tandem/runtime/local_policy.hpp"
 #include "tandem/runtime/remote_policy.hpp"
+#include "tandem/sim/population.hpp"
 #include "tandem/steering/basins.hpp"
 
 namespace tandem {
@@ -37,6 +38,14 @@ StudyCondition parse_condition(const std::string& name, double speed) {
     fail();
   }
   return c;
+}
+
+sim::CollaboratorProfile trial_person(const std::string& profile, const std::string& population,
+                                      int trial, std::uint64_t seed) {
+  if (population.empty()) return sim::profile_by_name(profile);
+  const sim::Population people = sim::population_by_name(population);
+  people.validate();
+  return people.person(trial, seed);
 }
 
 TrialSpec task_trial(std::filesystem::path policy, std::string task,

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
 
 #include "tandem/core/error.hpp"
 #include "tandem/core/statistics.hpp"
@@ -84,8 +85,46 @@ struct Canvas {
                        "\n",
                        x, kHeight - kBottom + 18, lines);
   }
+  // x ticks from x_min to x_max (a single value gets a unit span) and the axis label; returns
+  // the map from a value to its pixel column
+  std::function<double(double)> x_axis(double x_min, double x_max, const std::string& label) {
+    const double span = x_max > x_min ? x_max - x_min : 1.0;
+    const auto x_of = [x_min, span](double x) { return kLeft + kPlotW * (x - x_min) / span; };
+    for (int tick = 0; tick <= 4; ++tick) {
+      const double v = x_min + span * tick / 4.0;
+      x_label(x_of(v), fmt::format("{:.3g}", v));
+    }
+    svg += fmt::format(R"svg(<text x="{:.1f}" y="{}" text-anchor="middle">{}</text>)svg"
+                       "\n",
+                       kLeft + kPlotW / 2, kHeight - 6, xml_escape(label));
+    return x_of;
+  }
   std::string finish() { return svg + "</svg>\n"; }
 };
+
+// the x range of every point of every series; throws ConfigError naming a series with unequal
+// lengths, fewer than `min_points` points or a non-finite point
+template <typename Series>
+void check_points(const std::string& id, const std::vector<Series>& series, std::size_t min_points,
+                  double& x_min, double& x_max, double& y_max, std::vector<std::string>& names) {
+  x_min = INFINITY;
+  x_max = -INFINITY;
+  y_max = 0.0;
+  for (const Series& s : series) {
+    if (s.x.size() != s.y.size() || s.x.size() < min_points) {
+      throw ConfigError(fmt::format("plot {}: series \"{}\" needs as many x as y, at least {}", id,
+                                    s.name, min_points));
+    }
+    names.push_back(s.name);
+    for (std::size_t i = 0; i < s.x.size(); ++i) {
+      if (!std::isfinite(s.x[i]) || !std::isfinite(s.y[i]))
+        throw ConfigError(fmt::format("plot {}: series \"{}\" has a non-finite point", id, s.name));
+      y_max = std::max(y_max, s.y[i]);
+      x_min = std::min(x_min, s.x[i]);
+      x_max = std::max(x_max, s.x[i]);
+    }
+  }
+}
 
 }  // namespace
 
@@ -210,33 +249,12 @@ std::string box_plot_svg(const std::string& id, const std::string& title,
 std::string line_plot_svg(const std::string& id, const std::string& title,
                           const std::string& x_label, const std::string& y_label,
                           const std::vector<LineSeries>& series) {
-  double top = 0.0, x_min = INFINITY, x_max = -INFINITY;
+  double x_min = 0.0, x_max = 0.0, top = 0.0;
   std::vector<std::string> names;
-  for (const LineSeries& s : series) {
-    if (s.x.size() != s.y.size() || s.x.size() < 2) {
-      throw ConfigError(
-          fmt::format("plot {}: series \"{}\" needs as many x as y, at least 2", id, s.name));
-    }
-    names.push_back(s.name);
-    for (std::size_t i = 0; i < s.x.size(); ++i) {
-      if (!std::isfinite(s.x[i]) || !std::isfinite(s.y[i]))
-        throw ConfigError(fmt::format("plot {}: series \"{}\" has a non-finite point", id, s.name));
-      top = std::max(top, s.y[i]);
-      x_min = std::min(x_min, s.x[i]);
-      x_max = std::max(x_max, s.x[i]);
-    }
-  }
+  check_points(id, series, 2, x_min, x_max, top, names);
   Canvas c(id, title, y_label, top, names);
   if (series.empty()) return c.finish();
-  const double span = x_max > x_min ? x_max - x_min : 1.0;
-  const auto x_of = [&](double x) { return kLeft + kPlotW * (x - x_min) / span; };
-  for (int tick = 0; tick <= 4; ++tick) {
-    const double v = x_min + span * tick / 4.0;
-    c.x_label(x_of(v), fmt::format("{:.3g}", v));
-  }
-  c.svg += fmt::format(R"svg(<text x="{:.1f}" y="{}" text-anchor="middle">{}</text>)svg"
-                       "\n",
-                       kLeft + kPlotW / 2, kHeight - 6, xml_escape(x_label));
+  const auto x_of = c.x_axis(x_min, x_max, x_label);
   for (std::size_t s = 0; s < series.size(); ++s) {
     std::string points;
     for (std::size_t i = 0; i < series[s].x.size(); ++i)
@@ -245,6 +263,44 @@ std::string line_plot_svg(const std::string& id, const std::string& title,
         R"svg(<polyline class="line" fill="none" stroke="{}" stroke-width="2" points="{}"><title>{}</title></polyline>)svg"
         "\n",
         colour(s), points, xml_escape(series[s].name));
+  }
+  return c.finish();
+}
+
+std::string scatter_plot_svg(const std::string& id, const std::string& title,
+                             const std::string& x_label, const std::string& y_label,
+                             const std::vector<ScatterSeries>& series,
+                             const std::vector<PlotRegion>& regions) {
+  double x_min = 0.0, x_max = 0.0, top = 0.0;
+  std::vector<std::string> names;
+  check_points(id, series, 0, x_min, x_max, top, names);
+  for (const PlotRegion& r : regions) {
+    if (!(r.x_low <= r.x_high && r.y_low <= r.y_high)) {
+      throw ConfigError(fmt::format("plot {}: region \"{}\" is reversed", id, r.name));
+    }
+    x_min = std::min(x_min, r.x_low);
+    x_max = std::max(x_max, r.x_high);
+    top = std::max(top, r.y_high);
+  }
+  Canvas c(id, title, y_label, top, names);
+  if (!std::isfinite(x_min)) return c.finish();  // nothing to show
+  const double pad = 0.05 * (x_max > x_min ? x_max - x_min : 1.0);
+  const auto x_of = c.x_axis(x_min - pad, x_max + pad, x_label);
+  for (const PlotRegion& r : regions) {
+    c.svg += fmt::format(
+        R"svg(<rect class="region" x="{:.1f}" y="{:.1f}" width="{:.1f}" height="{:.1f}" fill="none" stroke="#555" stroke-dasharray="5,4"/><text x="{:.1f}" y="{:.1f}" fill="#555">{}</text>)svg"
+        "\n",
+        x_of(r.x_low), c.y_of(r.y_high), x_of(r.x_high) - x_of(r.x_low),
+        c.y_of(r.y_low) - c.y_of(r.y_high), x_of(r.x_low) + 3, c.y_of(r.y_high) - 4,
+        xml_escape(r.name));
+  }
+  for (std::size_t s = 0; s < series.size(); ++s) {
+    for (std::size_t i = 0; i < series[s].x.size(); ++i) {
+      c.svg += fmt::format(
+          R"svg(<circle class="point" cx="{:.1f}" cy="{:.1f}" r="4" fill="{}" fill-opacity="0.8"><title>{}</title></circle>)svg"
+          "\n",
+          x_of(series[s].x[i]), c.y_of(series[s].y[i]), colour(s), xml_escape(series[s].name));
+    }
   }
   return c.finish();
 }

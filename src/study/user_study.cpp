@@ -59,8 +59,9 @@ std::vector<UserSession> run_user_study(const UserStudyConfig& c,
   std::vector<TrialSpec> specs;
   for (int p = 0; p < c.participants; ++p) {
     if (!c.shard.contains(static_cast<std::size_t>(p))) continue;
-    const sim::CollaboratorProfile person =
-        c.profile == "drawn" ? sim::draw_participant(p, c.seed) : sim::profile_by_name(c.profile);
+    const sim::CollaboratorProfile person = !c.population.empty() || c.profile != "drawn"
+                                                ? trial_person(c.profile, c.population, p, c.seed)
+                                                : sim::draw_participant(p, c.seed);
     for (int session = 0; session < 2; ++session) {
       const int which = (p % 2 == 0) == (session == 0) ? 0 : 1;  // A first for even p
       UserSession r;

@@ -73,6 +73,22 @@ def ttest_rel(req):
     return {"results": out}
 
 
+def kstest_bands(req):
+    """Kolmogorov-Smirnov test of samples against the uniform distribution over disjoint bands."""
+    bands = sorted((float(lo), float(hi)) for lo, hi in req["bands"])
+    total = sum(hi - lo for lo, hi in bands)
+
+    def cdf(x):
+        x = np.asarray(x, dtype=np.float64)
+        below = np.zeros_like(x)
+        for lo, hi in bands:
+            below += np.clip(x - lo, 0.0, hi - lo)
+        return below / total
+
+    r = scipy.stats.kstest(np.asarray(req["samples"], dtype=np.float64), cdf)
+    return {"statistic": float(r.statistic), "p": float(r.pvalue)}
+
+
 def h5_layout(req):
     import h5py
     out = {"groups": {}, "datasets": {}, "attrs": {}}
@@ -220,7 +236,7 @@ def visual_encoder(req):
 
 OPS = {"visual_encoder": visual_encoder, "diffusion_schedule": diffusion_schedule, "normalizer": normalizer, "h5_layout": h5_layout,
        "h5_damage": h5_damage, "meanshift": meanshift, "bin_seeds": bin_seeds, "jerk": jerk, "kde": kde,
-       "statistics": statistics, "ttest_rel": ttest_rel}
+       "statistics": statistics, "ttest_rel": ttest_rel, "kstest_bands": kstest_bands}
 
 if __name__ == "__main__":
     with open(sys.argv[1]) as f:

@@ -1,5 +1,6 @@
 // `tandem record`, `tandem dataset info` and `tandem render` end to end.
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -7,6 +8,7 @@
 
 #include "oracle.hpp"
 #include "tandem/data/dataset.hpp"
+#include "tandem/sim/population.hpp"
 
 namespace tandem {
 namespace {
@@ -94,6 +96,47 @@ TEST(Record, BadOptionsFailClearlyAndLeaveNoFile) {
   EXPECT_NE(unwritable.exit_code, 0);
   EXPECT_NE(unwritable.output.find("/proc/nowhere/d.h5"), std::string::npos) << unwritable.output;
   EXPECT_TRUE(std::filesystem::is_empty(dir));  // not even a .partial file
+}
+
+TEST(Record, APopulationGivesEveryEpisodeANewPersonStoredWithTheDemo) {
+  const std::string dir = test::temp_dir();
+  const std::string out = dir + "/people.h5";
+  const test::CliResult r =
+      test::run_cli("record --episodes 2 --population new-outside --seed 3 --out " + out);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const nlohmann::json layout = test::run_oracle({{"op", "h5_layout"}, {"path", out}});
+  const sim::Population population = sim::population_by_name("new-outside");
+  for (int i = 0; i < 2; ++i) {
+    const nlohmann::json& attrs = layout["attrs"][fmt::format("data/demo_{}", i)];
+    const sim::CollaboratorProfile expected = population.person(i, 3);
+    EXPECT_EQ(attrs["profile"], expected.name);
+    const nlohmann::json person = nlohmann::json::parse(attrs["collaborator"].get<std::string>());
+    EXPECT_EQ(person["hand_height"].get<double>(), expected.hand_height);
+    EXPECT_EQ(person["speed"].get<double>(), expected.speed);
+    EXPECT_EQ(person["left_handed"].get<bool>(), expected.left_handed);
+    EXPECT_EQ(person["work"][1].get<double>(), expected.work.high);
+    // this episode's hand: the person's, varied by at most 1.5 cm
+    EXPECT_NEAR(person["episode"]["hand_height"].get<double>(), expected.hand_height, 0.015);
+  }
+  EXPECT_NE(layout["attrs"]["data/demo_0"]["collaborator"],
+            layout["attrs"]["data/demo_1"]["collaborator"]);
+  // the stored parameters bring the person back: the replay matches the recording
+  const test::CliResult replay =
+      test::run_cli("render --dataset " + out + " --episode 1 --every 400 --image-size 32 --out " +
+                    dir + "/frames");
+  ASSERT_EQ(replay.exit_code, 0) << replay.output;
+  EXPECT_EQ(replay.output.find("warning"), std::string::npos) << replay.output;
+
+  const test::CliResult unknown =
+      test::run_cli("record --episodes 1 --population everyone --out " + dir + "/x.h5");
+  EXPECT_EQ(unknown.output,
+            "tandem: error: unknown population 'everyone'; built in: demonstrators, new-inside, "
+            "new-outside (or a population file, NAME.yaml)\n");
+  const test::CliResult both = test::run_cli(
+      "record --episodes 1 --population new-inside --profiles train --out " + dir + "/x.h5");
+  EXPECT_NE(both.exit_code, 0);
+  EXPECT_NE(both.output.find("excludes"), std::string::npos) << both.output;
+  EXPECT_FALSE(std::filesystem::exists(dir + "/x.h5"));
 }
 
 TEST(Render, ReplaysAnEpisodeIntoFramesAndAContactSheet) {

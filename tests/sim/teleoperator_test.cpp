@@ -5,30 +5,52 @@
 
 #include <gtest/gtest.h>
 
+#include <functional>
+#include <iostream>
 #include <nlohmann/json.hpp>
 #include <set>
 #include <sstream>
 
 #include "tandem/metrics/path.hpp"
+#include "tandem/sim/population.hpp"
 #include "tandem/sim/recorder.hpp"
 
 namespace tandem::sim {
 namespace {
 
-int successes(const std::string& task, const CollaboratorProfile& profile, int episodes) {
+// episodes with `person(e)`; counts the completed ones, expecting no false commitment or failure
+int successes(const std::string& task, const std::function<CollaboratorProfile(int)>& person,
+              int episodes) {
   EnvOptions options;
   options.task = task;
-  options.profile = profile;
   Env env(options);
   int ok = 0;
   for (int e = 0; e < episodes; ++e) {
     const std::uint64_t seed = 100 + static_cast<std::uint64_t>(e);
-    const EpisodeRecord r = record_episode(env, seed, teleoperator_driver(env, seed + 1));
+    const CollaboratorProfile profile = person(e);
+    const EpisodeRecord r = record_episode(env, seed, teleoperator_driver(env, seed + 1), nullptr,
+                                           {}, {.profile = profile, .idle = {}});
     ok += r.success ? 1 : 0;
+    if (!r.success)
+      std::cout << "not completed: " << profile_json(profile) << " seed " << seed << "\n";
     EXPECT_EQ(env.stats().false_commitments, 0) << profile.name << " seed " << seed;
     EXPECT_EQ(env.stats().failures, 0) << profile.name << " seed " << seed;
   }
   return ok;
+}
+
+int successes(const std::string& task, const CollaboratorProfile& profile, int episodes) {
+  return successes(
+      task, [&profile](int) { return profile; }, episodes);
+}
+
+// every person a built-in population draws, inside and outside the training range
+void expect_population_served(const std::string& task, int episodes, int allowed_failures) {
+  for (const Population& population : builtin_populations()) {
+    const int ok = successes(
+        task, [&population](int e) { return population.person(e, 21); }, episodes);
+    EXPECT_GE(ok, episodes - allowed_failures) << population.name;
+  }
 }
 
 TEST(Teleoperator, CompletesMiniChairWithEveryTrainingProfile) {
@@ -66,6 +88,16 @@ TEST(Teleoperator, CompletesRadioWithHeldOutProfiles) {
     EXPECT_GE(successes("radio", p, 20), 18) << p.name;
   }
 }
+
+TEST(Teleoperator, CompletesMiniChairWithPopulationDraws) {
+  expect_population_served("mini-chair", 10, 1);
+}
+
+TEST(Teleoperator, CompletesAbstractAssemblyWithPopulationDraws) {
+  expect_population_served("abstract-assembly", 10, 1);
+}
+
+TEST(Teleoperator, CompletesRadioWithPopulationDraws) { expect_population_served("radio", 4, 0); }
 
 TEST(Teleoperator, RadioHasTheHandOversAndStepsOfThePaper) {
   // 2 tool hand-overs (R2H and H2R), 8 object hand-overs, 2 sequential robot steps

@@ -10,7 +10,9 @@
 #include "oracle.hpp"
 #include "study/tiny_policy.hpp"
 #include "tandem/core/error.hpp"
+#include "tandem/sim/population.hpp"
 #include "tandem/study/false_commitment_study.hpp"
+#include "tandem/study/study_trials.hpp"
 #include "tandem/study/svg_plot.hpp"
 
 namespace tandem {
@@ -126,6 +128,27 @@ TEST(FalseCommitmentStudy, TheCliRunsShardsAndMergesThem) {
   const auto bad = test::run_cli(common + " --shard 2/2 --out " + (dir / "x").string());
   EXPECT_EQ(bad.exit_code, 1);
   EXPECT_NE(bad.output.find("--shard 2/2"), std::string::npos) << bad.output;
+}
+
+TEST(FalseCommitmentStudy, APopulationGivesTrialKPersonKInEveryCell) {
+  EXPECT_EQ(trial_person("train-2", "", 3, 7).name, "train-2");
+  const sim::Population outside = sim::population_by_name("new-outside");
+  EXPECT_EQ(sim::profile_json(trial_person("train-2", "new-outside", 3, 7)),
+            sim::profile_json(outside.person(3, 7)));
+  EXPECT_THROW((void)trial_person("train-2", "nobody", 0, 0), ConfigError);
+  const fs::path dir = test::temp_dir();
+  const FalseCommitmentConfig c = tiny_study();
+  const auto r = test::run_cli("study false-commitments --policy " + c.policy.string() +
+                               " --trials 1 --duration 1 --t-exec 4 --conditions speed "
+                               "--population new-outside --out " +
+                               (dir / "people").string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(test::read_text(dir / "people" / "study.json").find("new-outside"), std::string::npos);
+  const auto both =
+      test::run_cli("study false-commitments --policy " + c.policy.string() +
+                    " --population new-outside --profile train-1 --out " + (dir / "x").string());
+  EXPECT_NE(both.exit_code, 0);
+  EXPECT_NE(both.output.find("excludes"), std::string::npos) << both.output;
 }
 
 TEST(FalseCommitmentStudy, LatencyDelaysEveryChunkAndMustNotBeNegative) {

@@ -9,6 +9,7 @@
 #include "tandem/study/false_commitment_study.hpp"
 #include "tandem/study/jerk_study.hpp"
 #include "tandem/study/models_speed_study.hpp"
+#include "tandem/study/people_report.hpp"
 #include "tandem/study/user_study.hpp"
 
 namespace tandem {
@@ -62,11 +63,21 @@ TEST(StudyReports, RenderInHeadlessChromiumWithEveryPlotLoaded) {
     users.push_back({p, "x", 1 - p % 2, "T_a=12 speed+steer+pull", 0, stats(280 - p, 0, 0)});
   }
   write_user_study_report(root / "user-study", users);
+  std::vector<PersonOutcome> people;
+  for (const char* name : {"new-inside", "new-outside"})
+    for (int k = 0; k < 3; ++k) {
+      sim::EpisodeStats s = stats(200, k, 0);
+      s.success = k != 1;
+      people.push_back({sim::population_by_name(name).person(k, 0), std::uint64_t(k), s});
+    }
+  write_people_report(root / "people", "tandem rollout: people", people,
+                      sim::population_by_name("demonstrators"));
 
   const std::map<std::string, std::vector<std::string>> plots{
       {"false-commitments", {"plot-drift", "plot-false-commitments"}},
       {"jerk", {"plot-jerk-box", "plot-jerk-kde", "plot-executed-jerk-box"}},
       {"models-speed", {"plot-time", "plot-progress"}},
+      {"people", {"people-plot"}},
       {"data-budget", {"plot-errors", "plot-progress"}},
       {"user-study", {"plot-time", "plot-events"}}};
   nlohmann::json pages = nlohmann::json::array();

@@ -4,9 +4,13 @@
 
 #include <gtest/gtest.h>
 
+#include "oracle.hpp"
+#include "study/tiny_policy.hpp"
 #include "tandem/control/aligner.hpp"
+#include "tandem/core/csv.hpp"
 #include "tandem/core/error.hpp"
 #include "tandem/runtime/local_policy.hpp"
+#include "tandem/sim/population.hpp"
 
 namespace tandem {
 namespace {
@@ -302,6 +306,47 @@ TEST(Rollout, RendersOnlyTheFramesThePolicyReadsWithThePixelsOfTheirTicks) {
   }
   // the person moved: requests saw different pictures, so equality above says something
   EXPECT_NE(eager_seen.front(), eager_seen.back());
+}
+
+TEST(Rollout, APopulationGivesEveryEpisodeANewPersonAndTheReportShowsWho) {
+  const std::string dir = test::temp_dir();
+  const test::CliResult r = test::run_cli(
+      "rollout --policy " + test::tiny_policy("mini-chair", PolicyType::kDit).string() +
+      " --population new-outside --episodes 3 --seed 40 --time-limit 2 --t-exec 8 --report " + dir +
+      "/people");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("inside the range of demonstrators: 0 of 0 completed; outside: 0 of 3"),
+            std::string::npos)
+      << r.output;
+  const sim::Population population = sim::population_by_name("new-outside");
+  const CsvRecords csv = read_csv_records(
+      dir + "/people/people.csv",
+      {"episode", "seed", "person", "hand_height", "reach", "speed", "work_mean", "pause_mean",
+       "handover_offset", "left_handed", "inside_training_range", "progress", "success", "mistakes",
+       "failures", "handover_collisions", "false_commitments"});
+  ASSERT_EQ(csv.rows.size(), 3U);
+  for (std::size_t i = 0; i < 3; ++i) {
+    const sim::CollaboratorProfile p = population.person(static_cast<int>(i), 40);
+    EXPECT_EQ(csv.text(i, 2), p.name);
+    EXPECT_EQ(csv.number(i, 3), p.hand_height);  // written round-trip exact
+    EXPECT_EQ(csv.number(i, 5), p.speed);
+    EXPECT_EQ(csv.integer(i, 9), p.left_handed ? 1 : 0);
+    EXPECT_EQ(csv.integer(i, 10), 0);  // nobody from new-outside is inside the training range
+    EXPECT_EQ(csv.unsigned_integer(i, 1), 40 + i);
+  }
+  const std::string svg = test::read_text(dir + "/people/people.svg");
+  std::size_t points = 0;
+  for (std::size_t at = svg.find("class=\"point\""); at != std::string::npos;
+       at = svg.find("class=\"point\"", at + 1))
+    ++points;
+  EXPECT_EQ(points, 3U);
+  EXPECT_NE(svg.find("training range (demonstrators)"), std::string::npos);
+
+  const test::CliResult bad = test::run_cli(
+      "rollout --policy " + test::tiny_policy("mini-chair", PolicyType::kDit).string() +
+      " --population new-outside --profile train-1 --episodes 1");
+  EXPECT_NE(bad.exit_code, 0);
+  EXPECT_NE(bad.output.find("excludes"), std::string::npos) << bad.output;
 }
 
 }  // namespace

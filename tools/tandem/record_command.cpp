@@ -2,12 +2,14 @@
 
 #include <filesystem>
 #include <memory>
+#include <optional>
 #include <sstream>
 
 #include "commands.hpp"
 #include "progress.hpp"
 #include "tandem/core/error.hpp"
 #include "tandem/data/dataset.hpp"
+#include "tandem/sim/population.hpp"
 #include "tandem/sim/recorder.hpp"
 #include "tandem/sim/renderer.hpp"
 
@@ -19,6 +21,7 @@ struct RecordOptions {
   std::string task = "mini-chair";
   int episodes = 0;
   std::string profiles = "train";
+  std::string population;
   std::uint64_t seed = 0;
   std::string out;
   std::string cameras;
@@ -40,7 +43,14 @@ std::vector<std::string> split_list(const std::string& list) {
 void run_record(const RecordOptions& o) {
   // everything is checked before the output file exists, so a bad option leaves nothing behind
   if (o.episodes < 1) throw ConfigError(fmt::format("--episodes must be >= 1, got {}", o.episodes));
-  const std::vector<sim::CollaboratorProfile> profiles = sim::resolve_profiles(o.profiles);
+  std::optional<sim::Population> population;
+  std::vector<sim::CollaboratorProfile> profiles;
+  if (o.population.empty()) {
+    profiles = sim::resolve_profiles(o.profiles);
+  } else {
+    population = sim::population_by_name(o.population);
+    population->validate();
+  }
   const std::vector<std::string> cameras = split_list(o.cameras);
   for (const std::string& c : cameras) {
     if (c != "scene" && c != "wrist") {
@@ -62,25 +72,21 @@ void run_record(const RecordOptions& o) {
   info.robot_phase_codes = sim::teleoperator_phase_codes();
   DatasetWriter writer(out, info, o.overwrite);
 
-  std::unique_ptr<sim::Env> env;
+  sim::Env env(env_options);
   std::unique_ptr<sim::Renderer> renderer;
-  std::string last_profile;
+  if (!cameras.empty()) renderer = std::make_unique<sim::Renderer>(env.scene());
   Progress progress("recording", o.episodes);
   int successes = 0;
   double simulated = 0.0;
   for (int e = 0; e < o.episodes; ++e) {
-    const sim::CollaboratorProfile& profile =
-        profiles[static_cast<std::size_t>(e) % profiles.size()];
-    if (!env || profile.name != last_profile) {
-      env_options.profile = profile;
-      renderer.reset();
-      env = std::make_unique<sim::Env>(env_options);
-      if (!cameras.empty()) renderer = std::make_unique<sim::Renderer>(env->scene());
-      last_profile = profile.name;
-    }
+    // a population gives every episode a new person; profiles take turns
+    const sim::CollaboratorProfile profile =
+        population ? population->person(e, o.seed)
+                   : profiles[static_cast<std::size_t>(e) % profiles.size()];
     const std::uint64_t seed = o.seed * 1000003ULL + static_cast<std::uint64_t>(e);
-    const EpisodeRecord record = sim::record_episode(
-        *env, seed, sim::teleoperator_driver(*env, seed + 7919), renderer.get(), cameras);
+    const EpisodeRecord record =
+        sim::record_episode(env, seed, sim::teleoperator_driver(env, seed + 7919), renderer.get(),
+                            cameras, {.profile = profile, .idle = {}});
     writer.append(record);
     successes += record.success ? 1 : 0;
     simulated += record.timestamps.empty() ? 0.0 : record.timestamps.back();
@@ -100,9 +106,15 @@ void add_record_command(CLI::App& app) {
   cmd->add_option("--task", options->task, "mini-chair (abstract-assembly, radio: later)")
       ->capture_default_str();
   cmd->add_option("--episodes", options->episodes, "number of episodes")->required();
-  cmd->add_option("--profiles", options->profiles,
-                  "collaborator profiles: names or the groups train / held-out, comma-separated")
-      ->capture_default_str();
+  CLI::Option* profiles =
+      cmd->add_option(
+             "--profiles", options->profiles,
+             "collaborator profiles: names or the groups train / held-out, comma-separated")
+          ->capture_default_str();
+  cmd->add_option("--population", options->population,
+                  "a new person per episode from a population: demonstrators, new-inside, "
+                  "new-outside or a population file (.yaml)")
+      ->excludes(profiles);
   cmd->add_option("--seed", options->seed, "base seed")->capture_default_str();
   cmd->add_option("--out", options->out, "dataset file (.h5)")->required();
   cmd->add_flag("--overwrite", options->overwrite,

@@ -44,7 +44,8 @@ void run_render(const RenderOptions& o) {
     throw DataError(fmt::format("{}: /data attribute env_args is not the simulator's settings: {}",
                                 o.dataset, error.what()));
   }
-  options.profile = sim::profile_by_name(e.profile);
+  options.profile = sim::recorded_profile(e.profile, e.collaborator_json,
+                                          fmt::format("{}: /data/demo_{}", o.dataset, o.episode));
   options.image_width = options.image_height = o.image_size;
   sim::Env env(options);
   sim::Renderer renderer(env.scene());

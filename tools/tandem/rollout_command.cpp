@@ -1,13 +1,16 @@
 #include <fmt/format.h>
 
 #include <numeric>
+#include <optional>
 
 #include "commands.hpp"
 #include "policy_source.hpp"
 #include "progress.hpp"
 #include "safety_options.hpp"
 #include "tandem/data/dataset.hpp"
+#include "tandem/sim/population.hpp"
 #include "tandem/sim/recorder.hpp"
+#include "tandem/study/people_report.hpp"
 #include "tandem/study/rollout.hpp"
 
 namespace tandem::cli {
@@ -18,6 +21,9 @@ struct RolloutOptions {
   PolicySource source;
   std::string task = "mini-chair";
   std::string profile = "held-out-1";
+  std::string population;
+  std::string training_population = "demonstrators";
+  std::string report;
   int episodes = 10;
   int t_exec = 8;
   double speed = 1.0;
@@ -39,12 +45,41 @@ void print_stats_row(const std::string& label, const sim::EpisodeStats& s, int c
              s.success ? "yes" : "no");
 }
 
+// who each episode's person was, and completion inside and outside the training range
+void print_people(const std::vector<PersonOutcome>& people, const sim::Population& training) {
+  fmt::print("{:>8} {:>7} {:>6} {:>6} {:>6} {:>6} {:>7} {:>4} {:>6} {}\n", "episode", "height",
+             "reach", "speed", "work", "pause", "offset", "left", "inside", "success");
+  int inside = 0, inside_ok = 0;
+  for (std::size_t i = 0; i < people.size(); ++i) {
+    const sim::CollaboratorProfile& p = people[i].person;
+    const bool covered = training.covers(p);
+    inside += covered ? 1 : 0;
+    inside_ok += covered && people[i].stats.success ? 1 : 0;
+    fmt::print("{:>8} {:>7.3f} {:>6.3f} {:>6.3f} {:>6.2f} {:>6.2f} {:>7.3f} {:>4} {:>6} {}\n", i,
+               p.hand_height, p.reach, p.speed, 0.5 * (p.work.low + p.work.high),
+               0.5 * (p.pause.low + p.pause.high), p.handover_offset, p.left_handed ? "yes" : "no",
+               covered ? "yes" : "no", people[i].stats.success ? "yes" : "no");
+  }
+  const int n = static_cast<int>(people.size());
+  int ok = 0;
+  for (const PersonOutcome& p : people) ok += p.stats.success ? 1 : 0;
+  fmt::print("inside the range of {}: {} of {} completed; outside: {} of {}\n", training.name,
+             inside_ok, inside, ok - inside_ok, n - inside);
+}
+
 void run_rollouts(const RolloutOptions& o) {
   double policy_rate_hz = 10.0;
   const std::unique_ptr<ChunkPolicy> policy = make_policy(o.source, policy_rate_hz);
+  std::optional<sim::Population> population;
+  if (!o.population.empty()) {
+    population = sim::population_by_name(o.population);
+    population->validate();
+  }
+  const sim::Population training = sim::population_by_name(o.training_population);
+  training.validate();
   RolloutConfig config;
   config.env.task = o.task;
-  config.env.profile = sim::profile_by_name(o.profile);
+  config.env.profile = population ? population->person(0, o.seed) : sim::profile_by_name(o.profile);
   config.env.idle = o.idle;
   config.env.time_limit = o.time_limit;
   config.executor.t_pred = policy->horizon();
@@ -61,23 +96,32 @@ void run_rollouts(const RolloutOptions& o) {
   if (!o.out.empty())
     writer.emplace(o.out, sim::dataset_info(rollout.env().options()), o.overwrite);
   fmt::print("{} on {} with {}: T_a {}, speed {}, {}{}latency {} ms\n",
-             o.source.remote.empty() ? o.source.policy : o.source.remote, o.task, o.profile,
-             o.t_exec, o.speed, o.source.steering.steer ? "steer " : "",
-             o.source.steering.pull ? "pull " : "", o.latency_ms);
+             o.source.remote.empty() ? o.source.policy : o.source.remote, o.task,
+             population ? "people of " + population->name : o.profile, o.t_exec, o.speed,
+             o.source.steering.steer ? "steer " : "", o.source.steering.pull ? "pull " : "",
+             o.latency_ms);
   fmt::print("safety: {}\n", describe(config.limits, config.executor.control_period()));
   std::vector<sim::EpisodeStats> all;
   std::vector<int> chunks;
   double policy_s = 0.0;
   double simulator_s = 0.0;
   Progress progress("rollout", o.episodes);
-  std::vector<std::string> lines;
+  std::vector<PersonOutcome> people;
   for (int i = 0; i < o.episodes; ++i) {
-    Rng rng(o.seed + static_cast<std::uint64_t>(i));
+    const std::uint64_t seed = o.seed + static_cast<std::uint64_t>(i);
+    Rng rng(seed);
     const double limit = rollout.env().time_limit();
-    RolloutEpisode ep = rollout.run(o.seed + static_cast<std::uint64_t>(i), rng, [&](double t) {
-      progress.update(i, fmt::format("episode {} at {:.0f}/{:.0f} s", i + 1, t, limit));
-    });
+    // a population gives every episode a new person
+    sim::ResetOptions reset;
+    if (population) reset.profile = population->person(i, o.seed);
+    RolloutEpisode ep = rollout.run(
+        seed, rng,
+        [&](double t) {
+          progress.update(i, fmt::format("episode {} at {:.0f}/{:.0f} s", i + 1, t, limit));
+        },
+        reset);
     if (writer) writer->append(ep.record);
+    people.push_back({rollout.env().options().profile, seed, ep.stats});
     all.push_back(ep.stats);
     chunks.push_back(ep.chunks);
     policy_s += ep.policy_wall_s;
@@ -108,6 +152,15 @@ void run_rollouts(const RolloutOptions& o) {
   print_stats_row("all", total, std::accumulate(chunks.begin(), chunks.end(), 0));
   fmt::print("{} of {} episodes completed{}\n", successes, all.size(),
              o.out.empty() ? "" : " -> " + o.out);
+  if (population) print_people(people, training);
+  if (!o.report.empty()) {
+    write_people_report(
+        o.report,
+        fmt::format("{} on {} with {}", o.source.remote.empty() ? o.source.policy : o.source.remote,
+                    o.task, population ? population->name : o.profile),
+        people, training);
+    fmt::print("report -> {}/index.html\n", o.report);
+  }
   fmt::print("wall time: policy {:.1f} s (network{}), simulator {:.1f} s\n", policy_s,
              o.source.remote.empty() ? (o.source.steering.any() ? " and steering" : "")
                                      : ", steering and network",
@@ -123,7 +176,17 @@ void add_rollout_command(CLI::App& app) {
   add_policy_source_options(*cmd, o->source);
   cmd->add_option("--task", o->task, "mini-chair, abstract-assembly or radio")
       ->capture_default_str();
-  cmd->add_option("--profile", o->profile, "collaborator profile")->capture_default_str();
+  CLI::Option* profile =
+      cmd->add_option("--profile", o->profile, "collaborator profile")->capture_default_str();
+  cmd->add_option("--population", o->population,
+                  "a new person per episode: new-inside, new-outside, demonstrators or a "
+                  "population file (.yaml)")
+      ->excludes(profile);
+  cmd->add_option("--training-population", o->training_population,
+                  "the population the policy was trained on: who counts as inside its range")
+      ->capture_default_str();
+  cmd->add_option("--report", o->report,
+                  "folder for people.csv, people.svg and a report page (outcome by person)");
   cmd->add_option("--episodes", o->episodes, "episodes")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);

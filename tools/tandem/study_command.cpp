@@ -42,7 +42,12 @@ void add_common_options(CLI::App& cmd, StudyCli<Config>& s) {
   cmd.add_option("--basins", c.basins, "basins JSON (steered or pulled conditions)");
   cmd.add_option("--out", s.out, "results folder")->required()->configurable(false);
   cmd.add_option("--speed", c.speed, "the speed-up of \"speed\" conditions")->capture_default_str();
-  cmd.add_option("--profile", c.profile, "collaborator profile")->capture_default_str();
+  CLI::Option* profile =
+      cmd.add_option("--profile", c.profile, "collaborator profile")->capture_default_str();
+  cmd.add_option("--population", c.population,
+                 "trial k meets person k of a population (new-inside, new-outside, demonstrators "
+                 "or a .yaml file) in every cell")
+      ->excludes(profile);
   cmd.add_option("--seed", c.seed, "first seed")->capture_default_str();
   cmd.add_option("--particles", c.particles, "M for steering")->capture_default_str();
   cmd.add_option("--latency-ms", c.latency_ms,

@@ -35,6 +35,7 @@ struct EpisodeRecord {
   std::string events_json = "[]";             ///< labelled events, a JSON list
   std::string task;
   std::string profile;
+  std::string collaborator_json = "{}";  ///< the person's parameters (sim::profile_json + episode)
   std::uint64_t seed = 0;
   bool success = false;
   double progress = 0.0;

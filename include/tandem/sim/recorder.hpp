@@ -64,10 +64,11 @@ using Driver = std::function<StateVector(const Observation&, int& phase)>;
 
 /// Runs one episode from reset(seed) to done with `driver`, one frame per control step: the
 /// observation, the action taken from it, the latent phase, the robot phase and every event.
-/// Renders the named cameras when `renderer` is given.
+/// Renders the named cameras when `renderer` is given; `reset` may change the person.
 [[nodiscard]] EpisodeRecord record_episode(Env& env, std::uint64_t seed, const Driver& driver,
                                            Renderer* renderer = nullptr,
-                                           const std::vector<std::string>& cameras = {});
+                                           const std::vector<std::string>& cameras = {},
+                                           const ResetOptions& reset = {});
 
 /// The teleoperator as a Driver, reset for `seed`.
 [[nodiscard]] Driver teleoperator_driver(Env& env, std::uint64_t seed);

@@ -27,6 +27,7 @@ struct FalseCommitmentConfig {
   double duration_s = 300.0;  ///< simulated seconds per trial
   double speed = 1.5;         ///< execution rate / demonstration rate
   std::string profile = "train-1";
+  std::string population;   ///< non-empty: trial k meets person k of it in every cell (not profile)
   std::uint64_t seed = 0;   ///< trial k of every cell uses seed + k (paired across cells)
   int particles = 16;       ///< M for steering
   double latency_ms = 0.0;  ///< simulated inference latency (async execution)

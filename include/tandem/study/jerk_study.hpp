@@ -23,6 +23,7 @@ struct JerkStudyConfig {
   double duration_s = 90.0;         ///< the most simulated seconds one hand-over may take
   double speed = 1.5;
   std::string profile = "held-out-1";
+  std::string population;  ///< non-empty: trial k meets person k of it in every cell (not profile)
   std::uint64_t seed = 0;  ///< hand-over k of every T_a uses seed + k
   int particles = 16;
   /// Chunk alignment (Eq. 3); false measures the chunk switches it removes.

@@ -23,6 +23,7 @@ struct ModelsSpeedConfig {
   double speed = 1.5;
   double duration_s = 0.0;  ///< 0: the task's time limit
   std::string profile = "held-out-1";
+  std::string population;  ///< non-empty: trial k meets person k of it in every cell (not profile)
   std::uint64_t seed = 0;  ///< rollout k of every cell uses seed + k
   int particles = 16;
   double latency_ms = 0.0;  ///< simulated inference latency (async execution)

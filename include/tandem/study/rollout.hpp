@@ -63,8 +63,9 @@ class Rollout {
   /// Throws ConfigError for invalid settings.
   Rollout(const RolloutConfig& config, ChunkPolicy& policy);
   /// One episode with the simulator seeded by `seed` and the policy's sampling by `rng`.
-  /// `on_step` (optional) sees the simulated time after each step.
-  RolloutEpisode run(std::uint64_t seed, Rng& rng, const std::function<void(double)>& on_step = {});
+  /// `on_step` (optional) sees the simulated time after each step; `reset` may change the person.
+  RolloutEpisode run(std::uint64_t seed, Rng& rng, const std::function<void(double)>& on_step = {},
+                     const sim::ResetOptions& reset = {});
   /// The simulator.
   [[nodiscard]] sim::Env& env() { return env_; }
 

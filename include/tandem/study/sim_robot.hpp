@@ -43,8 +43,9 @@ class SimRobot final : public Robot {
   /// The Env must outlive the SimRobot.
   explicit SimRobot(sim::Env& env, SimRobotOptions options = {});
 
-  /// Starts an episode of the Env with `seed` (the arm holds its measured pose).
-  void start(std::uint64_t seed);
+  /// Starts an episode of the Env with `seed` (the arm holds its measured pose); `reset` may
+  /// change the person.
+  void start(std::uint64_t seed, const sim::ResetOptions& reset = {});
   [[nodiscard]] ObservationFrame observe() override;
   void command(const StateVector& target) override { target_ = target; }
   [[nodiscard]] double now() override;

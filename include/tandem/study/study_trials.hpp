@@ -62,6 +62,12 @@ struct TrialSpec {
   bool align = true;       ///< chunk alignment (Eq. 3); off only to measure what it does
 };
 
+/// The person of trial `trial` (paired across cells): person `trial` of `population` for `seed`,
+/// or the named `profile` when `population` is empty. Throws ConfigError for an unknown name.
+[[nodiscard]] sim::CollaboratorProfile trial_person(const std::string& profile,
+                                                    const std::string& population, int trial,
+                                                    std::uint64_t seed);
+
 /// A task rollout (not idle) with the study's shared settings.
 [[nodiscard]] TrialSpec task_trial(std::filesystem::path policy, std::string task,
                                    sim::CollaboratorProfile person, double time_limit_s, int t_exec,

@@ -63,4 +63,28 @@ struct LineSeries {
                                         const std::string& x_label, const std::string& y_label,
                                         const std::vector<LineSeries>& series);
 
+/// One colour of points in a scatter plot.
+struct ScatterSeries {
+  std::string name;
+  std::vector<double> x;
+  std::vector<double> y;
+};
+
+/// A dashed rectangle in a scatter plot (e.g. the training range).
+struct PlotRegion {
+  std::string name;
+  double x_low = 0.0;
+  double x_high = 0.0;
+  double y_low = 0.0;
+  double y_high = 0.0;
+};
+
+/// Points over the x range of the points and regions, y from 0, with a legend. Throws
+/// ConfigError when a series has unequal x and y lengths or a non-finite point, or a region is
+/// reversed.
+[[nodiscard]] std::string scatter_plot_svg(const std::string& id, const std::string& title,
+                                           const std::string& x_label, const std::string& y_label,
+                                           const std::vector<ScatterSeries>& series,
+                                           const std::vector<PlotRegion>& regions = {});
+
 }  // namespace tandem

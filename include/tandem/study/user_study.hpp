@@ -25,6 +25,7 @@ struct UserStudyConfig {
   double duration_s = 0.0;  ///< 0: the task's time limit
   /// "drawn": each participant is sim::draw_participant; otherwise one named profile for all.
   std::string profile = "drawn";
+  std::string population;  ///< non-empty: participant p is person p of it (not profile)
   /// A participant's second session is this much faster at their own work (they know the task
   /// by then): what counterbalancing the order protects against.
   double practice = 0.9;

@@ -1,0 +1,94 @@
+#include "tandem/study/people_report.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+
+#include "tandem/core/atomic_file.hpp"
+#include "tandem/study/report_page.hpp"
+#include "tandem/study/svg_plot.hpp"
+
+namespace tandem {
+
+namespace {
+
+double middle(const sim::Range& r) { return 0.5 * (r.low + r.high); }
+
+// the span of a parameter's bands: the dashed rectangle of the training range
+sim::Range span(const sim::Bands& b) {
+  sim::Range r{b.bands.front().low, b.bands.front().high};
+  for (const sim::Range& band : b.bands) {
+    r.low = std::min(r.low, band.low);
+    r.high = std::max(r.high, band.high);
+  }
+  return r;
+}
+
+}  // namespace
+
+void write_people_report(const std::filesystem::path& dir, const std::string& title,
+                         const std::vector<PersonOutcome>& outcomes,
+                         const sim::Population& training) {
+  std::string csv =
+      "episode,seed,person,hand_height,reach,speed,work_mean,pause_mean,handover_offset,"
+      "left_handed,inside_training_range,progress,success,mistakes,failures,handover_collisions,"
+      "false_commitments\n";
+  ScatterSeries completed{"completed", {}, {}};
+  ScatterSeries not_completed{"not completed", {}, {}};
+  int inside = 0, inside_ok = 0, outside = 0, outside_ok = 0;
+  ReportTable table{"Episodes",
+                    {"episode", "person", "hand height (m)", "speed (m/s)", "left-handed", "inside",
+                     "progress", "mistakes", "failures", "hand-over collisions", "completed"},
+                    {}};
+  for (std::size_t i = 0; i < outcomes.size(); ++i) {
+    const PersonOutcome& o = outcomes[i];
+    const sim::CollaboratorProfile& p = o.person;
+    const bool covered = training.covers(p);
+    (covered ? inside : outside) += 1;
+    if (o.stats.success) (covered ? inside_ok : outside_ok) += 1;
+    csv += fmt::format("{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n", i, o.seed, p.name,
+                       p.hand_height, p.reach, p.speed, middle(p.work), middle(p.pause),
+                       p.handover_offset, p.left_handed ? 1 : 0, covered ? 1 : 0, o.stats.progress,
+                       o.stats.success ? 1 : 0, o.stats.mistakes, o.stats.failures,
+                       o.stats.handover_collisions, o.stats.false_commitments);
+    ScatterSeries& series = o.stats.success ? completed : not_completed;
+    series.x.push_back(p.hand_height);
+    series.y.push_back(p.speed);
+    table.rows.push_back({std::to_string(i), p.name, fmt::format("{:.3f}", p.hand_height),
+                          fmt::format("{:.3f}", p.speed), p.left_handed ? "yes" : "no",
+                          covered ? "yes" : "no", fmt::format("{:.2f}", o.stats.progress),
+                          std::to_string(o.stats.mistakes), std::to_string(o.stats.failures),
+                          std::to_string(o.stats.handover_collisions),
+                          o.stats.success ? "yes" : "no"});
+  }
+  const sim::Range height = span(training.hand_height);
+  const sim::Range speed = span(training.speed);
+  const std::string svg =
+      scatter_plot_svg("people", "Completed episodes by the person's hand height and speed",
+                       "hand height (m)", "hand speed (m/s)", {completed, not_completed},
+                       {{fmt::format("training range ({})", training.name), height.low, height.high,
+                         speed.low, speed.high}});
+  write_file_atomic(dir / "people.csv", csv);
+  write_file_atomic(dir / "people.svg", svg);
+  const auto share = [](int ok, int n) {
+    return n == 0 ? std::string("-") : fmt::format("{} of {}", ok, n);
+  };
+  ReportPage page;
+  page.title = title;
+  page.intro = fmt::format(
+      "Each episode drew a new person. Inside means every parameter (hand height, reach, speed, "
+      "work and pause times, hand-over offset) lies in the training population '{}'.",
+      training.name);
+  page.csv_files = {"people.csv"};
+  page.tables = {{"Completion by range",
+                  {"people", "completed"},
+                  {{"inside the training range", share(inside_ok, inside)},
+                   {"outside it", share(outside_ok, outside)}}},
+                 table};
+  page.figures = {{"people-plot", "people.svg",
+                   "Each episode's person by hand height and speed, coloured by whether the "
+                   "episode was completed; dashed: the training range"}};
+  write_report_page(dir, page);
+}
+
+}  // namespace tandem
