@@ -160,6 +160,7 @@ if(TARGET tandem::runtime AND TARGET tandem::sim)
       src/study/jerk_study.cpp
       src/study/models_speed_study.cpp
       src/study/people_report.cpp
+      src/study/people_study.cpp
       src/study/report_page.cpp
       src/study/rollout.cpp
       src/study/sim_robot.cpp

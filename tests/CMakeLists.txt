@@ -72,6 +72,7 @@ endif()
 if(TARGET tandem::study)
   tandem_test(tandem_study_tests LIBRARIES tandem::study SOURCES
     study/false_commitment_test.cpp
+    study/people_study_test.cpp
     study/report_render_test.cpp
     study/rollout_test.cpp
     study/sim_robot_test.cpp

@@ -56,6 +56,37 @@ double student_t_two_sided_p(double t, double df) {
   return regularized_beta(df / 2.0, 0.5, df / (df + t * t));
 }
 
+ProportionInterval wilson_interval(int successes, int trials) {
+  if (trials < 1 || successes < 0 || successes > trials) {
+    throw DataError(
+        fmt::format("wilson_interval: expected 0 <= successes <= trials, trials >= 1; "
+                    "got {} of {}",
+                    successes, trials));
+  }
+  constexpr double z = 1.959963984540054;  // the normal's 97.5 % quantile
+  const double n = trials;
+  const double p = successes / n;
+  const double denominator = 1.0 + z * z / n;
+  const double centre = (p + z * z / (2.0 * n)) / denominator;
+  const double half = z / denominator * std::sqrt(p * (1.0 - p) / n + z * z / (4.0 * n * n));
+  return {std::max(0.0, centre - half), std::min(1.0, centre + half)};
+}
+
+double mcnemar_exact_p(int b, int c) {
+  if (b < 0 || c < 0)
+    throw DataError(fmt::format("mcnemar_exact_p: counts must be >= 0, got {} and {}", b, c));
+  const int n = b + c;
+  if (n == 0) return 1.0;
+  // P(X <= min(b, c)) for X ~ Binomial(n, 1/2), summed in log space
+  const double log_half_n = n * std::log(0.5);
+  double tail = 0.0;
+  for (int i = 0; i <= std::min(b, c); ++i) {
+    tail += std::exp(std::lgamma(n + 1.0) - std::lgamma(i + 1.0) - std::lgamma(n - i + 1.0) +
+                     log_half_n);
+  }
+  return std::min(1.0, 2.0 * tail);
+}
+
 PairedTTest paired_t_test(std::span<const double> a, std::span<const double> b) {
   if (a.size() != b.size()) {
     throw DataError(

@@ -12,8 +12,6 @@ namespace tandem {
 
 namespace {
 
-double middle(const sim::Range& r) { return 0.5 * (r.low + r.high); }
-
 // the span of a parameter's bands: the dashed rectangle of the training range
 sim::Range span(const sim::Bands& b) {
   sim::Range r{b.bands.front().low, b.bands.front().high};
@@ -26,15 +24,56 @@ sim::Range span(const sim::Bands& b) {
 
 }  // namespace
 
+const char* person_csv_header() {
+  return "person,hand_height,reach,speed,work_low,work_high,pause_low,pause_high,handover_offset,"
+         "left_handed";
+}
+
+std::string person_csv_cells(const sim::CollaboratorProfile& p) {
+  return fmt::format("{},{},{},{},{},{},{},{},{},{}", p.name, p.hand_height, p.reach, p.speed,
+                     p.work.low, p.work.high, p.pause.low, p.pause.high, p.handover_offset,
+                     p.left_handed ? 1 : 0);
+}
+
+sim::CollaboratorProfile read_person_cells(const CsvRecords& csv, std::size_t row,
+                                           std::size_t first) {
+  sim::CollaboratorProfile p;
+  p.name = csv.text(row, first);
+  p.hand_height = csv.number(row, first + 1);
+  p.reach = csv.number(row, first + 2);
+  p.speed = csv.number(row, first + 3);
+  p.work = {csv.number(row, first + 4), csv.number(row, first + 5)};
+  p.pause = {csv.number(row, first + 6), csv.number(row, first + 7)};
+  p.handover_offset = csv.number(row, first + 8);
+  p.left_handed = csv.integer(row, first + 9) != 0;
+  return p;
+}
+
+std::string people_svg(const std::string& id, const std::string& title,
+                       const std::vector<PersonOutcome>& outcomes,
+                       const sim::Population& training) {
+  ScatterSeries completed{"completed", {}, {}};
+  ScatterSeries not_completed{"not completed", {}, {}};
+  for (const PersonOutcome& o : outcomes) {
+    ScatterSeries& series = o.stats.success ? completed : not_completed;
+    series.x.push_back(o.person.hand_height);
+    series.y.push_back(o.person.speed);
+  }
+  const sim::Range height = span(training.hand_height);
+  const sim::Range speed = span(training.speed);
+  return scatter_plot_svg(id, title, "hand height (m)", "hand speed (m/s)",
+                          {completed, not_completed},
+                          {{fmt::format("training range ({})", training.name), height.low,
+                            height.high, speed.low, speed.high}});
+}
+
 void write_people_report(const std::filesystem::path& dir, const std::string& title,
                          const std::vector<PersonOutcome>& outcomes,
                          const sim::Population& training) {
-  std::string csv =
-      "episode,seed,person,hand_height,reach,speed,work_mean,pause_mean,handover_offset,"
-      "left_handed,inside_training_range,progress,success,mistakes,failures,handover_collisions,"
-      "false_commitments\n";
-  ScatterSeries completed{"completed", {}, {}};
-  ScatterSeries not_completed{"not completed", {}, {}};
+  std::string csv = fmt::format(
+      "episode,seed,{},inside_training_range,progress,success,mistakes,failures,"
+      "handover_collisions,false_commitments\n",
+      person_csv_header());
   int inside = 0, inside_ok = 0, outside = 0, outside_ok = 0;
   ReportTable table{"Episodes",
                     {"episode", "person", "hand height (m)", "speed (m/s)", "left-handed", "inside",
@@ -46,14 +85,9 @@ void write_people_report(const std::filesystem::path& dir, const std::string& ti
     const bool covered = training.covers(p);
     (covered ? inside : outside) += 1;
     if (o.stats.success) (covered ? inside_ok : outside_ok) += 1;
-    csv += fmt::format("{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n", i, o.seed, p.name,
-                       p.hand_height, p.reach, p.speed, middle(p.work), middle(p.pause),
-                       p.handover_offset, p.left_handed ? 1 : 0, covered ? 1 : 0, o.stats.progress,
-                       o.stats.success ? 1 : 0, o.stats.mistakes, o.stats.failures,
-                       o.stats.handover_collisions, o.stats.false_commitments);
-    ScatterSeries& series = o.stats.success ? completed : not_completed;
-    series.x.push_back(p.hand_height);
-    series.y.push_back(p.speed);
+    csv += fmt::format("{},{},{},{},{},{},{},{},{},{}\n", i, o.seed, person_csv_cells(p),
+                       covered ? 1 : 0, o.stats.progress, o.stats.success ? 1 : 0, o.stats.mistakes,
+                       o.stats.failures, o.stats.handover_collisions, o.stats.false_commitments);
     table.rows.push_back({std::to_string(i), p.name, fmt::format("{:.3f}", p.hand_height),
                           fmt::format("{:.3f}", p.speed), p.left_handed ? "yes" : "no",
                           covered ? "yes" : "no", fmt::format("{:.2f}", o.stats.progress),
@@ -61,15 +95,10 @@ void write_people_report(const std::filesystem::path& dir, const std::string& ti
                           std::to_string(o.stats.handover_collisions),
                           o.stats.success ? "yes" : "no"});
   }
-  const sim::Range height = span(training.hand_height);
-  const sim::Range speed = span(training.speed);
-  const std::string svg =
-      scatter_plot_svg("people", "Completed episodes by the person's hand height and speed",
-                       "hand height (m)", "hand speed (m/s)", {completed, not_completed},
-                       {{fmt::format("training range ({})", training.name), height.low, height.high,
-                         speed.low, speed.high}});
   write_file_atomic(dir / "people.csv", csv);
-  write_file_atomic(dir / "people.svg", svg);
+  write_file_atomic(dir / "people.svg",
+                    people_svg("people", "Completed episodes by the person's hand height and speed",
+                               outcomes, training));
   const auto share = [](int ok, int n) {
     return n == 0 ? std::string("-") : fmt::format("{} of {}", ok, n);
   };

@@ -15,6 +15,7 @@
 #include "tandem/study/false_commitment_study.hpp"
 #include "tandem/study/jerk_study.hpp"
 #include "tandem/study/models_speed_study.hpp"
+#include "tandem/study/people_study.hpp"
 #include "tandem/study/user_study.hpp"
 
 namespace tandem {
@@ -163,6 +164,9 @@ void merge_study_shards(const fs::path& out, const std::vector<fs::path>& shards
   } else if (study == "data-budget") {
     merge_rows(out, dirs, in_folder("rollouts.csv", read_budget_rollouts), write_data_budget_report,
                each_row);
+  } else if (study == "people") {
+    merge_rows(out, dirs, in_folder("rollouts.csv", read_people_rollouts),
+               write_people_study_report, each_row);
   } else if (study == "user-study") {
     merge_rows(
         out, dirs, in_folder("sessions.csv", read_user_sessions), write_user_study_report,

@@ -35,6 +35,32 @@ TEST(Statistics, MatchesNumpy) {
   EXPECT_NEAR(standard_deviation(v, 1), answer["std1"].get<double>(), 1e-12);
 }
 
+TEST(Statistics, WilsonIntervalsAndMcNemarMatchScipyBinomtest) {
+  const std::vector<std::pair<int, int>> proportions = {{0, 10}, {8, 10},  {10, 10}, {7, 20},
+                                                        {1, 1},  {13, 40}, {0, 1}};
+  const std::vector<std::pair<int, int>> discordant = {{0, 0}, {1, 0},  {5, 0}, {3, 3},
+                                                       {2, 9}, {12, 4}, {0, 30}};
+  nlohmann::json p = nlohmann::json::array(), d = nlohmann::json::array();
+  for (const auto& [k, n] : proportions) p.push_back({k, n});
+  for (const auto& [b, c] : discordant) d.push_back({b, c});
+  const nlohmann::json answer =
+      test::run_oracle({{"op", "binomial"}, {"proportions", p}, {"discordant", d}});
+  for (std::size_t i = 0; i < proportions.size(); ++i) {
+    const ProportionInterval ci = wilson_interval(proportions[i].first, proportions[i].second);
+    EXPECT_NEAR(ci.low, answer["wilson"][i][0].get<double>(), 1e-9) << i;
+    EXPECT_NEAR(ci.high, answer["wilson"][i][1].get<double>(), 1e-9) << i;
+  }
+  for (std::size_t i = 0; i < discordant.size(); ++i) {
+    EXPECT_NEAR(mcnemar_exact_p(discordant[i].first, discordant[i].second),
+                answer["mcnemar"][i].get<double>(), 1e-12)
+        << i;
+  }
+  EXPECT_NEAR(mcnemar_exact_p(5, 0), 0.0625, 1e-12);  // hand-worked: 2 / 2^5
+  EXPECT_THROW((void)wilson_interval(3, 2), DataError);
+  EXPECT_THROW((void)wilson_interval(0, 0), DataError);
+  EXPECT_THROW((void)mcnemar_exact_p(-1, 2), DataError);
+}
+
 TEST(Statistics, PairedTTestMatchesScipyTtestRel) {
   // hand-worked: differences 1, 2, 3 -> mean 2, sd 1, t = 2 / (1 / sqrt 3) = 2 sqrt 3, df 2
   const std::vector<double> x = {2, 4, 6}, y = {1, 2, 3};

@@ -73,6 +73,17 @@ def ttest_rel(req):
     return {"results": out}
 
 
+def binomial(req):
+    """Wilson intervals of proportions and exact McNemar p-values (scipy.stats.binomtest)."""
+    out = {"wilson": [], "mcnemar": []}
+    for k, n in req["proportions"]:
+        ci = scipy.stats.binomtest(k, n).proportion_ci(method="wilson")
+        out["wilson"].append([float(ci.low), float(ci.high)])
+    for b, c in req["discordant"]:
+        out["mcnemar"].append(1.0 if b + c == 0 else float(scipy.stats.binomtest(min(b, c), b + c, 0.5).pvalue))
+    return out
+
+
 def kstest_bands(req):
     """Kolmogorov-Smirnov test of samples against the uniform distribution over disjoint bands."""
     bands = sorted((float(lo), float(hi)) for lo, hi in req["bands"])
@@ -236,7 +247,7 @@ def visual_encoder(req):
 
 OPS = {"visual_encoder": visual_encoder, "diffusion_schedule": diffusion_schedule, "normalizer": normalizer, "h5_layout": h5_layout,
        "h5_damage": h5_damage, "meanshift": meanshift, "bin_seeds": bin_seeds, "jerk": jerk, "kde": kde,
-       "statistics": statistics, "ttest_rel": ttest_rel, "kstest_bands": kstest_bands}
+       "statistics": statistics, "ttest_rel": ttest_rel, "kstest_bands": kstest_bands, "binomial": binomial}
 
 if __name__ == "__main__":
     with open(sys.argv[1]) as f:

@@ -10,6 +10,7 @@
 #include "tandem/study/jerk_study.hpp"
 #include "tandem/study/models_speed_study.hpp"
 #include "tandem/study/people_report.hpp"
+#include "tandem/study/people_study.hpp"
 #include "tandem/study/user_study.hpp"
 
 namespace tandem {
@@ -72,12 +73,27 @@ TEST(StudyReports, RenderInHeadlessChromiumWithEveryPlotLoaded) {
     }
   write_people_report(root / "people", "tandem rollout: people", people,
                       sim::population_by_name("demonstrators"));
+  std::vector<PeopleRollout> study;
+  for (const char* policy : {"three", "population"})
+    for (int k = 0; k < 3; ++k) {
+      PeopleRollout r{policy,
+                      "mini-chair",
+                      k,
+                      std::uint64_t(k),
+                      sim::population_by_name("new-inside").person(k, 0),
+                      true,
+                      stats(200, k, 0)};
+      r.stats.success = k != 1;
+      study.push_back(r);
+    }
+  write_people_study_report(root / "people-study", study);
 
   const std::map<std::string, std::vector<std::string>> plots{
       {"false-commitments", {"plot-drift", "plot-false-commitments"}},
       {"jerk", {"plot-jerk-box", "plot-jerk-kde", "plot-executed-jerk-box"}},
       {"models-speed", {"plot-time", "plot-progress"}},
       {"people", {"people-plot"}},
+      {"people-study", {"plot-completion", "plot-errors", "plot-people-0", "plot-people-1"}},
       {"data-budget", {"plot-errors", "plot-progress"}},
       {"user-study", {"plot-time", "plot-events"}}};
   nlohmann::json pages = nlohmann::json::array();

@@ -11,6 +11,7 @@
 #include "tandem/core/error.hpp"
 #include "tandem/runtime/local_policy.hpp"
 #include "tandem/sim/population.hpp"
+#include "tandem/study/people_report.hpp"
 
 namespace tandem {
 namespace {
@@ -321,17 +322,19 @@ TEST(Rollout, APopulationGivesEveryEpisodeANewPersonAndTheReportShowsWho) {
   const sim::Population population = sim::population_by_name("new-outside");
   const CsvRecords csv = read_csv_records(
       dir + "/people/people.csv",
-      {"episode", "seed", "person", "hand_height", "reach", "speed", "work_mean", "pause_mean",
-       "handover_offset", "left_handed", "inside_training_range", "progress", "success", "mistakes",
-       "failures", "handover_collisions", "false_commitments"});
+      {"episode", "seed", "person", "hand_height", "reach", "speed", "work_low", "work_high",
+       "pause_low", "pause_high", "handover_offset", "left_handed", "inside_training_range",
+       "progress", "success", "mistakes", "failures", "handover_collisions", "false_commitments"});
   ASSERT_EQ(csv.rows.size(), 3U);
   for (std::size_t i = 0; i < 3; ++i) {
     const sim::CollaboratorProfile p = population.person(static_cast<int>(i), 40);
     EXPECT_EQ(csv.text(i, 2), p.name);
     EXPECT_EQ(csv.number(i, 3), p.hand_height);  // written round-trip exact
     EXPECT_EQ(csv.number(i, 5), p.speed);
-    EXPECT_EQ(csv.integer(i, 9), p.left_handed ? 1 : 0);
-    EXPECT_EQ(csv.integer(i, 10), 0);  // nobody from new-outside is inside the training range
+    EXPECT_EQ(csv.number(i, 7), p.work.high);
+    EXPECT_EQ(csv.integer(i, 11), p.left_handed ? 1 : 0);
+    EXPECT_EQ(csv.integer(i, 12), 0);  // nobody from new-outside is inside the training range
+    EXPECT_EQ(sim::profile_json(read_person_cells(csv, i, 2)), sim::profile_json(p));
     EXPECT_EQ(csv.unsigned_integer(i, 1), 40 + i);
   }
   const std::string svg = test::read_text(dir + "/people/people.svg");

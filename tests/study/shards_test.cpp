@@ -74,6 +74,11 @@ TEST(StudyShards, EveryStudyMergesIntoTheFilesOfOneRun) {
       {"models-speed", "--policy " + mini_chair + "," + assembly + " --episodes 1 --duration 1.5",
        2},
       {"data-budget", "--policy " + radio + " --episodes 2 --duration 1.5", 2},
+      {"people",
+       "--policy " + mini_chair + "," +
+           test::tiny_policy("mini-chair", PolicyType::kDit, 2).string() +
+           " --labels three,two --population new-outside --episodes 2 --duration 1.5",
+       2},
       // 3 participants in 2 shards: {0, 2} and {1}, both sessions each
       {"user-study",
        "--policy " + mini_chair + " --basins " + basins +

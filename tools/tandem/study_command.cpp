@@ -12,6 +12,7 @@
 #include "tandem/study/false_commitment_study.hpp"
 #include "tandem/study/jerk_study.hpp"
 #include "tandem/study/models_speed_study.hpp"
+#include "tandem/study/people_study.hpp"
 #include "tandem/study/study_shards.hpp"
 #include "tandem/study/user_study.hpp"
 
@@ -157,6 +158,25 @@ void add_study_command(CLI::App& app) {
       ->capture_default_str();
   bc->callback(
       [budget, bc] { run_study(*bc, *budget, run_data_budget_study, write_data_budget_report); });
+
+  auto people = std::make_shared<StudyCli<PeopleStudyConfig>>();
+  CLI::App* pc = cmd->add_subcommand(
+      "people", "Policies trained on more or fewer people, rolled out with the same new people");
+  pc->add_option("--policy", people->config.policies, "run directories, one per training set")
+      ->delimiter(',')
+      ->required();
+  pc->add_option("--labels", people->config.labels, "a name per policy, e.g. 3-people,population")
+      ->delimiter(',');
+  add_common_options(*pc, *people);
+  pc->get_option("--population")->default_str(people->config.population);
+  pc->add_option("--conditions", people->config.condition, "e.g. base")->capture_default_str();
+  pc->add_option("--episodes", people->config.episodes, "rollouts per policy, a new person each")
+      ->capture_default_str();
+  pc->add_option("--t-exec", people->config.t_exec, "T_a")->capture_default_str();
+  pc->add_option("--duration", people->config.duration_s, "seconds per rollout (0: the task's)")
+      ->capture_default_str();
+  pc->callback(
+      [people, pc] { run_study(*pc, *people, run_people_study, write_people_study_report); });
 
   auto users = std::make_shared<StudyCli<UserStudyConfig>>();
   CLI::App* uc = cmd->add_subcommand("user-study",

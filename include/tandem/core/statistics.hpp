@@ -30,4 +30,20 @@ struct PairedTTest {
 /// P(|T| >= |t|) for Student's t with `df` degrees of freedom (the two-sided p-value).
 [[nodiscard]] double student_t_two_sided_p(double t, double df);
 
+/// A closed interval of a proportion.
+struct ProportionInterval {
+  double low = 0.0;
+  double high = 1.0;
+};
+
+/// The 95 % Wilson score interval of `successes` in `trials`
+/// (scipy.stats.binomtest(successes, trials).proportion_ci(method="wilson")). Throws DataError
+/// for trials < 1 or successes outside [0, trials].
+[[nodiscard]] ProportionInterval wilson_interval(int successes, int trials);
+
+/// The exact McNemar test of paired binary outcomes: `b` pairs changed one way, `c` the other;
+/// the two-sided p of min(b, c) under Binomial(b + c, 1/2) (scipy.stats.binomtest), 1 for none.
+/// Throws DataError for a negative count.
+[[nodiscard]] double mcnemar_exact_p(int b, int c);
+
 }  // namespace tandem

@@ -1,12 +1,13 @@
 #pragma once
 // Outcomes against the person: how episodes with drawn collaborators went, by their parameters
-// (people.csv, people.svg and a report page).
+// (people.csv, people.svg and a report page), and the person's columns the studies share.
 
 #include <cstdint>
 #include <filesystem>
 #include <string>
 #include <vector>
 
+#include "tandem/core/csv.hpp"
 #include "tandem/sim/env.hpp"
 #include "tandem/sim/population.hpp"
 
@@ -19,10 +20,25 @@ struct PersonOutcome {
   sim::EpisodeStats stats;
 };
 
-/// Writes into `dir` people.csv (a row per episode: the person's parameters, whether `training`
-/// covers them, and the outcome), people.svg (completion over hand height and speed, the training
-/// range dashed) and summary.md / index.html with completion inside and outside the training
-/// range. `title` heads the page.
+/// The person's CSV columns: "person,hand_height,reach,speed,work_low,work_high,pause_low,
+/// pause_high,handover_offset,left_handed".
+[[nodiscard]] const char* person_csv_header();
+/// A person's cells for person_csv_header(), numbers round-trip exact.
+[[nodiscard]] std::string person_csv_cells(const sim::CollaboratorProfile& person);
+/// The person in row `row` whose columns start at `first` (as person_csv_cells wrote them);
+/// throws DataError naming the file, line and column.
+[[nodiscard]] sim::CollaboratorProfile read_person_cells(const CsvRecords& csv, std::size_t row,
+                                                         std::size_t first);
+
+/// Completion over hand height and speed: a point per outcome coloured by completion, the
+/// training population's hand height and speed range dashed; `id` becomes the svg's id.
+[[nodiscard]] std::string people_svg(const std::string& id, const std::string& title,
+                                     const std::vector<PersonOutcome>& outcomes,
+                                     const sim::Population& training);
+
+/// Writes into `dir` people.csv (a row per episode: the person's columns, whether `training`
+/// covers them, and the outcome), people.svg (people_svg) and summary.md / index.html with
+/// completion inside and outside the training range. `title` heads the page.
 void write_people_report(const std::filesystem::path& dir, const std::string& title,
                          const std::vector<PersonOutcome>& outcomes,
                          const sim::Population& training);
