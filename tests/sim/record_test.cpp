@@ -127,6 +127,19 @@ TEST(Record, APopulationGivesEveryEpisodeANewPersonStoredWithTheDemo) {
   ASSERT_EQ(replay.exit_code, 0) << replay.output;
   EXPECT_EQ(replay.output.find("warning"), std::string::npos) << replay.output;
 
+  // --people N: N demonstrators taking turns
+  const std::string two = dir + "/two.h5";
+  ASSERT_EQ(
+      test::run_cli("record --episodes 3 --population new-outside --people 2 --seed 3 --out " + two)
+          .exit_code,
+      0);
+  const Dataset turns(two);
+  EXPECT_EQ(turns.read("demo_0").profile, population.person(0, 3).name);
+  EXPECT_EQ(turns.read("demo_1").profile, population.person(1, 3).name);
+  EXPECT_EQ(turns.read("demo_2").profile, population.person(0, 3).name);
+  EXPECT_EQ(test::run_cli("record --episodes 1 --people 2 --out " + dir + "/x.h5").output,
+            "tandem: error: --people needs --population\n");
+
   const test::CliResult unknown =
       test::run_cli("record --episodes 1 --population everyone --out " + dir + "/x.h5");
   EXPECT_EQ(unknown.output,

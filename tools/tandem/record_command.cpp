@@ -22,6 +22,7 @@ struct RecordOptions {
   int episodes = 0;
   std::string profiles = "train";
   std::string population;
+  int people = 0;  ///< with a population: cycle through its first N people (0: a new one each)
   std::uint64_t seed = 0;
   std::string out;
   std::string cameras;
@@ -51,6 +52,8 @@ void run_record(const RecordOptions& o) {
     population = sim::population_by_name(o.population);
     population->validate();
   }
+  if (o.people < 0) throw ConfigError(fmt::format("--people must be >= 0, got {}", o.people));
+  if (o.people > 0 && !population) throw ConfigError("--people needs --population");
   const std::vector<std::string> cameras = split_list(o.cameras);
   for (const std::string& c : cameras) {
     if (c != "scene" && c != "wrist") {
@@ -81,7 +84,7 @@ void run_record(const RecordOptions& o) {
   for (int e = 0; e < o.episodes; ++e) {
     // a population gives every episode a new person; profiles take turns
     const sim::CollaboratorProfile profile =
-        population ? population->person(e, o.seed)
+        population ? population->person(o.people > 0 ? e % o.people : e, o.seed)
                    : profiles[static_cast<std::size_t>(e) % profiles.size()];
     const std::uint64_t seed = o.seed * 1000003ULL + static_cast<std::uint64_t>(e);
     const EpisodeRecord record =
@@ -115,6 +118,9 @@ void add_record_command(CLI::App& app) {
                   "a new person per episode from a population: demonstrators, new-inside, "
                   "new-outside or a population file (.yaml)")
       ->excludes(profiles);
+  cmd->add_option("--people", options->people,
+                  "with --population: N demonstrators, episode e by person e mod N (default: a "
+                  "new person every episode)");
   cmd->add_option("--seed", options->seed, "base seed")->capture_default_str();
   cmd->add_option("--out", options->out, "dataset file (.h5)")->required();
   cmd->add_flag("--overwrite", options->overwrite,
