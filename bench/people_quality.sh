@@ -3,7 +3,7 @@
 # Mini-Chair demos of three fixed demonstrators (train-1..3) and on 100 demos of 100 people drawn
 # from the `demonstrators` population, each evaluated closed loop on the same new people (paired
 # seeds) inside the training range (`new-inside`) and outside it (`new-outside`). The two chains
-# run side by side, one core each. ~70 min on 2 cores with EPISODES=10.
+# run side by side, one core each. 17 min on 2 cores with EPISODES=10 (2026-12-18).
 # Usage: bench/people_quality.sh [build dir] [work dir]   (EPISODES=N, STEPS=N to change sizes)
 set -eu
 BUILD=${1:-build/default}

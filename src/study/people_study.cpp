@@ -112,7 +112,8 @@ void write_people_study_report(const std::filesystem::path& dir,
   std::vector<std::string> groups;
   std::vector<std::vector<double>> completion, collisions, failures;
   std::vector<ReportFigure> figures = {
-      {"plot-completion", "completion.svg", "Completed rollouts per policy (%)"},
+      {"plot-completion", "completion.svg",
+       "Completed rollouts per policy (%; the 95 % intervals are in the table)"},
       {"plot-errors", "errors.svg", "Hand-over collisions and failures per rollout"}};
   const std::map<int, const PeopleRollout*>* first = cells.empty() ? nullptr : &cells[order[0]];
   for (std::size_t i = 0; i < order.size(); ++i) {
@@ -170,9 +171,11 @@ void write_people_study_report(const std::filesystem::path& dir,
         {fmt::format("plot-people-{}", i), file,
          fmt::format("{}: each rollout's person by hand height and speed", order[i])});
   }
-  write_file_atomic(dir / "completion.svg",
-                    grouped_bar_svg("completion", "Completed rollouts", "completed (%)", groups,
-                                    {bar_series("completed", completion)}));
+  // a share has no useful SD bar (it would reach past 100 %): its interval is in the table
+  BarSeries completed = bar_series("completed", completion);
+  completed.sd.clear();
+  write_file_atomic(dir / "completion.svg", grouped_bar_svg("completion", "Completed rollouts",
+                                                            "completed (%)", groups, {completed}));
   write_file_atomic(
       dir / "errors.svg",
       grouped_bar_svg(
