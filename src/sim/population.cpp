@@ -187,7 +187,9 @@ const std::vector<Population>& builtin_populations() {
     outside.pause = two_bands({0.5, 1.2}, {2.3, 3.0});
     outside.handover_offset = two_bands({-0.04, -0.03}, {0.03, 0.04});
     outside.left_handed = 0.5;
-    return std::vector<Population>{demonstrators, inside, outside};
+    std::vector<Population> all{demonstrators, inside, outside};
+    for (const Population& p : all) p.validate();  // so population_by_name returns valid ones
+    return all;
   }();
   return populations;
 }

@@ -49,6 +49,17 @@ sim::CollaboratorProfile read_person_cells(const CsvRecords& csv, std::size_t ro
   return p;
 }
 
+RangeCompletion completion_by_range(const std::vector<PersonOutcome>& outcomes,
+                                    const sim::Population& training) {
+  RangeCompletion c;
+  for (const PersonOutcome& o : outcomes) {
+    const bool covered = training.covers(o.person);
+    (covered ? c.inside : c.outside) += 1;
+    if (o.stats.success) (covered ? c.inside_completed : c.outside_completed) += 1;
+  }
+  return c;
+}
+
 std::string people_svg(const std::string& id, const std::string& title,
                        const std::vector<PersonOutcome>& outcomes,
                        const sim::Population& training) {
@@ -74,7 +85,6 @@ void write_people_report(const std::filesystem::path& dir, const std::string& ti
       "episode,seed,{},inside_training_range,progress,success,mistakes,failures,"
       "handover_collisions,false_commitments\n",
       person_csv_header());
-  int inside = 0, inside_ok = 0, outside = 0, outside_ok = 0;
   ReportTable table{"Episodes",
                     {"episode", "person", "hand height (m)", "speed (m/s)", "left-handed", "inside",
                      "progress", "mistakes", "failures", "hand-over collisions", "completed"},
@@ -83,8 +93,6 @@ void write_people_report(const std::filesystem::path& dir, const std::string& ti
     const PersonOutcome& o = outcomes[i];
     const sim::CollaboratorProfile& p = o.person;
     const bool covered = training.covers(p);
-    (covered ? inside : outside) += 1;
-    if (o.stats.success) (covered ? inside_ok : outside_ok) += 1;
     csv += fmt::format("{},{},{},{},{},{},{},{},{},{}\n", i, o.seed, person_csv_cells(p),
                        covered ? 1 : 0, o.stats.progress, o.stats.success ? 1 : 0, o.stats.mistakes,
                        o.stats.failures, o.stats.handover_collisions, o.stats.false_commitments);
@@ -102,6 +110,7 @@ void write_people_report(const std::filesystem::path& dir, const std::string& ti
   const auto share = [](int ok, int n) {
     return n == 0 ? std::string("-") : fmt::format("{} of {}", ok, n);
   };
+  const RangeCompletion counts = completion_by_range(outcomes, training);
   ReportPage page;
   page.title = title;
   page.intro = fmt::format(
@@ -111,8 +120,8 @@ void write_people_report(const std::filesystem::path& dir, const std::string& ti
   page.csv_files = {"people.csv"};
   page.tables = {{"Completion by range",
                   {"people", "completed"},
-                  {{"inside the training range", share(inside_ok, inside)},
-                   {"outside it", share(outside_ok, outside)}}},
+                  {{"inside the training range", share(counts.inside_completed, counts.inside)},
+                   {"outside it", share(counts.outside_completed, counts.outside)}}},
                  table};
   page.figures = {{"people-plot", "people.svg",
                    "Each episode's person by hand height and speed, coloured by whether the "

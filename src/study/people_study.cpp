@@ -28,7 +28,7 @@ void PeopleStudyConfig::validate() const {
   require_at_least("people", "duration", duration_s, 0);
   require_at_least("people", "latency-ms", latency_ms, 0);
   if (population.empty()) throw ConfigError("people: --population is empty (e.g. new-inside)");
-  sim::population_by_name(population).validate();
+  (void)sim::population_by_name(population);  // throws for an unknown name or a bad file
   shard.validate("people");
 }
 

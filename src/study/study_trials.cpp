@@ -43,9 +43,7 @@ StudyCondition parse_condition(const std::string& name, double speed) {
 sim::CollaboratorProfile trial_person(const std::string& profile, const std::string& population,
                                       int trial, std::uint64_t seed) {
   if (population.empty()) return sim::profile_by_name(profile);
-  const sim::Population people = sim::population_by_name(population);
-  people.validate();
-  return people.person(trial, seed);
+  return sim::population_by_name(population).person(trial, seed);
 }
 
 TrialSpec task_trial(std::filesystem::path policy, std::string task,

@@ -50,7 +50,6 @@ void run_record(const RecordOptions& o) {
     profiles = sim::resolve_profiles(o.profiles);
   } else {
     population = sim::population_by_name(o.population);
-    population->validate();
   }
   if (o.people < 0) throw ConfigError(fmt::format("--people must be >= 0, got {}", o.people));
   if (o.people > 0 && !population) throw ConfigError("--people needs --population");

@@ -49,34 +49,25 @@ void print_stats_row(const std::string& label, const sim::EpisodeStats& s, int c
 void print_people(const std::vector<PersonOutcome>& people, const sim::Population& training) {
   fmt::print("{:>8} {:>7} {:>6} {:>6} {:>6} {:>6} {:>7} {:>4} {:>6} {}\n", "episode", "height",
              "reach", "speed", "work", "pause", "offset", "left", "inside", "success");
-  int inside = 0, inside_ok = 0;
   for (std::size_t i = 0; i < people.size(); ++i) {
     const sim::CollaboratorProfile& p = people[i].person;
     const bool covered = training.covers(p);
-    inside += covered ? 1 : 0;
-    inside_ok += covered && people[i].stats.success ? 1 : 0;
     fmt::print("{:>8} {:>7.3f} {:>6.3f} {:>6.3f} {:>6.2f} {:>6.2f} {:>7.3f} {:>4} {:>6} {}\n", i,
                p.hand_height, p.reach, p.speed, 0.5 * (p.work.low + p.work.high),
                0.5 * (p.pause.low + p.pause.high), p.handover_offset, p.left_handed ? "yes" : "no",
                covered ? "yes" : "no", people[i].stats.success ? "yes" : "no");
   }
-  const int n = static_cast<int>(people.size());
-  int ok = 0;
-  for (const PersonOutcome& p : people) ok += p.stats.success ? 1 : 0;
+  const RangeCompletion c = completion_by_range(people, training);
   fmt::print("inside the range of {}: {} of {} completed; outside: {} of {}\n", training.name,
-             inside_ok, inside, ok - inside_ok, n - inside);
+             c.inside_completed, c.inside, c.outside_completed, c.outside);
 }
 
 void run_rollouts(const RolloutOptions& o) {
   double policy_rate_hz = 10.0;
   const std::unique_ptr<ChunkPolicy> policy = make_policy(o.source, policy_rate_hz);
   std::optional<sim::Population> population;
-  if (!o.population.empty()) {
-    population = sim::population_by_name(o.population);
-    population->validate();
-  }
+  if (!o.population.empty()) population = sim::population_by_name(o.population);
   const sim::Population training = sim::population_by_name(o.training_population);
-  training.validate();
   RolloutConfig config;
   config.env.task = o.task;
   config.env.profile = population ? population->person(0, o.seed) : sim::profile_by_name(o.profile);

@@ -60,7 +60,8 @@ struct Population {
 [[nodiscard]] const std::vector<Population>& builtin_populations();
 
 /// A built-in population by name, or a population file (YAML) when `name_or_path` ends in .yaml
-/// or .yml; throws ConfigError listing the built-in names, DataError for a malformed file.
+/// or .yml, validated either way; throws ConfigError listing the built-in names or naming what
+/// is invalid, DataError for a malformed file.
 [[nodiscard]] Population population_by_name(const std::string& name_or_path);
 
 /// Reads a population file: `name`, and for each parameter a band `[low, high]` or a list of

@@ -30,6 +30,18 @@ struct PersonOutcome {
 [[nodiscard]] sim::CollaboratorProfile read_person_cells(const CsvRecords& csv, std::size_t row,
                                                          std::size_t first);
 
+/// Episodes and completed episodes with people inside and outside a training range.
+struct RangeCompletion {
+  int inside = 0;
+  int inside_completed = 0;
+  int outside = 0;
+  int outside_completed = 0;
+};
+
+/// Counts `outcomes` by whether `training` covers the person.
+[[nodiscard]] RangeCompletion completion_by_range(const std::vector<PersonOutcome>& outcomes,
+                                                  const sim::Population& training);
+
 /// Completion over hand height and speed: a point per outcome coloured by completion, the
 /// training population's hand height and speed range dashed; `id` becomes the svg's id.
 [[nodiscard]] std::string people_svg(const std::string& id, const std::string& title,
