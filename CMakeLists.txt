@@ -65,10 +65,12 @@ tandem_module(steering
   SOURCES
     src/steering/basin_pull.cpp
     src/steering/basins.cpp
+    src/steering/bid.cpp
     src/steering/fk_steering.cpp
     src/steering/meanshift.cpp
     src/steering/mixture_flow_sampler.cpp
     src/steering/reward.cpp
+    src/steering/rtc.cpp
     src/steering/sampler.cpp
     src/steering/waiting_frames.cpp
   PUBLIC tandem::core)
@@ -146,7 +148,7 @@ if(TANDEM_WITH_TORCH AND TARGET tandem::data)
     PRIVATE msgpackc-cxx)
   tandem_module(runtime
     SOURCES src/runtime/controller.cpp src/runtime/local_policy.cpp src/runtime/openpi_client.cpp
-    src/runtime/remote_policy.cpp
+    src/runtime/remote_policy.cpp src/runtime/transition.cpp
     PUBLIC tandem::control tandem::policy tandem::wire Threads::Threads
     PRIVATE Boost::headers)
   target_compile_definitions(tandem_runtime PRIVATE BOOST_ASIO_NO_DEPRECATED)
@@ -167,6 +169,7 @@ if(TARGET tandem::runtime AND TARGET tandem::sim)
       src/study/study_shards.cpp
       src/study/study_trials.cpp
       src/study/svg_plot.cpp
+      src/study/transitions_study.cpp
       src/study/user_study.cpp
     PUBLIC tandem::runtime tandem::sim tandem::metrics)
 endif()

@@ -261,7 +261,7 @@ int roundtrip(int requests) {
   std::vector<double> totals, overheads;
   for (int i = 0; i < requests + 10; ++i) {
     const auto start = std::chrono::steady_clock::now();
-    (void)remote.decide(history, rng);
+    (void)remote.decide(history, {}, rng);
     const double ms =
         std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
     if (i < 10) continue;  // warm-up

@@ -28,6 +28,7 @@ tandem_test(tandem_tests LIBRARIES tandem::control tandem::metrics tandem::steer
   metrics/kde_test.cpp
   metrics/path_test.cpp
   steering/basins_test.cpp
+  steering/bid_test.cpp
   steering/fk_steering_test.cpp
   steering/meanshift_test.cpp
   steering/reward_test.cpp
@@ -79,6 +80,7 @@ if(TARGET tandem::study)
     study/shards_test.cpp
     study/studies_test.cpp
     study/tiny_policy.cpp
+    study/transitions_test.cpp
     policy/synthetic_data.cpp
   )
   target_compile_definitions(tandem_study_tests PRIVATE

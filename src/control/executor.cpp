@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
+#include <algorithm>
 #include <cmath>
 
 #include "tandem/control/aligner.hpp"
@@ -31,6 +32,28 @@ void ExecutorConfig::validate() const {
   if (!std::isfinite(latency_s) || latency_s < 0.0) {
     throw ConfigError(fmt::format("executor.latency_s must be >= 0 seconds, got {}", latency_s));
   }
+  if (!std::isfinite(ensemble_decay) || ensemble_decay < 0.0) {
+    throw ConfigError(
+        fmt::format("executor.ensemble_decay (m) must be >= 0, got {}", ensemble_decay));
+  }
+  if (!(queue_threshold >= 0.0 && queue_threshold <= 1.0)) {
+    throw ConfigError(
+        fmt::format("executor.queue_threshold (g) must be in [0, 1], got {}", queue_threshold));
+  }
+}
+
+double aggregate_old_weight(Aggregate aggregate) {
+  switch (aggregate) {
+    case Aggregate::kWeightedAverage:
+      return 0.3;
+    case Aggregate::kLatestOnly:
+      return 0.0;
+    case Aggregate::kAverage:
+      return 0.5;
+    case Aggregate::kConservative:
+      return 0.7;
+  }
+  return 0.0;
 }
 
 Executor::Executor(const ExecutorConfig& config, const SafetyLimits& limits)
@@ -44,18 +67,46 @@ void Executor::set_expected_latency(double latency_s) {
 }
 
 namespace {
+
 void require_finite_time(double t, const char* what) {
   if (!std::isfinite(t)) {
     throw SafetyError(fmt::format("executor: {} is {}; the control clock must be finite", what, t));
   }
 }
+
+// Weighted mean of absolute targets; the quaternions are sign-aligned to the first and
+// renormalised, since their componentwise mean is not a rotation.
+StateVector blend_targets(const std::vector<StateVector>& targets,
+                          const std::vector<double>& weights) {
+  StateVector sum = StateVector::Zero();
+  double total = 0.0;
+  const Eigen::Vector4d first = targets.front().segment<4>(kQx);
+  for (std::size_t i = 0; i < targets.size(); ++i) {
+    StateVector t = targets[i];
+    if (t.segment<4>(kQx).dot(first) < 0.0) t.segment<4>(kQx) = -t.segment<4>(kQx);
+    sum += weights[i] * t;
+    total += weights[i];
+  }
+  sum /= total;
+  const double norm = sum.segment<4>(kQx).norm();
+  if (norm > 1e-12) sum.segment<4>(kQx) /= norm;
+  return sum;
+}
+
 }  // namespace
+
+void Executor::clear_plan() {
+  pending_.reset();
+  queue_.clear();
+  newest_.reset();
+  ensemble_.clear();
+}
 
 void Executor::reset(const RobotState& state, double now) {
   // forget the old episode first, so that a refused start cannot resume it
-  pending_.reset();
-  queue_.clear();
+  clear_plan();
   chunk_count_ = 0;
+  step_ = 0;
   last_tick_.reset();
   require_finite_time(now, "the reset time");
   filter_.reset(state);
@@ -64,41 +115,136 @@ void Executor::reset(const RobotState& state, double now) {
 
 bool Executor::needs_chunk() const {
   if (pending_) return false;
+  switch (config_.transition) {
+    case Transition::kTemporalEnsemble:
+      return true;
+    case Transition::kAggregate:
+      return static_cast<double>(queue_.size()) <= config_.queue_threshold * config_.t_pred;
+    case Transition::kRtc:
+      return !newest_ || queue_.empty() || step_ - newest_->row0_step >= config_.t_exec;
+    case Transition::kAlign:
+    case Transition::kRollForward:
+      break;
+  }
   const double remaining = static_cast<double>(queue_.size()) * config_.control_period();
   if (config_.mode == InferenceMode::kBlocking) return queue_.empty();
   // ask at the last tick from which a chunk with the expected latency still arrives in time
   return remaining < config_.latency_s + config_.control_period() - 1e-9;
 }
 
+ChunkContext Executor::context() const {
+  ChunkContext c;
+  c.delay_steps = static_cast<int>(std::ceil(config_.latency_s / config_.control_period() - 1e-9));
+  if (newest_) {
+    const long first = step_ - newest_->row0_step;
+    if (first >= 0 && first < newest_->absolute.rows()) {
+      c.planned = newest_->absolute.bottomRows(newest_->absolute.rows() - first);
+    }
+  }
+  if (config_.transition == Transition::kRollForward && !queue_.empty())
+    c.execution_state = queue_.back().target;
+  return c;
+}
+
 void Executor::submit(const ActionChunk& chunk, const ActionMask& mask, const RobotState& reference,
-                      double ready_at) {
+                      double ready_at, std::optional<long> requested_at_step) {
   if (chunk.rows() < config_.t_pred) {
     throw DataError(fmt::format("executor: expected a chunk of T_p = {} actions x {}, got {} x {}",
                                 config_.t_pred, kStateDim, chunk.rows(), chunk.cols()));
   }
   require_finite_time(ready_at, "a chunk's ready_at");
-  pending_ = Pending{to_absolute(chunk.topRows(config_.t_pred), mask, reference), ready_at};
+  pending_ = Pending{to_absolute(chunk.topRows(config_.t_pred), mask, reference), ready_at,
+                     requested_at_step.value_or(step_)};
 }
 
-void Executor::install(const Pending& pending, ExecutorStep& out) {
-  int t_s = 1;
-  if (config_.align && chunk_count_ > 0) {
-    t_s = align_chunk(pending.absolute.topRows(config_.t_exec), filter_.last_command().head<3>(),
-                      config_.max_truncation);
+void Executor::merge_aggregate(const Pending& pending, long now_step) {
+  // LeRobot stamps action j with i0 + j, i0 the last executed step; the new queue holds the
+  // incoming actions only, each step the old queue also holds merged as f(old, new)
+  const long i0 = std::max(pending.requested_at - 1, 0L);
+  const double w_old = aggregate_old_weight(config_.aggregate);
+  std::deque<Queued> merged;
+  for (int j = 0; j < config_.t_pred; ++j) {
+    const long step = i0 + j;
+    if (step < now_step) continue;  // executed already
+    StateVector target = pending.absolute.row(j).transpose();
+    for (const Queued& old : queue_) {
+      if (old.step == step) target = blend_targets({old.target, target}, {w_old, 1.0 - w_old});
+    }
+    merged.push_back({target, chunk_count_, j + 1, step});
   }
-  queue_.clear();
-  for (int h = t_s; h <= config_.t_exec; ++h) {
-    queue_.push_back({pending.absolute.row(h - 1).transpose(), chunk_count_, h});
+  queue_ = std::move(merged);
+  newest_ = Stamped{pending.absolute, i0, chunk_count_};
+}
+
+void Executor::install(const Pending& pending, long step, ExecutorStep& out) {
+  int first_row = 0;  // 0-based row executed at this step
+  switch (config_.transition) {
+    case Transition::kAlign:
+    case Transition::kRollForward: {
+      int t_s = 1;
+      if (config_.transition == Transition::kAlign && config_.align && chunk_count_ > 0) {
+        t_s = align_chunk(pending.absolute.topRows(config_.t_exec),
+                          filter_.last_command().head<3>(), config_.max_truncation);
+      }
+      queue_.clear();
+      for (int h = t_s; h <= config_.t_exec; ++h) {
+        queue_.push_back(
+            {pending.absolute.row(h - 1).transpose(), chunk_count_, h, step + (h - t_s)});
+      }
+      newest_ = Stamped{pending.absolute, step - (t_s - 1), chunk_count_};
+      first_row = t_s - 1;
+      break;
+    }
+    case Transition::kRtc: {
+      // the rows before the arrival were the delay's: the previous chunk executed them
+      const long offset = step - pending.requested_at;
+      queue_.clear();
+      for (long r = std::max(offset, 0L); r < config_.t_pred; ++r) {
+        queue_.push_back({pending.absolute.row(r).transpose(), chunk_count_,
+                          static_cast<int>(r + 1), pending.requested_at + r});
+      }
+      newest_ = Stamped{pending.absolute, pending.requested_at, chunk_count_};
+      first_row = static_cast<int>(std::clamp<long>(offset, 0, config_.t_pred));
+      break;
+    }
+    case Transition::kTemporalEnsemble:
+      newest_ = Stamped{pending.absolute, pending.requested_at, chunk_count_};
+      ensemble_.push_back(*newest_);
+      while (!ensemble_.empty() && ensemble_.front().row0_step + config_.t_pred <= step)
+        ensemble_.pop_front();
+      first_row =
+          static_cast<int>(std::clamp<long>(step - pending.requested_at, 0, config_.t_pred));
+      break;
+    case Transition::kAggregate:
+      merge_aggregate(pending, step);
+      first_row = static_cast<int>(std::clamp<long>(step - newest_->row0_step, 0, config_.t_pred));
+      break;
   }
-  out.aligned_start = t_s;
+  out.aligned_start = first_row + 1;
   ++chunk_count_;
+}
+
+std::optional<Executor::Queued> Executor::ensembled(long step) const {
+  // ACT: i = 0 is the oldest prediction for this step, w_i = exp(-m i)
+  std::vector<StateVector> targets;
+  std::vector<double> weights;
+  const Stamped* newest = nullptr;
+  for (const Stamped& c : ensemble_) {
+    const long row = step - c.row0_step;
+    if (row < 0 || row >= config_.t_pred) continue;
+    weights.push_back(std::exp(-config_.ensemble_decay * static_cast<double>(targets.size())));
+    targets.push_back(c.absolute.row(row).transpose());
+    newest = &c;
+  }
+  if (targets.empty()) return std::nullopt;
+  return Queued{blend_targets(targets, weights), newest->chunk,
+                static_cast<int>(step - newest->row0_step + 1), step};
 }
 
 ExecutorStep Executor::hold(SafetyEventKind reason, std::string detail,
                             const std::optional<MeasuredScene>& measured) {
   // a chunk predicted before the fault may no longer fit the robot: ask for a fresh one
-  queue_.clear();
-  pending_.reset();
+  clear_plan();
   FilteredCommand held = filter_.hold(reason, std::move(detail));
   if (measured) {
     // a sound measurement: the held target still keeps the tracking bound and the separation
@@ -126,6 +272,7 @@ ExecutorStep Executor::step(const RobotState& observed, double now,
         *last_tick_, now));
   }
   last_tick_ = now;
+  const long step = step_++;
   if (!observed.is_finite()) {
     return hold(SafetyEventKind::kNonFiniteObservation,
                 fmt::format("observed state [{}] has NaN/Inf", fmt::join(observed.vector(), ", ")));
@@ -133,11 +280,22 @@ ExecutorStep Executor::step(const RobotState& observed, double now,
   ExecutorStep out;
   // a chunk due exactly on a tick must not miss it by a rounding error in the caller's clock
   if (pending_ && now + 1e-9 >= pending_->ready_at) {
-    install(*pending_, out);
+    const Pending arrived = std::move(*pending_);
     pending_.reset();
+    install(arrived, step, out);
+  }
+  std::optional<Queued> due;
+  if (config_.transition == Transition::kTemporalEnsemble) {
+    due = ensembled(step);
+  } else {
+    while (!queue_.empty() && queue_.front().step < step) queue_.pop_front();
+    if (!queue_.empty() && queue_.front().step == step) {
+      due = queue_.front();
+      queue_.pop_front();
+    }
   }
   const MeasuredScene measured{observed.pose.position, hands, now};
-  if (queue_.empty()) {
+  if (!due) {
     // held targets are checked too: the arm may have been pushed, or a hand come close
     FilteredCommand held = filter_.filter(filter_.last_command(), measured);
     out.command = held.command;
@@ -145,13 +303,11 @@ ExecutorStep Executor::step(const RobotState& observed, double now,
     out.holding = true;
     return out;
   }
-  const Queued next = queue_.front();
-  queue_.pop_front();
-  FilteredCommand filtered = filter_.filter(next.target, measured);
+  FilteredCommand filtered = filter_.filter(due->target, measured);
   out.command = filtered.command;
   out.events = std::move(filtered.events);
-  out.chunk = next.chunk;
-  out.step_in_chunk = next.h;
+  out.chunk = due->chunk;
+  out.step_in_chunk = due->h;
   return out;
 }
 

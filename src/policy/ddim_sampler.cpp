@@ -70,4 +70,18 @@ std::vector<ActionChunk> DdimSampler::decode(const ParticleBatch& x) {
   return codec_.decode_all(x);
 }
 
+ParticleBatch DdimSampler::clean_normalized(const ParticleBatch& x, const ParticleBatch& prediction,
+                                            int tau) {
+  return predicted_clean(x, prediction, tau);
+}
+
+ParticleBatch DdimSampler::shift_clean(const ParticleBatch& prediction, const ParticleBatch& shift,
+                                       int tau) {
+  // x^ = (x - sqrt(1 - abar) eps) / sqrt(abar): moving x^ by s is eps - sqrt(abar / (1 - abar)) s
+  const double abar = schedule_.alpha_bar(timestep(tau));
+  return prediction - std::sqrt(abar / (1.0 - abar)) * shift;
+}
+
+Eigen::RowVectorXd DdimSampler::encode(const ActionChunk& chunk) { return codec_.encode(chunk); }
+
 }  // namespace tandem

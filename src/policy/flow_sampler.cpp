@@ -34,4 +34,16 @@ std::vector<ActionChunk> FlowSampler::decode(const ParticleBatch& x) {
   return codec_.decode_all(x);
 }
 
+ParticleBatch FlowSampler::clean_normalized(const ParticleBatch& x, const ParticleBatch& prediction,
+                                            int tau) {
+  return x - time(tau) * prediction;
+}
+
+ParticleBatch FlowSampler::shift_clean(const ParticleBatch& prediction, const ParticleBatch& shift,
+                                       int tau) {
+  return prediction - shift / time(tau);  // x^ = x - t v
+}
+
+Eigen::RowVectorXd FlowSampler::encode(const ActionChunk& chunk) { return codec_.encode(chunk); }
+
 }  // namespace tandem

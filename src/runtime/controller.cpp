@@ -40,14 +40,17 @@ void ControllerConfig::validate() const {
 struct Controller::Worker {
   struct Request {
     std::deque<ObservationFrame> history;
+    ChunkContext context;
     RobotState reference;
     double requested_at = 0.0;
+    long requested_step = 0;
     int generation = 0;
   };
   struct Reply {
     ChunkDecision decision;
     RobotState reference;
     double requested_at = 0.0;
+    long requested_step = 0;
     int generation = 0;
     double wall_s = 0.0;
     std::exception_ptr error;
@@ -71,10 +74,10 @@ struct Controller::Worker {
       Request r = std::move(*request);
       request.reset();
       lock.unlock();
-      Reply out{{}, r.reference, r.requested_at, r.generation, 0.0, nullptr};
+      Reply out{{}, r.reference, r.requested_at, r.requested_step, r.generation, 0.0, nullptr};
       const auto start = std::chrono::steady_clock::now();
       try {
-        out.decision = policy.decide(r.history, rng);
+        out.decision = policy.decide(r.history, r.context, rng);
       } catch (...) {
         out.error = std::current_exception();
       }
@@ -176,8 +179,9 @@ void Controller::request(const RobotState& reference, double now) {
   if (!worker_) {
     const auto start = std::chrono::steady_clock::now();
     try {
-      pending_ = policy_.decide(history_, rng_);
-      executor_.submit(pending_.chunk, policy_.mask(), reference, now + config_.executor.latency_s);
+      pending_ = policy_.decide(history_, executor_.context(), rng_);
+      executor_.submit(pending_.chunk, policy_.mask(), pending_.reference.value_or(reference),
+                       now + config_.executor.latency_s);
     } catch (...) {
       robot_.emergency_stop("the policy failed");
       throw;
@@ -192,7 +196,8 @@ void Controller::request(const RobotState& reference, double now) {
   }
   {
     std::lock_guard lock(worker_->mutex);
-    worker_->request = Worker::Request{history_, reference, now, worker_->generation};
+    worker_->request = Worker::Request{history_, executor_.context(),    reference,
+                                       now,      executor_.step_index(), worker_->generation};
   }
   worker_->in_flight = true;
   worker_->wake.notify_one();
@@ -222,7 +227,9 @@ void Controller::collect(double now) {
       latencies.end()));
   pending_ = std::move(reply->decision);
   try {
-    executor_.submit(pending_.chunk, policy_.mask(), reply->reference, now);  // e.g. too short
+    // e.g. too short
+    executor_.submit(pending_.chunk, policy_.mask(), pending_.reference.value_or(reply->reference),
+                     now, reply->requested_step);
   } catch (...) {
     robot_.emergency_stop("the policy's chunk was refused");
     throw;

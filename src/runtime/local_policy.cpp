@@ -2,12 +2,47 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
+
 #include "tandem/core/error.hpp"
 
 namespace tandem {
 
-LocalPolicy::LocalPolicy(Policy policy, std::optional<FkSteering> steering)
-    : policy_(std::move(policy)), steering_(std::move(steering)) {}
+LocalPolicy::LocalPolicy(Policy policy, std::optional<FkSteering> steering, ChunkGuidance guidance,
+                         std::optional<Policy> weak)
+    : policy_(std::move(policy)),
+      steering_(std::move(steering)),
+      guidance_(guidance),
+      weak_(std::move(weak)) {
+  guidance_.rtc.validate();
+  guidance_.bid.validate();
+  if (guidance_.kind == ChunkGuidance::Kind::kBid && steering_) {
+    throw ConfigError("BID with FK steering or the pull is not built: choose one of them");
+  }
+  if (weak_ && (weak_->mask() != policy_.mask() ||
+                weak_->config().window.t_pred != policy_.config().window.t_pred)) {
+    throw ConfigError(
+        "BID: the weak policy must predict chunks of the same length and mask as the policy");
+  }
+}
+
+std::deque<ObservationFrame> rolled_forward(const std::deque<ObservationFrame>& history,
+                                            const RobotState& state) {
+  std::deque<ObservationFrame> rolled = history;
+  if (rolled.empty()) return rolled;
+  ObservationFrame& newest = rolled.back();
+  newest.robot = state;
+  const StateVector v = state.vector();
+  const auto replace = [&](const char* key, int first, int size) {
+    const auto it = newest.features.find(key);
+    if (it != newest.features.end() && it->second.size() == size)
+      it->second = v.segment(first, size).cast<float>();
+  };
+  replace("eef_pos", kX, 3);
+  replace("eef_quat", kQx, 4);
+  replace("gripper", kGripper, 1);
+  return rolled;
+}
 
 std::vector<Camera> LocalPolicy::cameras() const {
   return policy_cameras(policy_.config().window.image_keys, policy_.image_sizes());
@@ -87,10 +122,41 @@ ChunkDecision sample_decision(Sampler& sampler, const FkSteering* steering,
   return d;
 }
 
-ChunkDecision LocalPolicy::decide(const std::deque<ObservationFrame>& history, Rng& rng) {
-  const PolicyObservation obs = policy_observation(history, policy_.config().window);
+ChunkDecision LocalPolicy::decide(const std::deque<ObservationFrame>& history,
+                                  const ChunkContext& context, Rng& rng) {
+  const PolicyObservation obs = policy_observation(
+      context.execution_state
+          ? rolled_forward(history, RobotState::from_vector(*context.execution_state))
+          : history,
+      policy_.config().window);
   const auto sampler = policy_.bind(obs);
-  return sample_decision(*sampler, steering_ ? &*steering_ : nullptr, obs.reference, rng);
+  const FkSteering* steering = steering_ ? &*steering_ : nullptr;
+  const int horizon = policy_.config().window.t_pred;
+  const Eigen::Index plan_rows = std::min<Eigen::Index>(context.planned.rows(), horizon);
+  ChunkDecision d;
+  if (guidance_.kind == ChunkGuidance::Kind::kRtc && plan_rows > 0) {
+    RtcSampler guided(*sampler,
+                      to_relative(context.planned.topRows(plan_rows), mask(), obs.reference),
+                      context.delay_steps, guidance_.rtc);
+    d = sample_decision(guided, steering, obs.reference, rng);
+  } else if (guidance_.kind == ChunkGuidance::Kind::kBid) {
+    const auto absolute = [&](std::vector<ActionChunk> chunks) {
+      for (ActionChunk& c : chunks) c = to_absolute(c, mask(), obs.reference);
+      return chunks;
+    };
+    const std::vector<ActionChunk> strong = sample_batch(*sampler, guidance_.bid.samples, rng);
+    std::vector<ActionChunk> weak;
+    if (weak_) weak = absolute(sample_batch(*weak_->bind(obs), guidance_.bid.samples, rng));
+    // the candidates' row 0 runs once the reply arrives, d steps after the request
+    const Eigen::Index skip = std::min<Eigen::Index>(context.delay_steps, context.planned.rows());
+    const ActionChunk prior = context.planned.bottomRows(context.planned.rows() - skip);
+    d.chunk = strong[static_cast<std::size_t>(
+        bid_select(absolute(strong), weak, prior, guidance_.bid).chosen)];
+  } else {
+    d = sample_decision(*sampler, steering, obs.reference, rng);
+  }
+  if (context.execution_state) d.reference = obs.reference;
+  return d;
 }
 
 }  // namespace tandem

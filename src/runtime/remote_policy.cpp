@@ -48,7 +48,8 @@ std::vector<Camera> RemotePolicy::cameras() const {
   return policy_cameras(window_.image_keys, image_sizes_);
 }
 
-ChunkDecision RemotePolicy::decide(const std::deque<ObservationFrame>& history, Rng& /*rng*/) {
+ChunkDecision RemotePolicy::decide(const std::deque<ObservationFrame>& history, const ChunkContext&,
+                                   Rng& /*rng*/) {
   const PolicyObservation obs = policy_observation(history, window_);
   wire::MessageWriter writer;
   schema_.encode(obs, "", writer);

@@ -83,13 +83,7 @@ std::vector<HandoverJerk> run_jerk_study(const JerkStudyConfig& c,
         const Eigen::VectorXd t =
             Eigen::Map<const Eigen::VectorXd>(e.record.timestamps.data(), p.rows());
         magnitudes(p.cast<double>(), t, r.time, r.jerk);
-        Eigen::MatrixXd commanded(static_cast<Eigen::Index>(e.executed.size()), 3);
-        for (std::size_t k = 0; k < e.executed.size(); ++k)
-          commanded.row(static_cast<Eigen::Index>(k)) = e.executed[k].head<3>().transpose();
-        magnitudes(commanded,
-                   Eigen::Map<const Eigen::VectorXd>(
-                       e.executed_time.data(), static_cast<Eigen::Index>(e.executed_time.size())),
-                   r.executed_time, r.executed_jerk);
+        magnitudes(e.executed_positions(), e.executed_times(), r.executed_time, r.executed_jerk);
       },
       progress);
   return results;

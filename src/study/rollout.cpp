@@ -10,6 +10,13 @@
 
 namespace tandem {
 
+Eigen::MatrixXd RolloutEpisode::executed_positions() const {
+  Eigen::MatrixXd p(static_cast<Eigen::Index>(executed.size()), 3);
+  for (std::size_t k = 0; k < executed.size(); ++k)
+    p.row(static_cast<Eigen::Index>(k)) = executed[k].head<3>().transpose();
+  return p;
+}
+
 void RolloutConfig::validate() const {
   env.validate();
   if (stop_after_steps < 0) {

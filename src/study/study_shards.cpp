@@ -16,6 +16,7 @@
 #include "tandem/study/jerk_study.hpp"
 #include "tandem/study/models_speed_study.hpp"
 #include "tandem/study/people_study.hpp"
+#include "tandem/study/transitions_study.hpp"
 #include "tandem/study/user_study.hpp"
 
 namespace tandem {
@@ -167,6 +168,9 @@ void merge_study_shards(const fs::path& out, const std::vector<fs::path>& shards
   } else if (study == "people") {
     merge_rows(out, dirs, in_folder("rollouts.csv", read_people_rollouts),
                write_people_study_report, each_row);
+  } else if (study == "transitions") {
+    merge_rows(out, dirs, in_folder("trials.csv", read_transition_trials), write_transitions_report,
+               each_row);
   } else if (study == "user-study") {
     merge_rows(
         out, dirs, in_folder("sessions.csv", read_user_sessions), write_user_study_report,

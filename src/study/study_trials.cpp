@@ -110,7 +110,8 @@ RolloutEpisode run_trial(const TrialSpec& t, double latency_s, ChunkPolicy& poli
   rc.executor.t_pred = t_pred;
   rc.executor.t_exec = t.t_exec;
   rc.executor.speed = t.condition.speed;
-  rc.executor.align = t.align;
+  t.transition.apply(rc.executor);
+  rc.executor.align = t.align && t.transition.align;
   rc.executor.latency_s = latency_s;
   rc.executor.mode = latency_s > 0.0 ? InferenceMode::kAsync : InferenceMode::kBlocking;
   rc.executor.policy_rate_hz = policy_rate_hz;
@@ -120,7 +121,7 @@ RolloutEpisode run_trial(const TrialSpec& t, double latency_s, ChunkPolicy& poli
 }
 
 RolloutEpisode run_local_trial(const TrialSpec& t, double latency_s, const Policy& policy,
-                               const Basins* basins) {
+                               const Policy* weak, const Basins* basins) {
   std::optional<FkSteering> steering;
   if (t.condition.steered()) {
     SteeringConfig sc;
@@ -129,7 +130,8 @@ RolloutEpisode run_local_trial(const TrialSpec& t, double latency_s, const Polic
     sc.particles = t.particles;
     steering.emplace(*basins, sc);
   }
-  LocalPolicy local(policy, std::move(steering));
+  LocalPolicy local(policy, std::move(steering), t.transition.guidance,
+                    weak ? std::optional<Policy>(*weak) : std::nullopt);
   return run_trial(t, latency_s, local, policy.config().window.t_pred,
                    policy.config().window.policy_rate_hz);
 }
@@ -142,6 +144,13 @@ void run_trials(const std::vector<TrialSpec>& trials, const TrialRunOptions& opt
   if (options.jobs < 1) throw ConfigError(fmt::format("--jobs must be >= 1, got {}", options.jobs));
   std::optional<Basins> basins;
   for (const TrialSpec& t : trials) {
+    if (is_served(t.policy) && (t.transition.guidance.kind != ChunkGuidance::Kind::kNone ||
+                                t.transition.transition == Transition::kRollForward)) {
+      throw ConfigError(fmt::format(
+          "strategy {}: a policy behind a server ({}) samples without the executor's plan; "
+          "run {} with a local policy",
+          t.transition.name, t.policy.string(), t.transition.name));
+    }
     if (!t.condition.steered()) continue;
     if (is_served(t.policy)) {
       throw ConfigError(fmt::format(
@@ -166,18 +175,22 @@ void run_trials(const std::vector<TrialSpec>& trials, const TrialRunOptions& opt
     for (std::size_t i = next++; i < trials.size(); i = next++) {
       try {
         const TrialSpec& t = trials[i];
+        const double latency_s = t.latency_s.value_or(options.latency_s);
+        const auto local = [&](const std::filesystem::path& path) -> const Policy& {
+          auto it = policies.find(path);
+          if (it == policies.end()) it = policies.emplace(path, Policy::load(path)).first;
+          return it->second;
+        };
         if (is_served(t.policy)) {
           auto& server = servers[t.policy];
           if (!server)
             server =
                 std::make_unique<RemotePolicy>(t.policy.string(), 60.0, api_key_from_environment());
-          consume(i, run_trial(t, options.latency_s, *server, server->horizon(),
-                               server->policy_rate_hz()));
+          consume(i, run_trial(t, latency_s, *server, server->horizon(), server->policy_rate_hz()));
         } else {
-          auto it = policies.find(t.policy);
-          if (it == policies.end()) it = policies.emplace(t.policy, Policy::load(t.policy)).first;
-          consume(i,
-                  run_local_trial(t, options.latency_s, it->second, basins ? &*basins : nullptr));
+          const Policy& policy = local(t.policy);
+          const Policy* weak = t.weak_policy.empty() ? nullptr : &local(t.weak_policy);
+          consume(i, run_local_trial(t, latency_s, policy, weak, basins ? &*basins : nullptr));
         }
       } catch (...) {
         std::lock_guard lock(mutex);

@@ -270,5 +270,136 @@ TEST(Executor, PropertyEveryCommandIsFiniteAndInTheBox) {
   }
 }
 
+// a delta-position chunk holding x at `offset` from the reference at every step
+ActionChunk constant(int t_p, double offset) { return ramp(t_p, offset, 0.0); }
+
+ExecutorConfig transition_config(Transition transition, int t_p, int t_a) {
+  ExecutorConfig c;
+  c.t_pred = t_p;
+  c.t_exec = t_a;
+  c.transition = transition;
+  return c;
+}
+
+TEST(ExecutorConfig, ValidatesTheTransitionParameters) {
+  ExecutorConfig c = transition_config(Transition::kTemporalEnsemble, 4, 1);
+  c.ensemble_decay = -0.01;
+  EXPECT_THROW(c.validate(), ConfigError);
+  c = transition_config(Transition::kAggregate, 4, 1);
+  c.queue_threshold = 1.5;
+  EXPECT_THROW(c.validate(), ConfigError);
+  c.queue_threshold = 0.0;
+  EXPECT_NO_THROW(c.validate());
+  EXPECT_DOUBLE_EQ(aggregate_old_weight(Aggregate::kWeightedAverage), 0.3);
+  EXPECT_DOUBLE_EQ(aggregate_old_weight(Aggregate::kLatestOnly), 0.0);
+  EXPECT_DOUBLE_EQ(aggregate_old_weight(Aggregate::kAverage), 0.5);
+  EXPECT_DOUBLE_EQ(aggregate_old_weight(Aggregate::kConservative), 0.7);
+}
+
+TEST(Executor, TemporalEnsembleWeighsOlderPredictionsMoreAsAct) {
+  // chunks holding x = 0.40, 0.41, 0.42, 0.43, 0.44 requested at steps 0..4 (T_p = 4): step k is
+  // sum_i exp(-0.01 i) x_i / sum_i exp(-0.01 i) over the chunks covering it, i = 0 the oldest
+  Executor ex(transition_config(Transition::kTemporalEnsemble, 4, 1), SafetyLimits{});
+  ex.reset(at(0.4), 0.0);
+  std::vector<double> xs;
+  for (int k = 0; k < 5; ++k) {
+    ASSERT_TRUE(ex.needs_chunk());
+    ex.submit(constant(4, 0.01 * k), ActionMask::delta_position(), at(0.4), 0.1 * k);
+    EXPECT_FALSE(ex.needs_chunk());
+    xs.push_back(ex.step(at(0.4), 0.1 * k).command[kX]);
+  }
+  const auto expected = [](int first, int last) {
+    double num = 0.0, den = 0.0;
+    for (int c = first; c <= last; ++c) {
+      const double w = std::exp(-0.01 * (c - first));
+      num += w * (0.40 + 0.01 * c);
+      den += w;
+    }
+    return num / den;
+  };
+  EXPECT_NEAR(xs[0], 0.40, 1e-12);
+  EXPECT_NEAR(xs[1], (0.40 + std::exp(-0.01) * 0.41) / (1 + std::exp(-0.01)), 1e-12);
+  EXPECT_NEAR(xs[2], expected(0, 2), 1e-12);
+  EXPECT_NEAR(xs[3], expected(0, 3), 1e-12);
+  EXPECT_NEAR(xs[4], expected(1, 4), 1e-12);  // chunk 0 covered steps 0..3 only
+}
+
+TEST(Executor, AggregateMergesTheOverlapAsLeRobot) {
+  // T_p = 4, g = 0.5: a new chunk once the queue holds <= 2 actions; LeRobot stamps action j with
+  // i0 + j, i0 the last executed step, and merges 0.3 old + 0.7 new where both hold a step
+  Executor ex(transition_config(Transition::kAggregate, 4, 1), SafetyLimits{});
+  ex.reset(at(0.4), 0.0);
+  ASSERT_TRUE(ex.needs_chunk());
+  ex.submit(constant(4, 0.0), ActionMask::delta_position(), at(0.4), 0.0);
+  EXPECT_NEAR(ex.step(at(0.4), 0.0).command[kX], 0.40, 1e-12);  // step 0 (i0 = 0 at the start)
+  EXPECT_FALSE(ex.needs_chunk());                               // 3 queued
+  EXPECT_NEAR(ex.step(at(0.4), 0.1).command[kX], 0.40, 1e-12);
+  ASSERT_TRUE(ex.needs_chunk());  // 2 of 4 queued
+  // requested at step 2: i0 = 1, so row 0 (step 1) is dropped, rows 1..3 are steps 2, 3, 4
+  ex.submit(constant(4, 0.01), ActionMask::delta_position(), at(0.4), 0.2);
+  const ExecutorStep merged = ex.step(at(0.4), 0.2);
+  EXPECT_EQ(merged.aligned_start, 2);
+  EXPECT_NEAR(merged.command[kX], 0.3 * 0.40 + 0.7 * 0.41, 1e-12);
+  EXPECT_NEAR(ex.step(at(0.4), 0.3).command[kX], 0.3 * 0.40 + 0.7 * 0.41, 1e-12);
+  EXPECT_NEAR(ex.step(at(0.4), 0.4).command[kX], 0.41, 1e-12);  // the new chunk's alone
+  EXPECT_TRUE(ex.step(at(0.4), 0.5).holding);
+}
+
+TEST(Executor, RtcExecutesTheNewChunkFromTheDelayOnAndRequestsEveryTa) {
+  // T_p = 8, T_a = 4, 0.2 s latency at 10 Hz: d = 2
+  ExecutorConfig c = transition_config(Transition::kRtc, 8, 4);
+  c.latency_s = 0.2;
+  Executor ex(c, SafetyLimits{});
+  ex.reset(at(0.4), 0.0);
+  ASSERT_TRUE(ex.needs_chunk());
+  EXPECT_EQ(ex.context().planned.rows(), 0);
+  EXPECT_EQ(ex.context().delay_steps, 2);
+  ex.submit(ramp(8, 0.0), ActionMask::delta_position(), at(0.4), 0.2);  // x = 0.40 + 0.01 h
+  EXPECT_TRUE(ex.step(at(0.4), 0.0).holding);
+  EXPECT_TRUE(ex.step(at(0.4), 0.1).holding);
+  const ExecutorStep first = ex.step(at(0.4), 0.2);  // rows 0, 1 were the delay's
+  EXPECT_EQ(first.aligned_start, 3);
+  EXPECT_NEAR(first.command[kX], 0.42, 1e-12);
+  EXPECT_FALSE(ex.needs_chunk());
+  EXPECT_NEAR(ex.step(at(0.4), 0.3).command[kX], 0.43, 1e-12);
+  ASSERT_TRUE(ex.needs_chunk());  // 4 steps since the chunk's request
+  const ChunkContext context = ex.context();
+  ASSERT_EQ(context.planned.rows(), 4);  // rows 4..7 of the chunk, for steps 4..7
+  EXPECT_NEAR(context.planned(0, kX), 0.44, 1e-12);
+  EXPECT_NEAR(context.planned(3, kX), 0.47, 1e-12);
+  ex.submit(ramp(8, 0.05), ActionMask::delta_position(), at(0.4), 0.6);  // x = 0.45 + 0.01 h
+  EXPECT_NEAR(ex.step(at(0.4), 0.4).command[kX], 0.44, 1e-12);           // the old plan meanwhile
+  EXPECT_NEAR(ex.step(at(0.4), 0.5).command[kX], 0.45, 1e-12);
+  const ExecutorStep second = ex.step(at(0.4), 0.6);
+  EXPECT_EQ(second.chunk, 1);
+  EXPECT_NEAR(second.command[kX], 0.47, 1e-12);
+}
+
+TEST(Executor, RollForwardNamesTheStateTheNextChunkStartsFrom) {
+  Executor ex(transition_config(Transition::kRollForward, 16, 4), SafetyLimits{});
+  ex.reset(at(0.4), 0.0);
+  EXPECT_FALSE(ex.context().execution_state.has_value());  // the first chunk: the measured state
+  ex.submit(ramp(16, 0.01), ActionMask::delta_position(), at(0.4), 0.0);
+  (void)ex.step(at(0.4), 0.0);
+  (void)ex.step(at(0.4), 0.1);
+  const ChunkContext context = ex.context();
+  ASSERT_TRUE(context.execution_state.has_value());
+  EXPECT_NEAR((*context.execution_state)[kX], 0.44, 1e-12);  // the chunk's last of T_a = 4
+  // the plan in force from the next step: rows 3..16 of the chunk
+  ASSERT_EQ(context.planned.rows(), 14);
+  EXPECT_NEAR(context.planned(0, kX), 0.43, 1e-12);
+}
+
+TEST(Executor, AHoldDropsThePlan) {
+  Executor ex(transition_config(Transition::kRtc, 8, 4), SafetyLimits{});
+  ex.reset(at(0.4), 0.0);
+  ex.submit(ramp(8, 0.0), ActionMask::delta_position(), at(0.4), 0.0);
+  (void)ex.step(at(0.4), 0.0);
+  EXPECT_EQ(ex.context().planned.rows(), 7);
+  (void)ex.hold(SafetyEventKind::kHold, "test");
+  EXPECT_EQ(ex.context().planned.rows(), 0);
+  EXPECT_TRUE(ex.needs_chunk());
+}
+
 }  // namespace
 }  // namespace tandem

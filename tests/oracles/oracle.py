@@ -245,9 +245,94 @@ def visual_encoder(req):
     return {"keypoints": keypoints.reshape(-1).tolist(), "features": features.reshape(-1).tolist()}
 
 
+def rtc_prefix_weights(start, end, total, schedule):
+    """LeRobot's RTCProcessor.get_prefix_weights (linspace form)."""
+    start = min(start, end)
+    if schedule == "zeros":
+        w = np.ones(start)
+    elif schedule == "ones":
+        w = np.ones(end)
+    else:
+        lin = np.linspace(1.0, 0.0, end - start + 2)[1:-1]
+        if schedule == "exp":
+            lin = lin * np.expm1(lin) / (np.e - 1.0)
+        w = np.concatenate([np.ones(start), lin])
+    out = np.zeros(total)
+    out[: len(w)] = w
+    return out
+
+
+def rtc_flow(req):
+    """LeRobot's guided flow denoising (pi0 time: t = 1 noise, identity Jacobian) for a linear
+    velocity field v(x, t) = A x + b t, in normalised space."""
+    x = np.array(req["x"], dtype=float)
+    a = np.array(req["A"], dtype=float)
+    b = np.array(req["b"], dtype=float)
+    y = np.array(req["target"], dtype=float)
+    horizon, dim = req["horizon"], req["dim"]
+    n = req["steps"]
+    beta = req["max_guidance"]
+    w_steps = rtc_prefix_weights(req["start"], req["end"], horizon, req["schedule"])
+    weights = np.repeat(w_steps, dim)
+    dt = -1.0 / n
+    t = 1.0
+    for _ in range(n):
+        v = a @ x + b * t
+        x1 = x - t * v
+        err = (y - x1) * weights
+        tau = np.float64(1.0 - t)
+        inv_r2 = (tau ** 2 + (1 - tau) ** 2) / ((1 - tau) ** 2)
+        with np.errstate(divide="ignore"):
+            c = np.nan_to_num((1 - tau) / tau, posinf=beta)
+        w = min(c * inv_r2, beta)
+        x = x + dt * (v - w * err)
+        t = t + dt
+    return {"x": x.tolist(), "weights": w_steps.tolist()}
+
+
+def bid(req):
+    """Bidirectional Decoding's selection (bid_diffusion sampler/multi.py), the negative term
+    taken per strong candidate."""
+    strong = np.array(req["strong"], dtype=float)  # N x H x D
+    weak = np.array(req["weak"], dtype=float) if req["weak"] else None
+    prior = np.array(req["prior"], dtype=float) if req["prior"] else None
+    n = strong.shape[0]
+    decay = req["decay"]
+
+    def dist(a, b):
+        return np.linalg.norm(a - b, axis=-1).mean(-1)
+
+    if prior is None:
+        keep = n
+        lb = np.zeros(n)
+        lw = np.zeros(len(weak)) if weak is not None else None
+    else:
+        keep = max(1, n // req["modes"])
+        c = min(prior.shape[0], strong.shape[1])
+        w = decay ** np.arange(c)
+        w = w / w.sum()
+        lb = (np.linalg.norm(strong[:, :c] - prior[None, :c], axis=-1) * w).sum(-1)
+        lw = (np.linalg.norm(weak[:, :c] - prior[None, :c], axis=-1) * w).sum(-1) if weak is not None else None
+    kept = np.argsort(lb, kind="stable")[:keep]
+    k = keep // 2
+    s = strong[kept]
+    pos = np.zeros(keep)
+    neg = np.zeros(keep)
+    if k > 0:
+        d = dist(s[:, None], s[None, :])
+        pos = np.sort(d, axis=1)[:, 1:k + 1].mean(1)
+        if weak is not None:
+            wk = weak[np.argsort(lw, kind="stable")[:keep]]
+            dn = dist(s[:, None], wk[None, :])
+            neg = np.sort(dn, axis=1)[:, :k].mean(1)
+    loss = lb[kept] + pos - neg
+    return {"chosen": int(kept[np.argmin(loss)]), "backward": lb.tolist(), "loss": loss.tolist()}
+
+
 OPS = {"visual_encoder": visual_encoder, "diffusion_schedule": diffusion_schedule, "normalizer": normalizer, "h5_layout": h5_layout,
        "h5_damage": h5_damage, "meanshift": meanshift, "bin_seeds": bin_seeds, "jerk": jerk, "kde": kde,
-       "statistics": statistics, "ttest_rel": ttest_rel, "kstest_bands": kstest_bands, "binomial": binomial}
+       "statistics": statistics, "ttest_rel": ttest_rel, "kstest_bands": kstest_bands, "binomial": binomial,
+       "rtc_flow": rtc_flow, "bid": bid}
 
 if __name__ == "__main__":
     with open(sys.argv[1]) as f:

@@ -10,6 +10,7 @@
 #include "tandem/policy/flow_sampler.hpp"
 #include "tandem/policy/noise_schedule.hpp"
 #include "tandem/steering/fk_steering.hpp"
+#include "tandem/steering/rtc.hpp"
 
 namespace tandem {
 namespace {
@@ -150,6 +151,116 @@ TEST(FlowSampler, WorksUnderFkSteering) {
   // at the centre phi = sigmoid(k m) with m = max(R - 4/k, R/2) = 0.025: r = phi^2 (no drift)
   const double phi = 1.0 / (1.0 + std::exp(-100.0 * 0.025));
   EXPECT_NEAR(r.chosen.total(), phi * phi, 1e-12);
+}
+
+TEST(Rtc, PrefixWeightsAndGuidanceWeightMatchHandValues) {
+  // TRANSITIONS.md's check: start 2, end 6, H 10, linear
+  const std::vector<double> linear = prefix_weights(2, 6, 10, PrefixSchedule::kLinear);
+  const std::vector<double> expected{1, 1, 0.8, 0.6, 0.4, 0.2, 0, 0, 0, 0};
+  for (std::size_t i = 0; i < expected.size(); ++i) EXPECT_NEAR(linear[i], expected[i], 1e-12);
+  const std::vector<double> exp = prefix_weights(2, 6, 10, PrefixSchedule::kExp);
+  EXPECT_DOUBLE_EQ(exp[1], 1.0);
+  EXPECT_NEAR(exp[2], 0.8 * std::expm1(0.8) / (std::exp(1.0) - 1.0), 1e-15);
+  EXPECT_DOUBLE_EQ(exp[6], 0.0);
+  EXPECT_EQ(prefix_weights(2, 6, 10, PrefixSchedule::kZeros)[2], 0.0);
+  EXPECT_EQ(prefix_weights(2, 6, 10, PrefixSchedule::kOnes)[5], 1.0);
+  EXPECT_EQ(prefix_weights(8, 3, 10, PrefixSchedule::kExp)[2], 1.0);  // start clamped to end
+  EXPECT_THROW((void)prefix_weights(0, 11, 10, PrefixSchedule::kExp), ConfigError);
+  // n = 5, beta = 5 at tau = 0, 0.2, ..., 0.8: 5, 4.25, 2.1667, 2.1667, 4.25
+  const std::vector<double> w{5, 4.25, 2.0 * (0.16 + 0.36) / (2 * 0.24), 0.52 / 0.24, 4.25};
+  for (int k = 0; k < 5; ++k) EXPECT_NEAR(rtc_guidance_weight(0.2 * k, 5.0), w[k], 1e-12);
+  EXPECT_NEAR(rtc_guidance_weight(0.4, 5.0), 2.1666666666666665, 1e-12);
+}
+
+TEST(Rtc, GuidedFlowMatchesLeRobotsLoopInNumpy) {
+  // a linear velocity field v = A x + b t over T_p = 3 chunks; the previous plan holds 2 rows, the
+  // delay is 1 step: the whole denoising loop against a numpy port of LeRobot's guided step
+  const int horizon = 3, width = horizon * kStateDim;
+  Rng init(5);
+  Eigen::MatrixXd a(width, width);
+  for (Eigen::Index i = 0; i < a.size(); ++i) a.data()[i] = 0.05 * init.normal();
+  Eigen::RowVectorXd b(width);
+  for (Eigen::Index i = 0; i < width; ++i) b[i] = init.normal();
+  const Denoiser field = [&](const ParticleBatch& x, double t) {
+    return ParticleBatch((x * a.transpose()).rowwise() + t * b);
+  };
+  FlowSampler inner(10, field, identity_codec(horizon, false));
+  ActionChunk plan(2, kStateDim);
+  for (Eigen::Index i = 0; i < plan.size(); ++i) plan.data()[i] = 0.5 * init.normal();
+  RtcConfig config;
+  config.max_guidance = 10.0;
+  RtcSampler rtc(inner, plan, 1, config);
+  Rng rng(9);
+  ParticleBatch x = rtc.prior(1, rng);
+  const ParticleBatch x0 = x;
+  for (int tau = rtc.steps(); tau >= 1; --tau) rtc.step(x, rtc.predict(x, tau), tau, rng);
+  ActionChunk padded(horizon, kStateDim);
+  padded << plan, plan.row(1);
+  const nlohmann::json answer =
+      test::run_oracle({{"op", "rtc_flow"},
+                        {"x", std::vector<double>(x0.data(), x0.data() + width)},
+                        {"A", test::to_json_rows(a)},
+                        {"b", std::vector<double>(b.data(), b.data() + width)},
+                        {"target",
+                         [&] {
+                           const Eigen::RowVectorXd y = inner.encode(padded);
+                           return std::vector<double>(y.data(), y.data() + width);
+                         }()},
+                        {"horizon", horizon},
+                        {"dim", kStateDim},
+                        {"steps", 10},
+                        {"max_guidance", 10.0},
+                        {"start", 1},
+                        {"end", 2},
+                        {"schedule", "exp"}});
+  const std::vector<double> expected = answer["x"];
+  for (int i = 0; i < width; ++i) EXPECT_NEAR(x(0, i), expected[i], 1e-9) << "value " << i;
+  // the unguided loop ends elsewhere: the guidance did something
+  ParticleBatch plain = x0;
+  for (int tau = 10; tau >= 1; --tau) inner.step(plain, inner.predict(plain, tau), tau, rng);
+  EXPECT_GT((plain - x).norm(), 1e-3);
+}
+
+TEST(Rtc, ShiftCleanMovesThePredictedCleanSampleOfBothSamplers) {
+  const Denoiser field = [](const ParticleBatch& x, double t) {
+    return ParticleBatch(0.3 * x.array() + t);
+  };
+  const ChunkCodec codec = identity_codec(2, false);
+  FlowSampler flow(10, field, codec);
+  DdimSampler ddim(DdimConfig{}, field, codec);
+  Rng rng(3);
+  const ParticleBatch x = gaussian_particles(2, 2 * kStateDim, rng);
+  const ParticleBatch shift = gaussian_particles(2, 2 * kStateDim, rng);
+  for (Sampler* s : std::vector<Sampler*>{&flow, &ddim}) {
+    for (int tau : {10, 4, 1}) {
+      const ParticleBatch p = s->predict(x, tau);
+      const ParticleBatch moved = s->clean_normalized(x, s->shift_clean(p, shift, tau), tau);
+      EXPECT_LT((moved - s->clean_normalized(x, p, tau) - shift).cwiseAbs().maxCoeff(), 1e-9);
+    }
+  }
+}
+
+TEST(Rtc, StrongGuidanceFreezesThePrefixAndAnEmptyPlanChangesNothing) {
+  // a point-mass flow whose data is 0 (x^ = 0 at every step), a hard mask on the first d = 2
+  // rows: the last Euler step leaves x = w(tau = 0.9) Y / S there, w = 0.82 / 0.09, and 0 elsewhere
+  const Denoiser point = [](const ParticleBatch& x, double t) {
+    return ParticleBatch(x.array() / t);
+  };
+  const ChunkCodec codec = identity_codec(4, false);
+  FlowSampler inner(10, point, codec);
+  ActionChunk plan = ActionChunk::Constant(3, kStateDim, 0.5);
+  RtcConfig config;
+  config.max_guidance = 10.0;
+  config.schedule = PrefixSchedule::kZeros;
+  RtcSampler rtc(inner, plan, 2, config);
+  Rng rng(4);
+  const ActionChunk guided = sample_base(rtc, rng);
+  EXPECT_LT((guided.topRows(2).array() - 0.5 * (0.82 / 0.09) / 10.0).abs().maxCoeff(), 1e-9);
+  EXPECT_LT(guided.bottomRows(2).cwiseAbs().maxCoeff(), 1e-9);  // W = 0 there
+  RtcSampler none(inner, ActionChunk(0, kStateDim), 2, config);
+  Rng a(7), b(7);
+  EXPECT_LT((sample_base(none, a) - sample_base(inner, b)).cwiseAbs().maxCoeff(), 1e-12);
+  EXPECT_THROW(RtcSampler(inner, ActionChunk::Zero(5, kStateDim), 0, config), ConfigError);
 }
 
 TEST(ChunkCodec, PerStepAndSharedStatisticsRoundTrip) {

@@ -72,7 +72,8 @@ class ScriptedPolicy final : public ChunkPolicy {
       : script_(std::move(script)), mask_(mask) {}
   ActionMask mask() const override { return mask_; }
   int horizon() const override { return 16; }
-  ChunkDecision decide(const std::deque<ObservationFrame>& history, Rng&) override {
+  ChunkDecision decide(const std::deque<ObservationFrame>& history, const ChunkContext&,
+                       Rng&) override {
     if (gate) {
       std::unique_lock lock(mutex);
       opened.wait(lock, [&] { return open; });

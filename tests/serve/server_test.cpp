@@ -807,16 +807,16 @@ TEST(RemotePolicy, MatchesTheLocalPolicyAndReportsServerErrors) {
     history.push_back(f);
   }
   Rng unused(0), rng(9);
-  const ChunkDecision r = remote.decide(history, unused);
+  const ChunkDecision r = remote.decide(history, {}, unused);
   LocalPolicy local(std::move(policy), std::nullopt);
-  const ChunkDecision l = local.decide(history, rng);
+  const ChunkDecision l = local.decide(history, {}, rng);
   const ActionChunk expected = to_absolute(l.chunk, local.mask(), obs.reference);
   EXPECT_LT((r.chunk.leftCols(3) - expected.leftCols(3)).cwiseAbs().maxCoeff(), 1e-6);
   EXPECT_GE(remote.last_infer_ms(), 0.0);
 
   history.back().features["hand_pos"](1) = std::numeric_limits<float>::infinity();
   try {
-    (void)remote.decide(history, unused);
+    (void)remote.decide(history, {}, unused);
     FAIL() << "the server accepted a non-finite state";
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find("server error: \"observation/state\" has a non-finite"),

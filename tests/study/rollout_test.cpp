@@ -22,7 +22,8 @@ class RampPolicy final : public ChunkPolicy {
   explicit RampPolicy(double step) : step_(step) {}
   [[nodiscard]] ActionMask mask() const override { return ActionMask::delta_position(); }
   [[nodiscard]] int horizon() const override { return 16; }
-  ChunkDecision decide(const std::deque<ObservationFrame>& history, Rng&) override {
+  ChunkDecision decide(const std::deque<ObservationFrame>& history, const ChunkContext&,
+                       Rng&) override {
     const RobotState& now = history.back().robot;
     references.push_back(now);
     ChunkDecision d;
@@ -117,7 +118,8 @@ class PulledPolicy final : public ChunkPolicy {
   PulledPolicy(double step, FkSteering steering) : sampler_(step), steering_(std::move(steering)) {}
   [[nodiscard]] ActionMask mask() const override { return ActionMask::delta_position(); }
   [[nodiscard]] int horizon() const override { return 16; }
-  ChunkDecision decide(const std::deque<ObservationFrame>& history, Rng& rng) override {
+  ChunkDecision decide(const std::deque<ObservationFrame>& history, const ChunkContext&,
+                       Rng& rng) override {
     references.push_back(history.back().robot);
     ChunkDecision d = sample_decision(sampler_, &steering_, history.back().robot, rng);
     d.chunk.col(kGripper).setConstant(history.back().robot.gripper);
@@ -177,7 +179,8 @@ class EagerPolicy final : public ChunkPolicy {
   explicit EagerPolicy(Eigen::Vector3d target) : target_(std::move(target)) {}
   [[nodiscard]] ActionMask mask() const override { return ActionMask{}; }
   [[nodiscard]] int horizon() const override { return 16; }
-  ChunkDecision decide(const std::deque<ObservationFrame>& history, Rng&) override {
+  ChunkDecision decide(const std::deque<ObservationFrame>& history, const ChunkContext&,
+                       Rng&) override {
     const Eigen::Vector3d p = history.back().robot.pose.position;
     const bool there = (p - target_).norm() < 0.02;
     ChunkDecision d;
@@ -198,7 +201,8 @@ class StillPolicy final : public ChunkPolicy {
  public:
   [[nodiscard]] ActionMask mask() const override { return ActionMask::delta_position(); }
   [[nodiscard]] int horizon() const override { return 16; }
-  ChunkDecision decide(const std::deque<ObservationFrame>& history, Rng&) override {
+  ChunkDecision decide(const std::deque<ObservationFrame>& history, const ChunkContext&,
+                       Rng&) override {
     ChunkDecision d;
     d.chunk = ActionChunk::Zero(16, kStateDim);
     d.chunk.col(kQw).setOnes();
@@ -243,12 +247,13 @@ class SceneCameraPolicy final : public ChunkPolicy {
   [[nodiscard]] ActionMask mask() const override { return ActionMask::delta_position(); }
   [[nodiscard]] int horizon() const override { return 16; }
   [[nodiscard]] std::vector<Camera> cameras() const override { return {{"scene", 24, 32}}; }
-  ChunkDecision decide(const std::deque<ObservationFrame>& history, Rng& rng) override {
+  ChunkDecision decide(const std::deque<ObservationFrame>& history, const ChunkContext& context,
+                       Rng& rng) override {
     const Image* scene = history.back().image("scene_image");
     if (!scene) throw DataError("no scene image");
     sizes.emplace_back(scene->height, scene->width);
     seen.push_back(scene->pixels);
-    return still.decide(history, rng);
+    return still.decide(history, context, rng);
   }
   StillPolicy still;
   std::vector<std::pair<int, int>> sizes;

@@ -86,7 +86,7 @@ class RandomChunks final : public ChunkPolicy {
   explicit RandomChunks(std::uint64_t seed) : rng_(seed) {}
   ActionMask mask() const override { return ActionMask::delta_position(); }
   int horizon() const override { return 16; }
-  ChunkDecision decide(const std::deque<ObservationFrame>&, Rng&) override {
+  ChunkDecision decide(const std::deque<ObservationFrame>&, const ChunkContext&, Rng&) override {
     ChunkDecision d;
     d.chunk.resize(16, kStateDim);
     for (Eigen::Index i = 0; i < d.chunk.size(); ++i) {

@@ -14,6 +14,7 @@
 #include "tandem/study/models_speed_study.hpp"
 #include "tandem/study/people_study.hpp"
 #include "tandem/study/study_shards.hpp"
+#include "tandem/study/transitions_study.hpp"
 #include "tandem/study/user_study.hpp"
 
 namespace tandem::cli {
@@ -106,6 +107,37 @@ void add_study_command(CLI::App& app) {
   fcc->callback([fc, fcc] {
     run_study(*fcc, *fc, run_false_commitment_study, write_false_commitment_report);
   });
+
+  auto tr = std::make_shared<StudyCli<TransitionsConfig>>();
+  CLI::App* trc = cmd->add_subcommand(
+      "transitions",
+      "Every chunk-transition strategy on the same idle trials and task episodes, per latency");
+  trc->add_option("--policy", tr->config.policy, "Mini-Chair run directory or checkpoint")
+      ->required();
+  add_common_options(*trc, *tr);
+  trc->get_option("--latency-ms")
+      ->delimiter(',')
+      ->description("simulated inference latencies, e.g. 0,100,300");
+  trc->add_option("--weak-policy", tr->config.weak_policy,
+                  "BID's weaker policy (an early checkpoint); without it BID has no forward "
+                  "contrast");
+  trc->add_option("--strategies", tr->config.strategies,
+                  fmt::format("cells: {} with optional +steer / +pull",
+                              fmt::join(transition_strategy_names(), ", ")))
+      ->delimiter(',')
+      ->capture_default_str();
+  trc->add_option("--idle-trials", tr->config.idle_trials, "idle trials per cell")
+      ->capture_default_str();
+  trc->add_option("--duration", tr->config.duration_s, "simulated seconds per idle trial")
+      ->capture_default_str();
+  trc->add_option("--task-trials", tr->config.task_trials, "Mini-Chair episodes per cell")
+      ->capture_default_str();
+  trc->add_option("--task-time-limit", tr->config.task_time_limit_s,
+                  "seconds per task episode (0: the task's)")
+      ->capture_default_str();
+  trc->add_option("--t-exec", tr->config.t_exec, "T_a")->capture_default_str();
+  trc->callback(
+      [tr, trc] { run_study(*trc, *tr, run_transitions_study, write_transitions_report); });
 
   auto jerk = std::make_shared<StudyCli<JerkStudyConfig>>();
   CLI::App* jc = cmd->add_subcommand("jerk", "Hand-overs per T_a: per-timestep jerk (box, KDE)");

@@ -18,6 +18,30 @@ enum class InferenceMode {
   kAsync,     ///< early enough that a chunk with the configured latency arrives as the old one ends
 };
 
+/// How consecutive chunks are joined (docs/transitions.md has each one's formula and source).
+enum class Transition {
+  kAlign,             ///< T_a actions of each chunk from its arrival; Eq. 3 alignment when `align`
+  kTemporalEnsemble,  ///< ACT: a chunk every tick; each step the exp(-m i)-weighted mean (i = 0
+                      ///< oldest) of every chunk's action stamped for it
+  kAggregate,         ///< LeRobot async: a chunk once the queue holds <= queue_threshold x T_p
+                      ///< actions; overlapping steps merged by `aggregate`
+  kRtc,               ///< Real-Time Chunking: actions stamped from the request, so the first
+                      ///< d (the delay) come from the previous chunk; a request every T_a steps
+  kRollForward,       ///< VLASH: T_a actions from arrival, requested with the state commanded
+                      ///< when the chunk will start (ChunkContext::execution_state)
+};
+
+/// LeRobot's aggregate f(old, new) for a step both the queue and a new chunk hold.
+enum class Aggregate {
+  kWeightedAverage,  ///< 0.3 old + 0.7 new (LeRobot's default)
+  kLatestOnly,       ///< new
+  kAverage,          ///< 0.5 old + 0.5 new
+  kConservative,     ///< 0.7 old + 0.3 new
+};
+
+/// The weight of the old action in `aggregate` (0.3, 0, 0.5, 0.7).
+[[nodiscard]] double aggregate_old_weight(Aggregate aggregate);
+
 /// Executor settings; defaults follow the paper.
 struct ExecutorConfig {
   int t_pred = 16;               ///< T_p: actions per chunk
@@ -28,12 +52,28 @@ struct ExecutorConfig {
   double speed = 1.0;            ///< execution rate = speed x policy_rate_hz
   InferenceMode mode = InferenceMode::kBlocking;
   double latency_s = 0.0;  ///< expected inference latency, for kAsync's request time (s)
+  Transition transition = Transition::kAlign;
+  double ensemble_decay = 0.01;                       ///< m of kTemporalEnsemble (ACT's default)
+  Aggregate aggregate = Aggregate::kWeightedAverage;  ///< f of kAggregate
+  double queue_threshold = 0.5;  ///< kAggregate's chunk_size_threshold g, in [0, 1]
 
-  /// Throws ConfigError naming the field unless 1 <= T_a <= T_p, k >= 1, rates > 0 and
-  /// latency >= 0.
+  /// Throws ConfigError naming the field unless 1 <= T_a <= T_p, k >= 1, rates > 0,
+  /// latency >= 0, m >= 0 and 0 <= g <= 1.
   void validate() const;
   /// Seconds between two commands: 1 / (speed x policy_rate_hz).
   [[nodiscard]] double control_period() const { return 1.0 / (speed * policy_rate_hz); }
+};
+
+/// What the executor has committed to when a chunk is requested: what RTC inpaints, BID stays
+/// coherent with and state roll-forward conditions on.
+struct ChunkContext {
+  /// Absolute targets the newest chunk holds for the steps from the request on (row 0: the step
+  /// the request is made at); empty for the first chunk and after a hold.
+  ActionChunk planned;
+  /// Control steps the reply is expected to take (RTC's d): planned rows 0..d-1 execute first.
+  int delay_steps = 0;
+  /// kRollForward: the target commanded just before the requested chunk starts.
+  std::optional<StateVector> execution_state;
 };
 
 /// One control tick's output.
@@ -62,11 +102,17 @@ class Executor {
   void reset(const RobotState& state, double now);
   /// True when the caller should run the policy on the newest observation and submit the chunk.
   [[nodiscard]] bool needs_chunk() const;
+  /// What a request made now should know of the chunks in force.
+  [[nodiscard]] ChunkContext context() const;
+  /// The number of the next step() call since reset (0-based): what a request is stamped with.
+  [[nodiscard]] long step_index() const { return step_; }
   /// Hands over a chunk predicted from an observation whose state was `reference`; it becomes
-  /// usable at `ready_at` (request time + latency). Throws DataError when it has fewer than T_p
-  /// rows, SafetyError when `ready_at` is not finite.
+  /// usable at `ready_at` (request time + latency). `requested_at_step` is step_index() when the
+  /// observation was taken (default: now); RTC, ACT and LeRobot stamp the chunk's actions from
+  /// it. Throws DataError when it has fewer than T_p rows, SafetyError when `ready_at` is not
+  /// finite.
   void submit(const ActionChunk& chunk, const ActionMask& mask, const RobotState& reference,
-              double ready_at);
+              double ready_at, std::optional<long> requested_at_step = std::nullopt);
   /// One control tick at time `now` with the newest measured state and, where a tracker reports
   /// them, the person's hands (for the separation limit). Every command, held ones included,
   /// passes the safety filter against this measurement. Throws SafetyError unless reset()
@@ -98,19 +144,33 @@ class Executor {
   struct Pending {
     ActionChunk absolute;
     double ready_at;
+    long requested_at;
   };
   struct Queued {
     StateVector target;
     int chunk;
     int h;
+    long step;  ///< the step it is for
+  };
+  /// A chunk with the step its row 0 stands for.
+  struct Stamped {
+    ActionChunk absolute;
+    long row0_step;
+    int chunk;
   };
 
-  void install(const Pending& pending, ExecutorStep& out);
+  void install(const Pending& pending, long step, ExecutorStep& out);
+  void merge_aggregate(const Pending& pending, long now_step);
+  [[nodiscard]] std::optional<Queued> ensembled(long step) const;
+  void clear_plan();
 
   ExecutorConfig config_;
   SafetyFilter filter_;
   std::optional<Pending> pending_;
   std::deque<Queued> queue_;
+  std::optional<Stamped> newest_;  ///< the newest installed chunk
+  std::deque<Stamped> ensemble_;   ///< kTemporalEnsemble: the chunks covering a future step
+  long step_ = 0;
   int chunk_count_ = 0;
   std::optional<double> last_tick_;  ///< the newest tick time; none until a reset succeeds
 };

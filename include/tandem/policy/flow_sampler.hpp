@@ -24,6 +24,11 @@ class FlowSampler final : public Sampler {
                                                const ParticleBatch& prediction, int tau) override;
   void step(ParticleBatch& x, const ParticleBatch& prediction, int tau, Rng& rng) override;
   [[nodiscard]] std::vector<ActionChunk> decode(const ParticleBatch& x) override;
+  [[nodiscard]] ParticleBatch clean_normalized(const ParticleBatch& x,
+                                               const ParticleBatch& prediction, int tau) override;
+  [[nodiscard]] ParticleBatch shift_clean(const ParticleBatch& prediction,
+                                          const ParticleBatch& shift, int tau) override;
+  [[nodiscard]] Eigen::RowVectorXd encode(const ActionChunk& chunk) override;
 
   /// The flow time of step tau: tau / S.
   [[nodiscard]] double time(int tau) const { return static_cast<double>(tau) / steps_; }

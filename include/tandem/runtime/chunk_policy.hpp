@@ -5,9 +5,11 @@
 #include <deque>
 #include <map>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
+#include "tandem/control/executor.hpp"
 #include "tandem/core/action.hpp"
 #include "tandem/core/image.hpp"
 #include "tandem/core/random.hpp"
@@ -58,6 +60,9 @@ struct ChunkDecision {
   double reward = -1.0;  ///< steering reward of the chosen particle (-1: not steered)
   int active_basin = -1;
   double pull_weight = 0.0;
+  /// The state the chunk's deltas are relative to when it is not the observation's (state
+  /// roll-forward conditions on ChunkContext::execution_state).
+  std::optional<RobotState> reference;
 };
 
 /// Anything that maps an observation history to an action chunk: a trained policy with optional
@@ -71,9 +76,10 @@ class ChunkPolicy {
   [[nodiscard]] virtual int horizon() const = 0;
   /// Cameras whose images the policy needs in every frame, each at its trained size.
   [[nodiscard]] virtual std::vector<Camera> cameras() const { return {}; }
-  /// A chunk for `history` (oldest first, newest = the current observation).
+  /// A chunk for `history` (oldest first, newest = the current observation), knowing what the
+  /// executor has committed to (`context`; RTC, BID and state roll-forward use it).
   [[nodiscard]] virtual ChunkDecision decide(const std::deque<ObservationFrame>& history,
-                                             Rng& rng) = 0;
+                                             const ChunkContext& context, Rng& rng) = 0;
 };
 
 }  // namespace tandem

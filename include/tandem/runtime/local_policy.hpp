@@ -5,7 +5,9 @@
 
 #include "tandem/policy/policy.hpp"
 #include "tandem/runtime/chunk_policy.hpp"
+#include "tandem/steering/bid.hpp"
 #include "tandem/steering/fk_steering.hpp"
+#include "tandem/steering/rtc.hpp"
 
 namespace tandem {
 
@@ -24,23 +26,46 @@ namespace tandem {
 [[nodiscard]] std::vector<Camera> policy_cameras(const std::vector<std::string>& image_keys,
                                                  const std::vector<ImageSize>& sizes);
 
+/// How a LocalPolicy samples against the plan in force (ChunkContext; docs/transitions.md).
+struct ChunkGuidance {
+  enum class Kind {
+    kNone,  ///< ignore the plan
+    kRtc,   ///< Real-Time Chunking: inpaint the plan's rows (guided sampling, FK steering over it)
+    kBid,   ///< Bidirectional Decoding over N samples (and N of a weaker policy when given)
+  };
+  Kind kind = Kind::kNone;
+  RtcConfig rtc;
+  BidConfig bid;
+};
+
+/// The history with its newest frame's robot state (and eef_pos, eef_quat, gripper features)
+/// replaced by `state`: what state roll-forward conditions on.
+[[nodiscard]] std::deque<ObservationFrame> rolled_forward(
+    const std::deque<ObservationFrame>& history, const RobotState& state);
+
 /// Runs a Policy in-process: builds its observation from the history (frames 1 / policy rate
-/// apart in simulated time, the oldest repeated at the start), then samples the base policy or
-/// the FK-steered one.
+/// apart in simulated time, the oldest repeated at the start; rolled forward to
+/// ChunkContext::execution_state when one is given), then samples the base policy or the
+/// FK-steered one, guided by RTC or chosen by BID when `guidance` says so.
 class LocalPolicy final : public ChunkPolicy {
  public:
-  /// Without `steering` the base policy is sampled (one particle).
-  LocalPolicy(Policy policy, std::optional<FkSteering> steering);
+  /// Without `steering` the base policy is sampled (one particle). `weak`: BID's weaker policy
+  /// (an early checkpoint of the same run). Throws ConfigError for BID with steering (not built)
+  /// or a weak policy whose chunks differ in shape or mask.
+  LocalPolicy(Policy policy, std::optional<FkSteering> steering, ChunkGuidance guidance = {},
+              std::optional<Policy> weak = std::nullopt);
 
   [[nodiscard]] ActionMask mask() const override { return policy_.mask(); }
   [[nodiscard]] int horizon() const override { return policy_.config().window.t_pred; }
   [[nodiscard]] std::vector<Camera> cameras() const override;
   [[nodiscard]] ChunkDecision decide(const std::deque<ObservationFrame>& history,
-                                     Rng& rng) override;
+                                     const ChunkContext&, Rng& rng) override;
 
  private:
   Policy policy_;
   std::optional<FkSteering> steering_;
+  ChunkGuidance guidance_;
+  std::optional<Policy> weak_;
 };
 
 }  // namespace tandem

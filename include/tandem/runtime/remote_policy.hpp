@@ -39,7 +39,7 @@ class RemotePolicy final : public ChunkPolicy {
   /// One request. The server samples (its seed, its steering); `rng` is not used. Throws Error
   /// with the server's message when it answers with an error frame, or on a timeout.
   [[nodiscard]] ChunkDecision decide(const std::deque<ObservationFrame>& history,
-                                     Rng& rng) override;
+                                     const ChunkContext&, Rng& rng) override;
   /// The server's metadata.
   [[nodiscard]] const nlohmann::json& metadata() const { return client_.metadata(); }
   /// The server's policy rate (metadata policy_rate_hz, checked; 10 Hz when absent).

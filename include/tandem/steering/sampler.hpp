@@ -38,6 +38,18 @@ class Sampler {
   virtual void step(ParticleBatch& x, const ParticleBatch& prediction, int tau, Rng& rng) = 0;
   /// Fully denoised particles x^(0) as action chunks.
   [[nodiscard]] virtual std::vector<ActionChunk> decode(const ParticleBatch& x) = 0;
+
+  // Guidance (Real-Time Chunking inpaints through the predicted clean sample). A sampler that
+  // cannot be guided keeps these defaults, which throw ConfigError.
+
+  /// The predicted clean particles x^ at step tau, in the sampler's normalised space.
+  [[nodiscard]] virtual ParticleBatch clean_normalized(const ParticleBatch& x,
+                                                       const ParticleBatch& prediction, int tau);
+  /// The model output whose x^ at step tau is moved by `shift` (normalised space).
+  [[nodiscard]] virtual ParticleBatch shift_clean(const ParticleBatch& prediction,
+                                                  const ParticleBatch& shift, int tau);
+  /// An action chunk (the mask's action space, T_p rows) as a normalised particle row.
+  [[nodiscard]] virtual Eigen::RowVectorXd encode(const ActionChunk& chunk);
 };
 
 /// Standard normal particles: `particles` rows of `width` values drawn row by row from `rng`;
@@ -47,5 +59,9 @@ class Sampler {
 /// The base policy: one particle from the prior, S plain steps, decoded. This is what the
 /// unsteered policy commands and what steering returns outside the active basin.
 [[nodiscard]] ActionChunk sample_base(Sampler& sampler, Rng& rng);
+
+/// `count` independent samples of the base policy, denoised as one batch (no resampling);
+/// sample_batch(sampler, 1, rng) equals sample_base(sampler, rng).
+[[nodiscard]] std::vector<ActionChunk> sample_batch(Sampler& sampler, int count, Rng& rng);
 
 }  // namespace tandem

@@ -50,6 +50,14 @@ struct RolloutEpisode {
   double policy_wall_s = 0.0;         ///< wall time inside the policy (network and steering)
   double simulator_wall_s = 0.0;      ///< wall time inside the simulator's step and render
   long images_rendered = 0;  ///< camera images rendered (one per camera and frame that was read)
+
+  /// The executed commands' positions, one row each (N x 3).
+  [[nodiscard]] Eigen::MatrixXd executed_positions() const;
+  /// executed_time as a vector.
+  [[nodiscard]] Eigen::VectorXd executed_times() const {
+    return Eigen::Map<const Eigen::VectorXd>(executed_time.data(),
+                                             static_cast<Eigen::Index>(executed_time.size()));
+  }
 };
 
 /// Runs episodes of a ChunkPolicy in the simulator through the Controller. The simulator steps at

@@ -13,7 +13,8 @@ namespace tandem {
 
 /// What a results folder holds: its study.json.
 struct StudyManifest {
-  std::string study;  ///< false-commitments, jerk, models-speed, data-budget or user-study
+  std::string study;  ///< false-commitments, jerk, models-speed, data-budget, people, transitions
+                      ///< or user-study
   Shard shard;
   /// The options the study ran with (not where it wrote, its threads or its shard): shards of
   /// one run have the same.

@@ -5,9 +5,11 @@
 #include <cstdint>
 #include <filesystem>
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
+#include "tandem/runtime/transition.hpp"
 #include "tandem/sim/profile.hpp"
 #include "tandem/study/rollout.hpp"
 
@@ -57,9 +59,12 @@ struct TrialSpec {
   int stop_after_steps = 0;   ///< 0: the whole task
   int t_exec = 8;
   StudyCondition condition;
-  int particles = 16;      ///< M when steered
-  std::uint64_t seed = 0;  ///< the simulator's and the sampler's seed
-  bool align = true;       ///< chunk alignment (Eq. 3); off only to measure what it does
+  int particles = 16;                 ///< M when steered
+  std::uint64_t seed = 0;             ///< the simulator's and the sampler's seed
+  bool align = true;                  ///< chunk alignment (Eq. 3); off only to measure what it does
+  TransitionStrategy transition;      ///< how chunks are joined (default: the alignment above)
+  std::optional<double> latency_s;    ///< this trial's latency instead of the run's (s)
+  std::filesystem::path weak_policy;  ///< BID's weaker policy, loaded like `policy`
 };
 
 /// The person of trial `trial` (paired across cells): person `trial` of `population` for `seed`,
