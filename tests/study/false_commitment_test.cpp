@@ -10,6 +10,7 @@
 #include "oracle.hpp"
 #include "study/tiny_policy.hpp"
 #include "tandem/core/error.hpp"
+#include "tandem/core/statistics.hpp"
 #include "tandem/sim/population.hpp"
 #include "tandem/study/false_commitment_study.hpp"
 #include "tandem/study/study_trials.hpp"
@@ -82,6 +83,25 @@ TEST(FalseCommitmentStudy, WritesEveryFileWithTablesThatMatchTheTrials) {
        at = svg.find("class=\"bar\"", at + 1))
     ++bars;
   EXPECT_EQ(bars, 4);  // 2 T_a x 2 conditions
+}
+
+TEST(FalseCommitmentStudy, SteeringAndThePullLowerTheDriftOfATrainedPolicy) {
+  // the tiny DiT wanders at the waiting pose; FK steering toward the basin there and the pull
+  // must cut its drift on the same seeded idle trials, by a margin
+  FalseCommitmentConfig c = tiny_study();
+  c.t_exec = {8};
+  c.trials = 3;
+  c.duration_s = 6.0;
+  c.particles = 8;
+  const auto trials = run_false_commitment_study(c);
+  std::vector<double> base, steered;
+  for (const IdleTrialResult& r : trials)
+    (r.condition == "speed" ? base : steered).push_back(r.drift_m);
+  ASSERT_EQ(base.size(), 3U);
+  ASSERT_EQ(steered.size(), 3U);
+  // measured 0.52 m against 0.11 m (2026-12-18)
+  for (int k = 0; k < 3; ++k) EXPECT_LT(steered[k], base[k]) << "trial " << k;
+  EXPECT_LT(mean(steered), 0.5 * mean(base));
 }
 
 TEST(FalseCommitmentStudy, ShardsMergeIntoTheSameFilesAsOneRun) {

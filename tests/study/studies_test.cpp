@@ -137,7 +137,6 @@ TEST(JerkStudy, WritesEveryFileAndItsTableIsNumpyOfTheSamples) {
   EXPECT_EQ(static_cast<std::size_t>(std::count(csv.begin(), csv.end(), '\n')),
             1 + pooled.size() + results[2].jerk.size() + results[3].jerk.size());
   const std::string box = test::read_text(out / "jerk_box.svg");
-  EXPECT_EQ(std::count(box.begin(), box.end(), 'g') > 0, true);
   std::size_t boxes = 0;
   for (auto at = box.find("class=\"box\""); at != std::string::npos;
        at = box.find("class=\"box\"", at + 1))

@@ -145,6 +145,16 @@ TEST(TransitionsStudy, BadInputIsRefusedWithTheFieldOrLine) {
   } catch (const ConfigError& e) {
     EXPECT_NE(std::string(e.what()).find("with a local policy"), std::string::npos) << e.what();
   }
+  // tandem rollout / run take the same names
+  const auto unknown = test::run_cli("rollout --policy " + tiny_study().policy.string() +
+                                     " --transition wobble --episodes 1");
+  EXPECT_NE(unknown.exit_code, 0);
+  EXPECT_NE(unknown.output.find("unknown chunk-transition strategy \"wobble\""),
+            std::string::npos)
+      << unknown.output;
+  const auto served = test::run_cli("rollout --remote ws://127.0.0.1:1 --transition rtc");
+  EXPECT_NE(served.exit_code, 0);
+  EXPECT_NE(served.output.find("it needs --policy"), std::string::npos) << served.output;
   const fs::path dir = test::temp_dir();
   {
     std::ofstream f(dir / "trials.csv");

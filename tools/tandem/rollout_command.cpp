@@ -8,6 +8,7 @@
 #include "progress.hpp"
 #include "safety_options.hpp"
 #include "tandem/data/dataset.hpp"
+#include "tandem/runtime/transition.hpp"
 #include "tandem/sim/population.hpp"
 #include "tandem/sim/recorder.hpp"
 #include "tandem/study/people_report.hpp"
@@ -82,15 +83,16 @@ void run_rollouts(const RolloutOptions& o) {
       o.blocking || o.latency_ms == 0.0 ? InferenceMode::kBlocking : InferenceMode::kAsync;
   config.limits = o.safety.apply();
   config.record_images = o.record_images;
+  transition_strategy(o.source.transition).apply(config.executor);
   Rollout rollout(config, *policy);
   std::optional<DatasetWriter> writer;
   if (!o.out.empty())
     writer.emplace(o.out, sim::dataset_info(rollout.env().options()), o.overwrite);
-  fmt::print("{} on {} with {}: T_a {}, speed {}, {}{}latency {} ms\n",
+  fmt::print("{} on {} with {}: T_a {}, speed {}, {}{}latency {} ms, transition {}\n",
              o.source.remote.empty() ? o.source.policy : o.source.remote, o.task,
              population ? "people of " + population->name : o.profile, o.t_exec, o.speed,
              o.source.steering.steer ? "steer " : "", o.source.steering.pull ? "pull " : "",
-             o.latency_ms);
+             o.latency_ms, o.source.transition);
   fmt::print("safety: {}\n", describe(config.limits, config.executor.control_period()));
   std::vector<sim::EpisodeStats> all;
   std::vector<int> chunks;

@@ -11,6 +11,7 @@
 #include "tandem/core/statistics.hpp"
 #include "tandem/data/dataset.hpp"
 #include "tandem/runtime/controller.hpp"
+#include "tandem/runtime/transition.hpp"
 #include "tandem/sim/recorder.hpp"
 #include "tandem/study/sim_robot.hpp"
 
@@ -61,6 +62,7 @@ void run(const RunOptions& o) {
   config.executor.speed = o.speed;
   config.executor.policy_rate_hz = policy_rate_hz;
   config.executor.mode = InferenceMode::kAsync;  // asks ahead by the measured latency
+  transition_strategy(o.source.transition).apply(config.executor);
   config.limits = o.safety.apply();
   config.inference = InferenceThread::kWorker;
   config.observations_per_command = 2;  // the simulator records at twice the command rate
