@@ -142,4 +142,76 @@ double percentile(std::span<const double> values, double q) {
 
 double median(std::span<const double> values) { return percentile(values, 50.0); }
 
+namespace {
+
+void require_valid(std::span<const SurvivalTime> samples) {
+  for (const SurvivalTime& s : samples) {
+    if (!std::isfinite(s.time) || s.time < 0.0)
+      throw DataError(fmt::format("survival time must be finite and >= 0, got {}", s.time));
+  }
+}
+
+// distinct event times of both samples, increasing
+std::vector<double> event_times(std::span<const SurvivalTime> a, std::span<const SurvivalTime> b) {
+  std::vector<double> t;
+  for (auto samples : {a, b}) {
+    for (const SurvivalTime& s : samples) {
+      if (s.event) t.push_back(s.time);
+    }
+  }
+  std::sort(t.begin(), t.end());
+  t.erase(std::unique(t.begin(), t.end()), t.end());
+  return t;
+}
+
+// at risk at t (time >= t) and events at t
+std::pair<double, double> risk_and_events(std::span<const SurvivalTime> samples, double t) {
+  double at_risk = 0.0, events = 0.0;
+  for (const SurvivalTime& s : samples) {
+    if (s.time >= t) ++at_risk;
+    if (s.event && s.time == t) ++events;
+  }
+  return {at_risk, events};
+}
+
+}  // namespace
+
+double KaplanMeier::median() const {
+  for (std::size_t i = 0; i < times.size(); ++i) {
+    if (survival[i] <= 0.5) return times[i];
+  }
+  return std::numeric_limits<double>::quiet_NaN();
+}
+
+KaplanMeier kaplan_meier(std::span<const SurvivalTime> samples) {
+  require_valid(samples);
+  KaplanMeier km;
+  double s = 1.0;
+  for (double t : event_times(samples, {})) {
+    const auto [at_risk, events] = risk_and_events(samples, t);
+    s *= 1.0 - events / at_risk;
+    km.times.push_back(t);
+    km.survival.push_back(s);
+  }
+  return km;
+}
+
+LogRankTest log_rank_test(std::span<const SurvivalTime> a, std::span<const SurvivalTime> b) {
+  require_valid(a);
+  require_valid(b);
+  double observed_minus_expected = 0.0, variance = 0.0;
+  for (double t : event_times(a, b)) {
+    const auto [n_a, d_a] = risk_and_events(a, t);
+    const auto [n_b, d_b] = risk_and_events(b, t);
+    const double n = n_a + n_b, d = d_a + d_b;
+    observed_minus_expected += d_a - d * n_a / n;
+    if (n > 1.0) variance += d * (n_a / n) * (n_b / n) * (n - d) / (n - 1.0);
+  }
+  LogRankTest out;
+  if (variance <= 0.0) return out;
+  out.chi2 = observed_minus_expected * observed_minus_expected / variance;
+  out.p = std::erfc(std::sqrt(out.chi2 / 2.0));  // chi-square, 1 df
+  return out;
+}
+
 }  // namespace tandem

@@ -147,13 +147,41 @@ void write_user_study_report(const std::filesystem::path& dir,
     table.rows.push_back({m.name, mean_sd(va, m.decimals), mean_sd(vb, m.decimals),
                           number(t.t, "{:.3f}"), std::to_string(t.df), number(t.p, "{:.4g}")});
   }
+  // a session stopped by the time limit is censored, not done at the limit: time over completed
+  // sessions alone, and the censoring-aware Kaplan-Meier median and log-rank test
+  const auto survival = [&](const std::string& configuration) {
+    std::vector<SurvivalTime> v;
+    for (const auto& [p, mine] : by_participant) {
+      const sim::EpisodeStats& e = mine.at(configuration)->stats;
+      v.push_back({e.duration, e.progress >= 1.0});
+    }
+    return v;
+  };
+  ReportTable censored{
+      "Time to complete the task, censored at the time limit",
+      {"configuration", "completed", "time over completed (s)", "Kaplan-Meier median (s)"},
+      {}};
+  for (const std::string& configuration : configurations) {
+    const std::vector<SurvivalTime> v = survival(configuration);
+    std::vector<double> done;
+    for (const SurvivalTime& t : v) {
+      if (t.event) done.push_back(t.time);
+    }
+    const double km = kaplan_meier(v).median();
+    censored.rows.push_back({configuration, fmt::format("{} of {}", done.size(), v.size()),
+                             mean_sd(done, 1),
+                             std::isnan(km) ? std::string("-") : fmt::format("{:.1f}", km)});
+  }
+  const LogRankTest rank = log_rank_test(survival(a), survival(b));
+  censored.rows.push_back({"log-rank A vs B", fmt::format("chi2 {:.3f}", rank.chi2),
+                           fmt::format("p {:.4g}", rank.p), ""});
   write_report_page(
       dir, {"Simulated user study",
             fmt::format("{} simulated participants, each with both configurations in "
                         "counterbalanced order (A first for even participants).",
                         by_participant.size()),
             {"sessions.csv"},
-            {table},
+            {table, censored},
             {{"plot-time", "time.svg", "Time on task per configuration"},
              {"plot-events", "events.svg", "Mistakes, failures and hand-over collisions"}}});
   std::vector<BarSeries> time_series;

@@ -103,6 +103,52 @@ TEST(Statistics, PairedTTestMatchesScipyTtestRel) {
   EXPECT_THROW((void)paired_t_test(std::vector<double>{1}, std::vector<double>{2}), DataError);
 }
 
+TEST(Survival, KaplanMeierAndLogRankByHand) {
+  // events at 1, 2 and 4, one censored at 3: S = 3/4, 3/4 * 2/3 = 1/2, 0; the median is 2
+  const std::vector<SurvivalTime> a{{1, true}, {2, true}, {3, false}, {4, true}};
+  const KaplanMeier km = kaplan_meier(a);
+  ASSERT_EQ(km.times, (std::vector<double>{1, 2, 4}));
+  EXPECT_NEAR(km.survival[0], 0.75, 1e-15);
+  EXPECT_NEAR(km.survival[1], 0.5, 1e-15);
+  EXPECT_EQ(km.survival[2], 0.0);
+  EXPECT_EQ(km.median(), 2.0);
+  // every session censored: no median, and a log-rank test without events says nothing
+  const std::vector<SurvivalTime> capped{{360, false}, {360, false}};
+  EXPECT_TRUE(std::isnan(kaplan_meier(capped).median()));
+  EXPECT_EQ(log_rank_test(capped, capped).p, 1.0);
+  // one event each at 1 (a) and 2 (b), two at risk each: O - E = 1 - 1/2 at t = 1 and
+  // 0 - 1/3 at t = 2, V = 1/4 + 2/9
+  const std::vector<SurvivalTime> x{{1, true}, {3, false}}, y{{2, true}, {3, false}};
+  const double chi2 = (0.5 - 1.0 / 3) * (0.5 - 1.0 / 3) / (0.25 + 2.0 / 9);
+  EXPECT_NEAR(log_rank_test(x, y).chi2, chi2, 1e-12);
+  EXPECT_THROW((void)kaplan_meier(std::vector<SurvivalTime>{{-1, true}}), DataError);
+}
+
+TEST(Survival, LogRankMatchesANumpyPortAndScipysChiSquare) {
+  Rng rng(17);
+  for (int round = 0; round < 4; ++round) {
+    std::vector<SurvivalTime> a, b;
+    nlohmann::json ja = nlohmann::json::array(), jb = nlohmann::json::array();
+    for (int i = 0; i < 12; ++i) {
+      // times rounded to 10 s so that ties happen; censored at 360 s like the user study
+      const double ta = std::min(360.0, 10.0 * std::round(20.0 + 8.0 * std::abs(rng.normal())));
+      const double tb = std::min(360.0, 10.0 * std::round(26.0 + 8.0 * std::abs(rng.normal())));
+      a.push_back({ta, ta < 360.0});
+      b.push_back({tb, tb < 360.0});
+      ja.push_back({ta, ta < 360.0});
+      jb.push_back({tb, tb < 360.0});
+    }
+    const nlohmann::json ref = test::run_oracle({{"op", "survival"}, {"a", ja}, {"b", jb}});
+    const LogRankTest t = log_rank_test(a, b);
+    EXPECT_NEAR(t.chi2, ref["chi2"].get<double>(), 1e-10);
+    EXPECT_NEAR(t.p, ref["p"].get<double>(), 1e-10);
+    const KaplanMeier km = kaplan_meier(a);
+    EXPECT_EQ(km.times, ref["times"].get<std::vector<double>>());
+    const std::vector<double> s = ref["survival"];
+    for (std::size_t i = 0; i < s.size(); ++i) EXPECT_NEAR(km.survival[i], s[i], 1e-12);
+  }
+}
+
 TEST(Rng, SameSeedSameNumbersAndSaneMoments) {
   Rng a(42);
   Rng b(42);

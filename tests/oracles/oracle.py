@@ -329,10 +329,34 @@ def bid(req):
     return {"chosen": int(kept[np.argmin(loss)]), "backward": lb.tolist(), "loss": loss.tolist()}
 
 
+def survival(req):
+    """Kaplan-Meier of sample a and the log-rank test of a against b (textbook formulas, the
+    p-value from scipy's chi-square)."""
+    def arrays(x):
+        return np.array([t for t, _ in x], dtype=float), np.array([e for _, e in x], dtype=bool)
+
+    ta, ea = arrays(req["a"])
+    tb, eb = arrays(req["b"])
+    times = np.unique(np.concatenate([ta[ea], tb[eb]]))
+    km_t = np.unique(ta[ea])
+    at_risk = np.array([(ta >= t).sum() for t in km_t])
+    deaths = np.array([((ta == t) & ea).sum() for t in km_t])
+    km = np.cumprod(1.0 - deaths / at_risk)
+    na = np.array([(ta >= t).sum() for t in times], dtype=float)
+    nb = np.array([(tb >= t).sum() for t in times], dtype=float)
+    da = np.array([((ta == t) & ea).sum() for t in times], dtype=float)
+    db = np.array([((tb == t) & eb).sum() for t in times], dtype=float)
+    n, d = na + nb, da + db
+    var = np.where(n > 1, d * (na / n) * (nb / n) * (n - d) / np.maximum(n - 1, 1), 0.0)
+    chi2 = (da - d * na / n).sum() ** 2 / var.sum()
+    return {"times": km_t.tolist(), "survival": km.tolist(), "chi2": float(chi2),
+            "p": float(scipy.stats.chi2.sf(chi2, 1))}
+
+
 OPS = {"visual_encoder": visual_encoder, "diffusion_schedule": diffusion_schedule, "normalizer": normalizer, "h5_layout": h5_layout,
        "h5_damage": h5_damage, "meanshift": meanshift, "bin_seeds": bin_seeds, "jerk": jerk, "kde": kde,
        "statistics": statistics, "ttest_rel": ttest_rel, "kstest_bands": kstest_bands, "binomial": binomial,
-       "rtc_flow": rtc_flow, "bid": bid}
+       "rtc_flow": rtc_flow, "bid": bid, "survival": survival}
 
 if __name__ == "__main__":
     with open(sys.argv[1]) as f:

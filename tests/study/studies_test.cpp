@@ -11,6 +11,7 @@
 #include "oracle.hpp"
 #include "study/tiny_policy.hpp"
 #include "tandem/core/error.hpp"
+#include "tandem/core/statistics.hpp"
 #include "tandem/sim/profile.hpp"
 #include "tandem/study/data_budget_study.hpp"
 #include "tandem/study/jerk_study.hpp"
@@ -302,6 +303,23 @@ TEST(UserStudy, TTestsInTheTableMatchScipyOnFixedSessions) {
   EXPECT_NEAR(std::stod(fail[5]), ref["results"][1]["p"].get<double>(),
               1e-3 * ref["results"][1]["p"].get<double>());
   EXPECT_EQ(markdown_row(md, "mistakes")[3], "-");  // every difference 0: scipy's NaN
+  // progress 0 in every session: all censored, so no median and no log-rank evidence; then A
+  // completes all but its 330 s session and B completes all
+  EXPECT_EQ(markdown_row(md, "A")[1], "0 of 5");
+  EXPECT_EQ(markdown_row(md, "A")[3], "-");
+  for (UserSession& u : sessions) u.stats.progress = u.stats.duration == 330 ? 0.5 : 1.0;
+  write_user_study_report(out, sessions);
+  const std::string censored = test::read_text(out / "summary.md");
+  EXPECT_EQ(markdown_row(censored, "A")[1], "4 of 5");
+  EXPECT_EQ(markdown_row(censored, "A")[2], "307.0 (11.7)");  // 310, 295, 301, 322
+  EXPECT_EQ(markdown_row(censored, "A")[3], "310.0");         // S: 0.8, 0.6, 0.4 at 295, 301, 310 s
+  EXPECT_EQ(markdown_row(censored, "B")[3], "290.0");         // S: 0.8, 0.6, 0.4 at 280, 285, 290 s
+  const std::vector<SurvivalTime> sa{
+      {310, true}, {295, true}, {330, false}, {301, true}, {322, true}};
+  const std::vector<SurvivalTime> sb{
+      {280, true}, {290, true}, {300, true}, {285, true}, {310, true}};
+  EXPECT_EQ(markdown_row(censored, "log-rank A vs B")[2],
+            fmt::format("p {:.4g}", log_rank_test(sa, sb).p));
   sessions.pop_back();
   EXPECT_THROW(write_user_study_report(out, sessions), DataError);
 }

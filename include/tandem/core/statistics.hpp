@@ -2,6 +2,7 @@
 // Summary statistics with numpy's definitions.
 
 #include <span>
+#include <vector>
 
 namespace tandem {
 
@@ -45,5 +46,35 @@ struct ProportionInterval {
 /// the two-sided p of min(b, c) under Binomial(b + c, 1/2) (scipy.stats.binomtest), 1 for none.
 /// Throws DataError for a negative count.
 [[nodiscard]] double mcnemar_exact_p(int b, int c);
+
+/// One time-to-event observation: `event` false when it was censored at `time` (e.g. a session
+/// stopped by the time limit before the task was done).
+struct SurvivalTime {
+  double time = 0.0;
+  bool event = true;
+};
+
+/// The Kaplan-Meier estimate: S(t) just after each distinct event time, in increasing order.
+struct KaplanMeier {
+  std::vector<double> times;
+  std::vector<double> survival;
+  /// The first event time with S(t) <= 0.5; NaN when S stays above 0.5 (too much censoring).
+  [[nodiscard]] double median() const;
+};
+
+/// The product-limit estimate over `samples`; throws DataError for a non-finite or negative time.
+[[nodiscard]] KaplanMeier kaplan_meier(std::span<const SurvivalTime> samples);
+
+/// The two-sample log-rank test: chi-square with 1 degree of freedom and its p-value
+/// (p = 1 when no event happened at all).
+struct LogRankTest {
+  double chi2 = 0.0;
+  double p = 1.0;
+};
+
+/// Log-rank test of `a` against `b`: at every distinct event time the observed minus expected
+/// events of `a` given the numbers at risk, summed, over its hypergeometric variance.
+[[nodiscard]] LogRankTest log_rank_test(std::span<const SurvivalTime> a,
+                                        std::span<const SurvivalTime> b);
 
 }  // namespace tandem
