@@ -25,3 +25,10 @@ POLICY="$PEOPLE/population-20k"
   --weak-policy "$WORK/weak" --basins "$PEOPLE/population-basins.json" \
   --population demonstrators --latency-ms 0,100,300 --idle-trials "$IDLE" --duration "$DURATION" \
   --task-trials "$TASK" --t-exec 8 --speed 1.5 --jobs 2 --out "$WORK/study"
+# finding (iii): executed-command jerk per T_a under each strategy and latency (idle trials)
+for T in 4 8 16; do
+  "$TANDEM" study transitions --policy "$POLICY" --weak-policy "$WORK/weak" \
+    --population demonstrators --strategies align,plain,rtc,bid,roll-forward \
+    --latency-ms 0,100,300 --idle-trials 4 --duration 60 --task-trials 0 --t-exec "$T" \
+    --speed 1.5 --jobs 2 --out "$WORK/t-exec-$T"
+done

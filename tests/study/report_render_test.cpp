@@ -11,6 +11,7 @@
 #include "tandem/study/models_speed_study.hpp"
 #include "tandem/study/people_report.hpp"
 #include "tandem/study/people_study.hpp"
+#include "tandem/study/transitions_study.hpp"
 #include "tandem/study/user_study.hpp"
 
 namespace tandem {
@@ -87,6 +88,23 @@ TEST(StudyReports, RenderInHeadlessChromiumWithEveryPlotLoaded) {
       study.push_back(r);
     }
   write_people_study_report(root / "people-study", study);
+  std::vector<TransitionTrialResult> transitions;
+  for (const char* kind : {"idle", "task"})
+    for (const char* strategy : {"align", "rtc+steer+pull"})
+      for (double latency : {0.0, 300.0}) {
+        TransitionTrialResult r;
+        r.kind = kind;
+        r.strategy = strategy;
+        r.latency_ms = latency;
+        r.drift_m = 0.1 + latency / 1000.0;
+        r.false_commitments = latency > 0 ? 2 : 0;
+        r.jerk = 3.0;
+        r.completed = true;
+        r.time_s = 200.0;
+        r.chunks = 40;
+        transitions.push_back(r);
+      }
+  write_transitions_report(root / "transitions", transitions);
 
   const std::map<std::string, std::vector<std::string>> plots{
       {"false-commitments", {"plot-drift", "plot-false-commitments"}},
@@ -95,6 +113,9 @@ TEST(StudyReports, RenderInHeadlessChromiumWithEveryPlotLoaded) {
       {"people", {"people-plot"}},
       {"people-study", {"plot-completion", "plot-errors", "plot-people-0", "plot-people-1"}},
       {"data-budget", {"plot-errors", "plot-progress"}},
+      {"transitions",
+       {"plot-false_commitments", "plot-drift", "plot-idle_jerk", "plot-task_time",
+        "plot-task_jerk"}},
       {"user-study", {"plot-time", "plot-events"}}};
   nlohmann::json pages = nlohmann::json::array();
   for (const auto& [study, ids] : plots) pages.push_back((root / study / "index.html").string());
