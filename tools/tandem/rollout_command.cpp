@@ -154,7 +154,7 @@ void run_rollouts(const RolloutOptions& o) {
         people, training);
     fmt::print("report -> {}/index.html\n", o.report);
   }
-  fmt::print("wall time: policy {:.1f} s (network{}), simulator {:.1f} s\n", policy_s,
+  fmt::print("wall time: policy {:.3f} s (network{}), simulator {:.1f} s\n", policy_s,
              o.source.remote.empty() ? (o.source.steering.any() ? " and steering" : "")
                                      : ", steering and network",
              simulator_s);
