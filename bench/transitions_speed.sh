@@ -21,7 +21,7 @@ for L in 0 300; do
     [ "$base" = bid ] && weak="--weak-policy $WORK/weak"
     # shellcheck disable=SC2086
     s=$("$TANDEM" rollout --policy "$P" --task mini-chair --idle --time-limit 60 --episodes 1 \
-      --speed 1.5 --t-exec 8 --latency-ms "$L" --transition "$base" $extra $weak --threads 1 |
+      --speed 1.5 --t-exec 8 --latency-ms "$L" --transition "$base" $extra $weak --threads 1 2>/dev/null |
       sed -n 's/^wall time: policy \([0-9.]*\) s.*/\1/p')
     awk -v s="$s" -v n="$S" -v l="$L" 'BEGIN { printf "%s %s %.4f\n", n, l, s / 60 }'
   done

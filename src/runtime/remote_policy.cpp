@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
@@ -48,11 +49,22 @@ std::vector<Camera> RemotePolicy::cameras() const {
   return policy_cameras(window_.image_keys, image_sizes_);
 }
 
-ChunkDecision RemotePolicy::decide(const std::deque<ObservationFrame>& history, const ChunkContext&,
-                                   Rng& /*rng*/) {
+ChunkDecision RemotePolicy::decide(const std::deque<ObservationFrame>& history,
+                                   const ChunkContext& context, Rng& /*rng*/) {
   const PolicyObservation obs = policy_observation(history, window_);
   wire::MessageWriter writer;
-  schema_.encode(obs, "", writer);
+  const Eigen::Index plan_rows = std::min<Eigen::Index>(context.planned.rows(), horizon());
+  const bool rtc = supports_rtc() && plan_rows > 0;
+  schema_.encode(obs, "", writer, rtc ? 2 : 0);
+  if (rtc) {
+    const ActionChunk prefix = context.planned.topRows(plan_rows);
+    writer.key(wire::kRtcPrefixKey);
+    writer.array(wire::NdArray::from_doubles(
+        std::span<const double>(prefix.data(), static_cast<std::size_t>(prefix.size())),
+        {plan_rows, kStateDim}));
+    writer.key(wire::kRtcDelayKey);
+    writer.json(context.delay_steps);
+  }
   const std::string frame = client_.infer(writer.bytes());
   const wire::Message reply = wire::decode_message(std::span<const std::uint8_t>(
       reinterpret_cast<const std::uint8_t*>(frame.data()), frame.size()));

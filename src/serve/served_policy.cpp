@@ -4,6 +4,7 @@
 
 #include "tandem/core/error.hpp"
 #include "tandem/serve/session.hpp"
+#include "tandem/steering/rtc.hpp"
 
 namespace tandem::serve {
 
@@ -88,7 +89,36 @@ nlohmann::json ServedPolicy::metadata() const {
             {"execution", execution},
             {"steering", steering},
             {"safety", safety}});
+  if (accepts_rtc()) {
+    const RtcConfig rtc;
+    m["rtc"] = {{"prefix", wire::kRtcPrefixKey},
+                {"delay_steps", wire::kRtcDelayKey},
+                {"max_rows", c.window.t_pred},
+                {"max_guidance", rtc.max_guidance},
+                {"schedule", "exp"},
+                {"prefix_actions", "absolute"}};
+  }
   return m;
+}
+
+wire::DecodeLimits ServedPolicy::decode_limits() const {
+  wire::DecodeLimits limits = schema_.decode_limits();
+  const auto keep = limits.keep_key;
+  const auto check = limits.check_array;
+  const std::int64_t rows = policy_.config().window.t_pred;
+  limits.keep_key = [keep](const std::string& key) {
+    return keep(key) || key == wire::kRtcPrefixKey || key == wire::kRtcDelayKey;
+  };
+  limits.check_array = [check, rows](const std::string& key, const wire::NdArray& header) {
+    if (key != wire::kRtcPrefixKey) return check(key, header);
+    if ((header.dtype != "<f8" && header.dtype != "<f4") || header.shape.size() != 2 ||
+        header.shape[0] < 1 || header.shape[0] > rows || header.shape[1] != kStateDim) {
+      throw ProtocolError(fmt::format(
+          "\"{}\" must be a float32/float64 array of shape [P, {}] with 1 <= P <= {}, got {} {}",
+          key, kStateDim, rows, header.dtype, header.shape_text()));
+    }
+  };
+  return limits;
 }
 
 std::unique_ptr<RequestHandler> ServedPolicy::open() const {

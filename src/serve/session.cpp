@@ -1,10 +1,15 @@
 #include "tandem/serve/session.hpp"
 
+#include <fmt/format.h>
+
 #include <chrono>
 #include <cmath>
+#include <optional>
 
 #include "tandem/control/aligner.hpp"
+#include "tandem/core/error.hpp"
 #include "tandem/runtime/local_policy.hpp"
+#include "tandem/steering/rtc.hpp"
 
 namespace tandem::serve {
 
@@ -23,11 +28,64 @@ std::string Session::reply(const wire::Message& observation, std::span<const std
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count());
 }
 
+namespace {
+
+// The RTC request fields, when the client sent them: the committed plan (absolute targets) and
+// the delay; throws ProtocolError naming the field when they are malformed.
+struct RtcRequest {
+  ActionChunk prefix;
+  int delay_steps = 0;
+};
+
+std::optional<RtcRequest> rtc_request(const wire::Message& m, int t_pred, bool accepted) {
+  const auto prefix = m.find(wire::kRtcPrefixKey);
+  const auto delay = m.find(wire::kRtcDelayKey);
+  const bool has_prefix =
+      prefix != m.end() && !std::holds_alternative<std::monostate>(prefix->second);
+  const bool has_delay = delay != m.end() && !std::holds_alternative<std::monostate>(delay->second);
+  if (!has_prefix && !has_delay) return std::nullopt;
+  if (!accepted) {
+    throw ProtocolError(fmt::format(
+        "\"{}\": this server executes the chunk itself (--t-exec); RTC needs a server that "
+        "replies with whole chunks",
+        wire::kRtcPrefixKey));
+  }
+  if (!has_prefix || !has_delay) {
+    throw ProtocolError(
+        fmt::format("RTC needs both \"{}\" and \"{}\"", wire::kRtcPrefixKey, wire::kRtcDelayKey));
+  }
+  const auto* array = std::get_if<wire::NdArray>(&prefix->second);
+  const auto* steps = std::get_if<std::int64_t>(&delay->second);
+  if (!array) throw ProtocolError(fmt::format("\"{}\" must be an array", wire::kRtcPrefixKey));
+  if (!steps || *steps < 0 || *steps > t_pred) {
+    throw ProtocolError(
+        fmt::format("\"{}\" must be an integer in 0..{}", wire::kRtcDelayKey, t_pred));
+  }
+  const std::vector<double> v = array->to_doubles(wire::kRtcPrefixKey);
+  RtcRequest r;
+  r.prefix = Eigen::Map<const ActionChunk>(v.data(), array->shape[0], kStateDim);
+  if (!r.prefix.allFinite())
+    throw ProtocolError(fmt::format("\"{}\" has a non-finite value", wire::kRtcPrefixKey));
+  r.delay_steps = static_cast<int>(*steps);
+  return r;
+}
+
+}  // namespace
+
 SessionReply Session::infer(const wire::Message& observation, ForwardBatch::Seat seat) {
   const PolicyObservation obs = served_.schema().decode(observation);
+  const std::optional<RtcRequest> rtc =
+      rtc_request(observation, served_.policy().config().window.t_pred, served_.accepts_rtc());
   const auto start = std::chrono::steady_clock::now();
   auto sampler = seat.bind(served_.policy(), obs);
-  const ChunkDecision d = sample_decision(*sampler, served_.steering(), obs.reference, rng_);
+  ChunkDecision d;
+  if (rtc) {
+    RtcSampler guided(*sampler, to_relative(rtc->prefix, served_.policy().mask(), obs.reference),
+                      rtc->delay_steps, RtcConfig{});
+    d = sample_decision(guided, served_.steering(), obs.reference, rng_);
+  } else {
+    d = sample_decision(*sampler, served_.steering(), obs.reference, rng_);
+  }
   sampler.reset();  // leaves the batch: the others need not wait for this reply's filtering
   SessionReply reply;
   reply.policy_ms =

@@ -144,7 +144,7 @@ void run_trials(const std::vector<TrialSpec>& trials, const TrialRunOptions& opt
   if (options.jobs < 1) throw ConfigError(fmt::format("--jobs must be >= 1, got {}", options.jobs));
   std::optional<Basins> basins;
   for (const TrialSpec& t : trials) {
-    if (is_served(t.policy) && (t.transition.guidance.kind != ChunkGuidance::Kind::kNone ||
+    if (is_served(t.policy) && (t.transition.guidance.kind == ChunkGuidance::Kind::kBid ||
                                 t.transition.transition == Transition::kRollForward)) {
       throw ConfigError(fmt::format(
           "strategy {}: a policy behind a server ({}) samples without the executor's plan; "
@@ -186,6 +186,12 @@ void run_trials(const std::vector<TrialSpec>& trials, const TrialRunOptions& opt
           if (!server)
             server =
                 std::make_unique<RemotePolicy>(t.policy.string(), 60.0, api_key_from_environment());
+          if (t.transition.guidance.kind == ChunkGuidance::Kind::kRtc && !server->supports_rtc()) {
+            throw ConfigError(fmt::format(
+                "strategy {}: the server at {} does not take the RTC fields (it executes chunks "
+                "itself, or is not tandem serve)",
+                t.transition.name, t.policy.string()));
+          }
           consume(i, run_trial(t, latency_s, *server, server->horizon(), server->policy_rate_hz()));
         } else {
           const Policy& policy = local(t.policy);

@@ -332,8 +332,8 @@ PolicyObservation ObservationSchema::decode(const Message& message) const {
 }
 
 void ObservationSchema::encode(const PolicyObservation& observation, const std::string& prompt,
-                               MessageWriter& writer) const {
-  std::size_t entries = 0;
+                               MessageWriter& writer, std::size_t extra_entries) const {
+  std::size_t entries = extra_entries;
   for (const Field& f : fields_) entries += f.input != "prompt" || !prompt.empty() ? 1 : 0;
   writer.map(entries);
   for (const Field& f : fields_) {

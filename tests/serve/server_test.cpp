@@ -827,6 +827,96 @@ TEST(RemotePolicy, MatchesTheLocalPolicyAndReportsServerErrors) {
   EXPECT_THROW(RemotePolicy("ws://127.0.0.1:1", 2.0), Error);  // nothing listens on port 1
 }
 
+TEST(RemotePolicy, RtcOverTheServerEqualsTheLocalGuidedPolicy) {
+  // the client sends its committed plan and delay; the server guides its sampling toward them
+  // exactly as the in-process RTC policy does (same seed), and announces the fields
+  const Trained& t = trained();
+  ServeOptions options;
+  options.seed = 4;
+  RunningServer server(served(t.run, options));
+  RemotePolicy remote(fmt::format("ws://127.0.0.1:{}", server->port()));
+  ASSERT_TRUE(remote.supports_rtc());
+  EXPECT_EQ(remote.metadata()["rtc"]["prefix"], wire::kRtcPrefixKey);
+  Policy policy = Policy::load(t.run);
+  const PolicyObservation obs = window(policy, t.file, 6);
+  std::deque<ObservationFrame> history;
+  for (int h = 0; h < 2; ++h) {
+    ObservationFrame f;
+    f.time = 0.1 * h;
+    const float* s = obs.states.data() + 7 * h;
+    f.features["eef_pos"] = Eigen::Map<const Eigen::VectorXf>(s, 3);
+    f.features["gripper"] = Eigen::Map<const Eigen::VectorXf>(s + 3, 1);
+    f.features["hand_pos"] = Eigen::Map<const Eigen::VectorXf>(s + 4, 3);
+    f.robot = obs.reference;
+    history.push_back(f);
+  }
+  ChunkContext context;
+  context.planned = ActionChunk::Zero(5, kStateDim);
+  for (int i = 0; i < 5; ++i) {
+    context.planned.row(i) = obs.reference.vector().transpose();
+    context.planned(i, kX) += 0.02 * (i + 1);  // a plan moving along x
+  }
+  context.delay_steps = 2;
+  Rng unused(0), rng(4), plain_rng(4);
+  const ChunkDecision r = remote.decide(history, context, unused);
+  ChunkGuidance guidance;
+  guidance.kind = ChunkGuidance::Kind::kRtc;
+  LocalPolicy local(policy, std::nullopt, guidance);
+  const ActionChunk expected =
+      to_absolute(local.decide(history, context, rng).chunk, local.mask(), obs.reference);
+  EXPECT_LT((r.chunk.leftCols(3) - expected.leftCols(3)).cwiseAbs().maxCoeff(), 1e-6);
+  LocalPolicy unguided(policy, std::nullopt);
+  const ActionChunk plain =
+      to_absolute(unguided.decide(history, context, plain_rng).chunk, local.mask(), obs.reference);
+  EXPECT_GT((plain.leftCols(3) - expected.leftCols(3)).cwiseAbs().maxCoeff(), 1e-3);
+  // the frozen rows are pulled toward the plan
+  EXPECT_LT((expected.topRows(2).leftCols(3) - context.planned.topRows(2).leftCols(3)).norm(),
+            (plain.topRows(2).leftCols(3) - context.planned.topRows(2).leftCols(3)).norm());
+}
+
+TEST(Session, MalformedRtcFieldsNameTheFieldAndAnExecutingServerRefusesThem) {
+  const Trained& t = trained();
+  const ServedPolicy s(Policy::load(t.run), std::nullopt, {});
+  const PolicyObservation obs = window(s.policy(), t.file, 3);
+  const auto error = [](const ServedPolicy& served, const wire::Message& m) {
+    try {
+      Session session(served);
+      (void)session.infer(m);
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  const std::vector<double> plan(3 * kStateDim, 0.1);
+  wire::Message m = message(obs, 2, 7);
+  m[wire::kRtcPrefixKey] = wire::NdArray::from_doubles(plan, {3, kStateDim});
+  EXPECT_NE(error(s, m).find("RTC needs both"), std::string::npos) << error(s, m);
+  m[wire::kRtcDelayKey] = std::int64_t{9};
+  EXPECT_NE(error(s, m).find("\"tandem/rtc_delay_steps\" must be an integer in 0..8"),
+            std::string::npos)
+      << error(s, m);
+  m[wire::kRtcDelayKey] = std::int64_t{2};
+  EXPECT_EQ(error(s, m), "");  // well-formed: answered
+  std::vector<double> nan = plan;
+  nan[4] = std::numeric_limits<double>::quiet_NaN();
+  m[wire::kRtcPrefixKey] = wire::NdArray::from_doubles(nan, {3, kStateDim});
+  EXPECT_NE(error(s, m).find("non-finite"), std::string::npos) << error(s, m);
+  // the shape is checked before the data is copied
+  const wire::DecodeLimits limits = s.decode_limits();
+  EXPECT_TRUE(limits.keep_key(wire::kRtcPrefixKey));
+  wire::NdArray wide;
+  wide.dtype = "<f8";
+  wide.shape = {9, kStateDim};  // more rows than T_p = 8
+  EXPECT_THROW(limits.check_array(wire::kRtcPrefixKey, wide), ProtocolError);
+  // a server that executes (--t-exec) replies with T_a targets, not a chunk to inpaint
+  ServeOptions executing;
+  executing.t_exec = 4;
+  const ServedPolicy e(Policy::load(t.run), std::nullopt, executing);
+  EXPECT_FALSE(e.metadata().contains("rtc"));
+  m[wire::kRtcPrefixKey] = wire::NdArray::from_doubles(plan, {3, kStateDim});
+  EXPECT_NE(error(e, m).find("executes the chunk itself"), std::string::npos) << error(e, m);
+}
+
 TEST(RemotePolicy, TandemRolloutRunsTheSimulatorOverAServer) {
   const Trained& t = trained(true);
   RunningServer server(served(t.run));

@@ -138,10 +138,10 @@ TEST(TransitionsStudy, BadInputIsRefusedWithTheFieldOrLine) {
   // strategies that sample against the executor's plan cannot run on a served policy
   c = tiny_study();
   c.policy = "ws://127.0.0.1:1";
-  c.strategies = {"rtc"};
+  c.strategies = {"bid"};
   try {
     (void)run_transitions_study(c);
-    ADD_FAILURE() << "RTC over a plain server was run";
+    ADD_FAILURE() << "BID over a server was run";
   } catch (const ConfigError& e) {
     EXPECT_NE(std::string(e.what()).find("with a local policy"), std::string::npos) << e.what();
   }
@@ -149,10 +149,9 @@ TEST(TransitionsStudy, BadInputIsRefusedWithTheFieldOrLine) {
   const auto unknown = test::run_cli("rollout --policy " + tiny_study().policy.string() +
                                      " --transition wobble --episodes 1");
   EXPECT_NE(unknown.exit_code, 0);
-  EXPECT_NE(unknown.output.find("unknown chunk-transition strategy \"wobble\""),
-            std::string::npos)
+  EXPECT_NE(unknown.output.find("unknown chunk-transition strategy \"wobble\""), std::string::npos)
       << unknown.output;
-  const auto served = test::run_cli("rollout --remote ws://127.0.0.1:1 --transition rtc");
+  const auto served = test::run_cli("rollout --remote ws://127.0.0.1:1 --transition bid");
   EXPECT_NE(served.exit_code, 0);
   EXPECT_NE(served.output.find("it needs --policy"), std::string::npos) << served.output;
   const fs::path dir = test::temp_dir();

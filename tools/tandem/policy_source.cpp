@@ -32,11 +32,11 @@ std::unique_ptr<ChunkPolicy> make_policy(const PolicySource& o, double& policy_r
     throw ConfigError("give either --policy runs/NAME or --remote ws://host:port");
   const TransitionStrategy strategy = transition_strategy(o.transition);
   if (!o.remote.empty()) {
-    if (strategy.guidance.kind != ChunkGuidance::Kind::kNone ||
+    if (strategy.guidance.kind == ChunkGuidance::Kind::kBid ||
         strategy.transition == Transition::kRollForward) {
       throw ConfigError(fmt::format(
           "--transition {} samples against the executor's plan: it needs --policy (a served "
-          "policy does not take the plan yet)",
+          "policy takes the plan for rtc only)",
           o.transition));
     }
     if (o.steering.any()) {
@@ -44,6 +44,12 @@ std::unique_ptr<ChunkPolicy> make_policy(const PolicySource& o, double& policy_r
           "with --remote the server samples and steers: start `tandem serve` with --steer/--pull");
     }
     auto remote = std::make_unique<RemotePolicy>(o.remote, 10.0, api_key_from_environment());
+    if (strategy.guidance.kind == ChunkGuidance::Kind::kRtc && !remote->supports_rtc()) {
+      throw ConfigError(fmt::format(
+          "--transition rtc: {} does not take the RTC fields (a tandem serve without --t-exec "
+          "does)",
+          o.remote));
+    }
     policy_rate_hz = remote->policy_rate_hz();
     return remote;
   }

@@ -36,10 +36,14 @@ class RemotePolicy final : public ChunkPolicy {
   /// Rows per reply (the metadata's action_horizon).
   [[nodiscard]] int horizon() const override;
   [[nodiscard]] std::vector<Camera> cameras() const override;
-  /// One request. The server samples (its seed, its steering); `rng` is not used. Throws Error
+  /// One request. The server samples (its seed, its steering), guided by RTC toward
+  /// `context.planned` when it supports_rtc(); `rng` is not used. Throws Error
   /// with the server's message when it answers with an error frame, or on a timeout.
   [[nodiscard]] ChunkDecision decide(const std::deque<ObservationFrame>& history,
                                      const ChunkContext&, Rng& rng) override;
+  /// True when the server honours the RTC request fields (metadata `rtc`): then decide() sends
+  /// the context's plan and delay, and the server guides its sampling toward them.
+  [[nodiscard]] bool supports_rtc() const { return client_.metadata().contains("rtc"); }
   /// The server's metadata.
   [[nodiscard]] const nlohmann::json& metadata() const { return client_.metadata(); }
   /// The server's policy rate (metadata policy_rate_hz, checked; 10 Hz when absent).

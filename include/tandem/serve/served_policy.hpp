@@ -49,15 +49,17 @@ class ServedPolicy final : public Endpoint {
   /// Rows of `actions` in every reply: T_p, or T_a when the server executes.
   [[nodiscard]] int reply_rows() const;
   /// The metadata frame: action_horizon, action_dim, tandem_version, steering settings, the
+  /// RTC request fields it honours (`rtc`, with whole-chunk replies only),
   /// safety limits every reply is filtered with (with the step limit as a speed),
   /// observation_shapes and what a tandem client needs to build observations.
   [[nodiscard]] nlohmann::json metadata() const override;
   /// The policy's observation size (ObservationSchema::frame_bytes()).
   [[nodiscard]] std::size_t frame_bytes() const override { return schema_.frame_bytes(); }
-  /// The schema's limits: its keys only, each array checked before it is copied.
-  [[nodiscard]] wire::DecodeLimits decode_limits() const override {
-    return schema_.decode_limits();
-  }
+  /// The schema's limits: its keys and the RTC fields only, each array checked (shape, dtype)
+  /// before it is copied.
+  [[nodiscard]] wire::DecodeLimits decode_limits() const override;
+  /// True when requests may carry the RTC fields: the server replies with whole chunks.
+  [[nodiscard]] bool accepts_rtc() const { return !options_.t_exec.has_value(); }
   /// Batches share this policy's network calls.
   [[nodiscard]] const Policy* batch_policy() const override { return &policy_; }
   /// A Session of this policy.

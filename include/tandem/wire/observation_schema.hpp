@@ -25,6 +25,13 @@ struct Field {
 /// policy.serve_keys (wire key -> "state" | image key | "prompt"), defaulting to openpi's names
 /// (state -> observation/state, first camera -> observation/image, second ->
 /// observation/wrist_image). A state is H frames of the policy's state_keys concatenated.
+/// Optional request fields for Real-Time Chunking over the wire (docs/transitions.md): the
+/// client's committed plan as absolute targets, float64 [P, 8] with row 0 for the observation's
+/// step (1 <= P <= T_p), and the measured delay in control steps (an integer >= 0). A plain
+/// openpi client sends neither.
+inline constexpr const char* kRtcPrefixKey = "tandem/rtc_prefix";
+inline constexpr const char* kRtcDelayKey = "tandem/rtc_delay_steps";
+
 class ObservationSchema {
  public:
   /// The schema of a trained policy; throws ConfigError when serve_keys maps an unknown input
@@ -61,8 +68,9 @@ class ObservationSchema {
   /// bytes) plus 64 KiB for keys, a prompt and extra entries.
   [[nodiscard]] std::size_t frame_bytes() const;
   /// Writes `observation` as a message (client side); `prompt` is sent when the schema has one.
+  /// The map is sized for `extra_entries` more key/value pairs that the caller writes next.
   void encode(const PolicyObservation& observation, const std::string& prompt,
-              MessageWriter& writer) const;
+              MessageWriter& writer, std::size_t extra_entries = 0) const;
   /// True when the state carries eef_pos.
   [[nodiscard]] bool has_position() const { return offset("eef_pos") >= 0; }
   /// True when the state carries eef_quat.
