@@ -119,6 +119,8 @@ bool Executor::needs_chunk() const {
     case Transition::kTemporalEnsemble:
       return true;
     case Transition::kAggregate:
+      // LeRobot's client sends, then observes, at tick n; tandem observes before sending at tick
+      // n + 1, the same moment: its queue then holds what LeRobot's holds after the pop
       return static_cast<double>(queue_.size()) <= config_.queue_threshold * config_.t_pred;
     case Transition::kRtc:
       return !newest_ || queue_.empty() || step_ - newest_->row0_step >= config_.t_exec;

@@ -43,6 +43,16 @@ RemotePolicy::RemotePolicy(const std::string& url, double timeout_s, const std::
     throw ProtocolError(fmt::format("remote policy {}: metadata has no action_horizon", url));
 }
 
+void RemotePolicy::enable_rtc() {
+  if (!supports_rtc()) {
+    throw ConfigError(fmt::format(
+        "remote policy {}: the server does not take the RTC fields (a tandem serve without "
+        "--t-exec does)",
+        client_.url()));
+  }
+  send_plan_ = true;
+}
+
 int RemotePolicy::horizon() const { return client_.metadata()["action_horizon"].get<int>(); }
 
 std::vector<Camera> RemotePolicy::cameras() const {
@@ -54,7 +64,7 @@ ChunkDecision RemotePolicy::decide(const std::deque<ObservationFrame>& history,
   const PolicyObservation obs = policy_observation(history, window_);
   wire::MessageWriter writer;
   const Eigen::Index plan_rows = std::min<Eigen::Index>(context.planned.rows(), horizon());
-  const bool rtc = supports_rtc() && plan_rows > 0;
+  const bool rtc = send_plan_ && plan_rows > 0;
   schema_.encode(obs, "", writer, rtc ? 2 : 0);
   if (rtc) {
     const ActionChunk prefix = context.planned.topRows(plan_rows);
@@ -63,7 +73,9 @@ ChunkDecision RemotePolicy::decide(const std::deque<ObservationFrame>& history,
         std::span<const double>(prefix.data(), static_cast<std::size_t>(prefix.size())),
         {plan_rows, kStateDim}));
     writer.key(wire::kRtcDelayKey);
-    writer.json(context.delay_steps);
+    // a slow reply must not turn the next request into a protocol error: the delay past the plan
+    // freezes nothing more (RTC clamps start to end)
+    writer.json(std::min<Eigen::Index>(context.delay_steps, plan_rows));
   }
   const std::string frame = client_.infer(writer.bytes());
   const wire::Message reply = wire::decode_message(std::span<const std::uint8_t>(

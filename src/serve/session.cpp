@@ -61,7 +61,14 @@ std::optional<RtcRequest> rtc_request(const wire::Message& m, int t_pred, bool a
     throw ProtocolError(
         fmt::format("\"{}\" must be an integer in 0..{}", wire::kRtcDelayKey, t_pred));
   }
+  // a plain msgpack list arrives as a 1-D array that no header check saw: check it here
   const std::vector<double> v = array->to_doubles(wire::kRtcPrefixKey);
+  if (array->shape.size() != 2 || array->shape[1] != kStateDim || array->shape[0] < 1 ||
+      array->shape[0] > t_pred ||
+      v.size() != static_cast<std::size_t>(array->shape[0]) * kStateDim) {
+    throw ProtocolError(fmt::format("\"{}\" must have shape [P, {}] with 1 <= P <= {}, got {}",
+                                    wire::kRtcPrefixKey, kStateDim, t_pred, array->shape_text()));
+  }
   RtcRequest r;
   r.prefix = Eigen::Map<const ActionChunk>(v.data(), array->shape[0], kStateDim);
   if (!r.prefix.allFinite())

@@ -171,7 +171,8 @@ void run_trials(const std::vector<TrialSpec>& trials, const TrialRunOptions& opt
   const auto worker = [&] {
     // one copy of each policy per thread: a network is not shared between concurrent forwards
     std::map<std::filesystem::path, Policy> policies;
-    std::map<std::filesystem::path, std::unique_ptr<RemotePolicy>> servers;  // a connection each
+    // a connection per server and for RTC or not: only RTC trials send the plan
+    std::map<std::pair<std::filesystem::path, bool>, std::unique_ptr<RemotePolicy>> servers;
     for (std::size_t i = next++; i < trials.size(); i = next++) {
       try {
         const TrialSpec& t = trials[i];
@@ -182,16 +183,12 @@ void run_trials(const std::vector<TrialSpec>& trials, const TrialRunOptions& opt
           return it->second;
         };
         if (is_served(t.policy)) {
-          auto& server = servers[t.policy];
+          const bool rtc = t.transition.guidance.kind == ChunkGuidance::Kind::kRtc;
+          auto& server = servers[{t.policy, rtc}];
           if (!server)
             server =
                 std::make_unique<RemotePolicy>(t.policy.string(), 60.0, api_key_from_environment());
-          if (t.transition.guidance.kind == ChunkGuidance::Kind::kRtc && !server->supports_rtc()) {
-            throw ConfigError(fmt::format(
-                "strategy {}: the server at {} does not take the RTC fields (it executes chunks "
-                "itself, or is not tandem serve)",
-                t.transition.name, t.policy.string()));
-          }
+          if (rtc) server->enable_rtc();
           consume(i, run_trial(t, latency_s, *server, server->horizon(), server->policy_rate_hz()));
         } else {
           const Policy& policy = local(t.policy);

@@ -836,6 +836,7 @@ TEST(RemotePolicy, RtcOverTheServerEqualsTheLocalGuidedPolicy) {
   RunningServer server(served(t.run, options));
   RemotePolicy remote(fmt::format("ws://127.0.0.1:{}", server->port()));
   ASSERT_TRUE(remote.supports_rtc());
+  RemotePolicy plain_remote(fmt::format("ws://127.0.0.1:{}", server->port()));
   EXPECT_EQ(remote.metadata()["rtc"]["prefix"], wire::kRtcPrefixKey);
   Policy policy = Policy::load(t.run);
   const PolicyObservation obs = window(policy, t.file, 6);
@@ -858,6 +859,9 @@ TEST(RemotePolicy, RtcOverTheServerEqualsTheLocalGuidedPolicy) {
   }
   context.delay_steps = 2;
   Rng unused(0), rng(4), plain_rng(4);
+  // without enable_rtc() the plan stays on the client (every strategy but RTC)
+  const ChunkDecision unsent = plain_remote.decide(history, context, unused);
+  remote.enable_rtc();
   const ChunkDecision r = remote.decide(history, context, unused);
   ChunkGuidance guidance;
   guidance.kind = ChunkGuidance::Kind::kRtc;
@@ -869,6 +873,10 @@ TEST(RemotePolicy, RtcOverTheServerEqualsTheLocalGuidedPolicy) {
   const ActionChunk plain =
       to_absolute(unguided.decide(history, context, plain_rng).chunk, local.mask(), obs.reference);
   EXPECT_GT((plain.leftCols(3) - expected.leftCols(3)).cwiseAbs().maxCoeff(), 1e-3);
+  EXPECT_LT((unsent.chunk.leftCols(3) - plain.leftCols(3)).cwiseAbs().maxCoeff(), 1e-6);
+  // a delay longer than the plan (a slow reply) is clamped, not refused
+  context.delay_steps = 40;
+  EXPECT_NO_THROW((void)remote.decide(history, context, unused));
   // the frozen rows are pulled toward the plan
   EXPECT_LT((expected.topRows(2).leftCols(3) - context.planned.topRows(2).leftCols(3)).norm(),
             (plain.topRows(2).leftCols(3) - context.planned.topRows(2).leftCols(3)).norm());
@@ -901,6 +909,10 @@ TEST(Session, MalformedRtcFieldsNameTheFieldAndAnExecutingServerRefusesThem) {
   nan[4] = std::numeric_limits<double>::quiet_NaN();
   m[wire::kRtcPrefixKey] = wire::NdArray::from_doubles(nan, {3, kStateDim});
   EXPECT_NE(error(s, m).find("non-finite"), std::string::npos) << error(s, m);
+  // a 1-D array (what a plain msgpack list decodes to) never reads past its values
+  m[wire::kRtcPrefixKey] = wire::NdArray::from_doubles(std::vector<double>{0.1, 0.2, 0.3}, {3});
+  EXPECT_NE(error(s, m).find("must have shape [P, 8] with 1 <= P <= 8, got [3]"), std::string::npos)
+      << error(s, m);
   // the shape is checked before the data is copied
   const wire::DecodeLimits limits = s.decode_limits();
   EXPECT_TRUE(limits.keep_key(wire::kRtcPrefixKey));

@@ -44,12 +44,7 @@ std::unique_ptr<ChunkPolicy> make_policy(const PolicySource& o, double& policy_r
           "with --remote the server samples and steers: start `tandem serve` with --steer/--pull");
     }
     auto remote = std::make_unique<RemotePolicy>(o.remote, 10.0, api_key_from_environment());
-    if (strategy.guidance.kind == ChunkGuidance::Kind::kRtc && !remote->supports_rtc()) {
-      throw ConfigError(fmt::format(
-          "--transition rtc: {} does not take the RTC fields (a tandem serve without --t-exec "
-          "does)",
-          o.remote));
-    }
+    if (strategy.guidance.kind == ChunkGuidance::Kind::kRtc) remote->enable_rtc();
     policy_rate_hz = remote->policy_rate_hz();
     return remote;
   }

@@ -37,13 +37,16 @@ class RemotePolicy final : public ChunkPolicy {
   [[nodiscard]] int horizon() const override;
   [[nodiscard]] std::vector<Camera> cameras() const override;
   /// One request. The server samples (its seed, its steering), guided by RTC toward
-  /// `context.planned` when it supports_rtc(); `rng` is not used. Throws Error
+  /// `context.planned` after enable_rtc(); `rng` is not used. Throws Error
   /// with the server's message when it answers with an error frame, or on a timeout.
   [[nodiscard]] ChunkDecision decide(const std::deque<ObservationFrame>& history,
                                      const ChunkContext&, Rng& rng) override;
-  /// True when the server honours the RTC request fields (metadata `rtc`): then decide() sends
-  /// the context's plan and delay, and the server guides its sampling toward them.
+  /// True when the server honours the RTC request fields (metadata `rtc`).
   [[nodiscard]] bool supports_rtc() const { return client_.metadata().contains("rtc"); }
+  /// From now on decide() sends the context's plan and delay (the RTC fields), so the server
+  /// guides its sampling toward them; off by default, for every strategy but RTC. Throws
+  /// ConfigError when the server does not support_rtc().
+  void enable_rtc();
   /// The server's metadata.
   [[nodiscard]] const nlohmann::json& metadata() const { return client_.metadata(); }
   /// The server's policy rate (metadata policy_rate_hz, checked; 10 Hz when absent).
@@ -55,6 +58,7 @@ class RemotePolicy final : public ChunkPolicy {
   OpenpiClient client_;
   wire::ObservationSchema schema_;
   WindowSpec window_;
+  bool send_plan_ = false;              ///< enable_rtc()
   std::vector<ImageSize> image_sizes_;  ///< per image key, from the metadata
   double last_infer_ms_ = -1.0;
 };
