@@ -783,6 +783,22 @@ TEST(Server, TheCliAnswersHealthChecksAndStopsCleanlyOnSigtermAndSigint) {
   }
 }
 
+// the two frames of a window of the synthetic policy (eef_pos, gripper, hand_pos) as a history
+std::deque<ObservationFrame> frames_of(const PolicyObservation& obs) {
+  std::deque<ObservationFrame> history;
+  for (int h = 0; h < 2; ++h) {
+    ObservationFrame f;
+    f.time = 0.1 * h;
+    const float* s = obs.states.data() + 7 * h;
+    f.features["eef_pos"] = Eigen::Map<const Eigen::VectorXf>(s, 3);
+    f.features["gripper"] = Eigen::Map<const Eigen::VectorXf>(s + 3, 1);
+    f.features["hand_pos"] = Eigen::Map<const Eigen::VectorXf>(s + 4, 3);
+    f.robot = obs.reference;
+    history.push_back(f);
+  }
+  return history;
+}
+
 TEST(RemotePolicy, MatchesTheLocalPolicyAndReportsServerErrors) {
   const Trained& t = trained();
   ServeOptions options;
@@ -795,17 +811,7 @@ TEST(RemotePolicy, MatchesTheLocalPolicyAndReportsServerErrors) {
 
   Policy policy = Policy::load(t.run);
   const PolicyObservation obs = window(policy, t.file, 6);
-  std::deque<ObservationFrame> history;
-  for (int h = 0; h < 2; ++h) {
-    ObservationFrame f;
-    f.time = 0.1 * h;
-    const float* s = obs.states.data() + 7 * h;
-    f.features["eef_pos"] = Eigen::Map<const Eigen::VectorXf>(s, 3);
-    f.features["gripper"] = Eigen::Map<const Eigen::VectorXf>(s + 3, 1);
-    f.features["hand_pos"] = Eigen::Map<const Eigen::VectorXf>(s + 4, 3);
-    f.robot = obs.reference;
-    history.push_back(f);
-  }
+  std::deque<ObservationFrame> history = frames_of(obs);
   Rng unused(0), rng(9);
   const ChunkDecision r = remote.decide(history, {}, unused);
   LocalPolicy local(std::move(policy), std::nullopt);
@@ -840,17 +846,7 @@ TEST(RemotePolicy, RtcOverTheServerEqualsTheLocalGuidedPolicy) {
   EXPECT_EQ(remote.metadata()["rtc"]["prefix"], wire::kRtcPrefixKey);
   Policy policy = Policy::load(t.run);
   const PolicyObservation obs = window(policy, t.file, 6);
-  std::deque<ObservationFrame> history;
-  for (int h = 0; h < 2; ++h) {
-    ObservationFrame f;
-    f.time = 0.1 * h;
-    const float* s = obs.states.data() + 7 * h;
-    f.features["eef_pos"] = Eigen::Map<const Eigen::VectorXf>(s, 3);
-    f.features["gripper"] = Eigen::Map<const Eigen::VectorXf>(s + 3, 1);
-    f.features["hand_pos"] = Eigen::Map<const Eigen::VectorXf>(s + 4, 3);
-    f.robot = obs.reference;
-    history.push_back(f);
-  }
+  std::deque<ObservationFrame> history = frames_of(obs);
   ChunkContext context;
   context.planned = ActionChunk::Zero(5, kStateDim);
   for (int i = 0; i < 5; ++i) {
