@@ -7,7 +7,7 @@ option(TANDEM_BUILD_TOOLS "Build the tandem command-line tool" ON)
 option(TANDEM_BUILD_TESTS "Build the unit and oracle tests" ON)
 option(TANDEM_BUILD_BENCH "Build the Google Benchmark programs" ON)
 option(TANDEM_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
-option(TANDEM_WITH_SIM "Build the MuJoCo simulator (libmujoco-dev, libosmesa6-dev, libpng-dev)" ON)
+option(TANDEM_WITH_SIM "Build the MuJoCo simulator (libmujoco-dev, libosmesa6-dev, libpng-dev, libavcodec-dev)" ON)
 option(TANDEM_WITH_HDF5 "Build HDF5 dataset reading and writing (libhdf5-dev)" ON)
 option(TANDEM_WITH_TORCH "Build the LibTorch policies (libtorch-dev; CPU or CUDA builds)" ON)
 option(TANDEM_WITH_SERVER "Build the openpi-protocol server, tandem serve" ON)
@@ -94,6 +94,9 @@ if(TANDEM_WITH_SIM AND TARGET tandem::data)
   find_package(PNG REQUIRED)
   find_library(OSMESA_LIBRARY OSMesa REQUIRED)
   find_package(yaml-cpp REQUIRED)
+  find_package(PkgConfig REQUIRED)
+  # the report's videos: VP9 in WebM (libavcodec-dev, libavformat-dev, libswscale-dev)
+  pkg_check_modules(LIBAV REQUIRED IMPORTED_TARGET libavcodec libavformat libavutil libswscale)
   tandem_module(sim
     SOURCES
       src/sim/abstract_assembly.cpp
@@ -112,8 +115,9 @@ if(TANDEM_WITH_SIM AND TARGET tandem::data)
       src/sim/scene.cpp
       src/sim/task.cpp
       src/sim/teleoperator.cpp
+      src/sim/video.cpp
     PUBLIC tandem::data mujoco::mujoco
-    PRIVATE PNG::PNG yaml-cpp ${OSMESA_LIBRARY})
+    PRIVATE PNG::PNG yaml-cpp ${OSMESA_LIBRARY} PkgConfig::LIBAV)
   target_include_directories(tandem_sim PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 endif()
 
@@ -166,6 +170,7 @@ if(TARGET tandem::runtime AND TARGET tandem::sim)
       src/study/report_page.cpp
       src/study/rollout.cpp
       src/study/sim_robot.cpp
+      src/study/steering_video.cpp
       src/study/study_shards.cpp
       src/study/study_trials.cpp
       src/study/svg_plot.cpp

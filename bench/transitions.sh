@@ -25,6 +25,9 @@ POLICY="$PEOPLE/population-20k"
   --weak-policy "$WORK/weak" --basins "$PEOPLE/population-basins.json" \
   --population demonstrators --latency-ms 0,100,300 --idle-trials "$IDLE" --duration "$DURATION" \
   --task-trials "$TASK" --t-exec 8 --speed 1.5 --jobs 2 --out "$WORK/study"
+# steering made visible: an unsteered and a steered idle trial at T_a 16 side by side (WebM)
+"$TANDEM" study steering-video --policy "$POLICY" --basins "$PEOPLE/population-basins.json" \
+  --population demonstrators --duration 30 --width 400 --height 300 --out "$WORK/steering-video"
 # finding (iii): executed-command jerk per T_a under each strategy and latency (idle trials)
 for T in 4 8 16; do
   "$TANDEM" study transitions --policy "$POLICY" --weak-policy "$WORK/weak" \

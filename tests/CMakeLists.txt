@@ -46,7 +46,10 @@ if(TARGET tandem::sim)
     sim/population_test.cpp
     sim/record_test.cpp
     sim/teleoperator_test.cpp
+    sim/video_test.cpp
   )
+  # the videos are decoded again with libavformat / libavcodec
+  target_link_libraries(tandem_sim_tests PRIVATE PkgConfig::LIBAV)
 endif()
 
 if(TARGET tandem::policy)
@@ -78,6 +81,7 @@ if(TARGET tandem::study)
     study/rollout_test.cpp
     study/sim_robot_test.cpp
     study/shards_test.cpp
+    study/steering_video_test.cpp
     study/studies_test.cpp
     study/tiny_policy.cpp
     study/transitions_test.cpp

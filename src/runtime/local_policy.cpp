@@ -16,9 +16,6 @@ LocalPolicy::LocalPolicy(Policy policy, std::optional<FkSteering> steering, Chun
       weak_(std::move(weak)) {
   guidance_.rtc.validate();
   guidance_.bid.validate();
-  if (guidance_.kind == ChunkGuidance::Kind::kBid && steering_) {
-    throw ConfigError("BID with FK steering or the pull is not built: choose one of them");
-  }
   if (weak_ && (weak_->mask() != policy_.mask() ||
                 weak_->config().window.t_pred != policy_.config().window.t_pred)) {
     throw ConfigError(
@@ -107,18 +104,25 @@ PolicyObservation policy_observation(const std::deque<ObservationFrame>& history
   return o;
 }
 
-ChunkDecision sample_decision(Sampler& sampler, const FkSteering* steering,
-                              const RobotState& current, Rng& rng) {
+namespace {
+
+ChunkDecision steered_decision(const SteeringResult& r) {
   ChunkDecision d;
-  if (!steering) {
-    d.chunk = sample_base(sampler, rng);
-    return d;
-  }
-  const SteeringResult r = steering->sample(sampler, current, rng);
   d.chunk = r.chunk;
   d.reward = r.chosen.total();
   d.active_basin = r.active_basin;
   d.pull_weight = r.pull_weight;
+  if (r.final_chunks.size() > 1) d.particles = r.final_chunks;
+  return d;
+}
+
+}  // namespace
+
+ChunkDecision sample_decision(Sampler& sampler, const FkSteering* steering,
+                              const RobotState& current, Rng& rng) {
+  if (steering) return steered_decision(steering->sample(sampler, current, rng));
+  ChunkDecision d;
+  d.chunk = sample_base(sampler, rng);
   return d;
 }
 
@@ -150,8 +154,20 @@ ChunkDecision LocalPolicy::decide(const std::deque<ObservationFrame>& history,
     // the candidates' row 0 runs once the reply arrives, d steps after the request
     const Eigen::Index skip = std::min<Eigen::Index>(context.delay_steps, context.planned.rows());
     const ActionChunk prior = context.planned.bottomRows(context.planned.rows() - skip);
-    d.chunk = strong[static_cast<std::size_t>(
-        bid_select(absolute(strong), weak, prior, guidance_.bid).chosen)];
+    if (!steering) {
+      d.chunk = strong[static_cast<std::size_t>(
+          bid_select(absolute(strong), weak, prior, guidance_.bid).chosen)];
+    } else {
+      // the basin reward as BID's third criterion (steer), the pull on the chosen sample (pull)
+      SteeringResult scored = steering->score_candidates(strong, mask(), obs.reference);
+      std::vector<double> reward;
+      if (steering->config().steer) {
+        for (const RewardTerms& t : scored.final_terms) reward.push_back(t.total());
+      }
+      const int chosen = bid_select(absolute(strong), weak, prior, guidance_.bid, reward).chosen;
+      d = steered_decision(
+          steering->choose(std::move(scored), strong, chosen, mask(), obs.reference));
+    }
   } else {
     d = sample_decision(*sampler, steering, obs.reference, rng);
   }

@@ -115,22 +115,71 @@ Image Renderer::render(const Env& env, const std::string& camera) {
 }
 
 Image Renderer::render(const Scene& scene, mjData* data, const std::string& camera) {
+  View view;
+  view.camera = camera;
+  return draw(scene, data, view);
+}
+
+Image Renderer::render(const Env& env, const View& view) {
+  return draw(env.scene(), env.data(), view);
+}
+
+namespace {
+
+void add_marker(mjvScene& scene, const Marker& marker) {
+  mjvGeom* g = &scene.geoms[scene.ngeom++];
+  const mjtNum size[3] = {marker.radius, marker.radius, marker.radius};
+  const mjtNum from[3] = {marker.from.x(), marker.from.y(), marker.from.z()};
+  mjv_initGeom(g, mjGEOM_SPHERE, size, from, nullptr, marker.rgba.data());
+  if (marker.shape == Marker::Shape::kSegment) {
+    mjv_makeConnector(g, mjGEOM_CAPSULE, marker.radius, marker.from.x(), marker.from.y(),
+                      marker.from.z(), marker.to.x(), marker.to.y(), marker.to.z());
+  }
+  g->category = mjCAT_DECOR;
+}
+
+}  // namespace
+
+Image Renderer::draw(const Scene& scene, mjData* data, const View& view) {
   const mjModel* m = scene.model();
-  const int id = mj_name2id(m, mjOBJ_CAMERA, camera.c_str());
-  if (id < 0)
-    throw ConfigError(fmt::format("renderer: no camera '{}' (cameras: scene, wrist)", camera));
+  const int id = mj_name2id(m, mjOBJ_CAMERA, view.camera.c_str());
+  if (id < 0 && !view.free) {
+    throw ConfigError(fmt::format("renderer: no camera '{}' (cameras: scene, wrist)", view.camera));
+  }
+  const int width = view.width > 0 ? view.width : impl_->width;
+  const int height = view.height > 0 ? view.height : impl_->height;
+  if (width > m->vis.global.offwidth || height > m->vis.global.offheight || view.width < 0 ||
+      view.height < 0) {
+    throw ConfigError(fmt::format("renderer: a view of {} x {} pixels; at most {} x {}", width,
+                                  height, m->vis.global.offwidth, m->vis.global.offheight));
+  }
   OSMesaMakeCurrent(impl_->context, impl_->buffer.data(), GL_UNSIGNED_BYTE, impl_->width,
                     impl_->height);
   mjvCamera cam;
   mjv_defaultCamera(&cam);
-  cam.type = mjCAMERA_FIXED;
-  cam.fixedcamid = id;
+  if (view.free) {
+    cam.type = mjCAMERA_FREE;
+    for (int i = 0; i < 3; ++i) cam.lookat[i] = view.free->lookat[i];
+    cam.distance = view.free->distance;
+    cam.azimuth = view.free->azimuth;
+    cam.elevation = view.free->elevation;
+  } else {
+    cam.type = mjCAMERA_FIXED;
+    cam.fixedcamid = id;
+  }
   mjv_updateScene(m, data, &impl_->option, nullptr, &cam, mjCAT_ALL, &impl_->scene);
-  const mjrRect viewport = {0, 0, impl_->width, impl_->height};
+  if (impl_->scene.ngeom + static_cast<int>(view.markers.size()) > impl_->scene.maxgeom) {
+    throw ConfigError(fmt::format("renderer: {} markers; the scene has room for {}",
+                                  view.markers.size(), impl_->scene.maxgeom - impl_->scene.ngeom));
+  }
+  for (const Marker& marker : view.markers) add_marker(impl_->scene, marker);
+  const mjrRect viewport = {0, 0, width, height};
   mjr_render(viewport, &impl_->scene, &impl_->gl);
+  if (!view.caption.empty())
+    mjr_overlay(mjFONT_NORMAL, mjGRID_TOPLEFT, viewport, view.caption.c_str(), nullptr, &impl_->gl);
   Image image;
-  image.width = impl_->width;
-  image.height = impl_->height;
+  image.width = width;
+  image.height = height;
   std::vector<unsigned char> flipped(static_cast<std::size_t>(image.width) * image.height * 3);
   mjr_readPixels(flipped.data(), nullptr, viewport, &impl_->gl);
   // OpenGL reads bottom-up

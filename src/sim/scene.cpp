@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <array>
 
 #include "tandem/core/error.hpp"
@@ -92,8 +93,9 @@ std::string scene_mjcf(const SceneSpec& spec) {
   </actuator>
 </mujoco>
 )",
-      spec.image_width, spec.image_height, kWorldContact, fixtures, objects, kRobotContact,
-      GripperGeometry::kTcpOffset, GripperGeometry::kFingerTravel, hands);
+      std::max(spec.image_width, kMaxViewWidth), std::max(spec.image_height, kMaxViewHeight),
+      kWorldContact, fixtures, objects, kRobotContact, GripperGeometry::kTcpOffset,
+      GripperGeometry::kFingerTravel, hands);
 }
 
 Scene::Scene(SceneSpec spec) : spec_(std::move(spec)), model_(nullptr, mj_deleteModel) {

@@ -18,6 +18,10 @@ void BidConfig::validate() const {
   }
   if (!(decay > 0.0 && decay <= 1.0))
     throw ConfigError(fmt::format("bid.decay (rho) must be in (0, 1], got {}", decay));
+  if (!(std::isfinite(basin_weight) && basin_weight >= 0.0)) {
+    throw ConfigError(
+        fmt::format("bid.basin_weight must be finite and >= 0, got {}", basin_weight));
+  }
 }
 
 double chunk_distance(const ActionChunk& a, const ActionChunk& b) {
@@ -62,9 +66,14 @@ double mean_smallest(std::vector<double> values, std::size_t count) {
 }  // namespace
 
 BidChoice bid_select(const std::vector<ActionChunk>& strong, const std::vector<ActionChunk>& weak,
-                     const ActionChunk& prior, const BidConfig& config) {
+                     const ActionChunk& prior, const BidConfig& config,
+                     std::span<const double> basin_reward) {
   config.validate();
   if (strong.empty()) throw ConfigError("BID: no samples to choose from");
+  if (!basin_reward.empty() && basin_reward.size() != strong.size()) {
+    throw ConfigError(
+        fmt::format("BID: {} basin rewards for {} samples", basin_reward.size(), strong.size()));
+  }
   BidChoice out;
   const bool has_prior = prior.rows() > 0;
   const std::size_t keep =
@@ -79,6 +88,11 @@ BidChoice bid_select(const std::vector<ActionChunk>& strong, const std::vector<A
   out.kept = lowest(out.backward, keep);
   const std::vector<int> weak_kept = lowest(losses(weak), keep);
   const std::size_t neighbours = keep / 2;
+  double best_reward = 0.0;
+  if (!basin_reward.empty()) {
+    for (int k : out.kept)
+      best_reward = std::max(best_reward, basin_reward[static_cast<std::size_t>(k)]);
+  }
   double best = 0.0;
   for (std::size_t k = 0; k < out.kept.size(); ++k) {
     const ActionChunk& a = strong[static_cast<std::size_t>(out.kept[k])];
@@ -88,8 +102,10 @@ BidChoice bid_select(const std::vector<ActionChunk>& strong, const std::vector<A
         to_strong.push_back(chunk_distance(a, strong[static_cast<std::size_t>(out.kept[j])]));
     }
     for (int j : weak_kept) to_weak.push_back(chunk_distance(a, weak[static_cast<std::size_t>(j)]));
-    const double loss = out.backward[static_cast<std::size_t>(out.kept[k])] +
-                        mean_smallest(to_strong, neighbours) - mean_smallest(to_weak, neighbours);
+    const auto index = static_cast<std::size_t>(out.kept[k]);
+    double loss = out.backward[index] + mean_smallest(to_strong, neighbours) -
+                  mean_smallest(to_weak, neighbours);
+    if (!basin_reward.empty()) loss += config.basin_weight * (best_reward - basin_reward[index]);
     out.loss.push_back(loss);
     if (k == 0 || loss < best) {
       best = loss;

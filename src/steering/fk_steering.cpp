@@ -108,21 +108,41 @@ void require_finite(const RobotState& current) {
 
 }  // namespace
 
-SteeringResult FkSteering::best_of(const std::vector<ActionChunk>& candidates,
-                                   const ActionMask& mask, const RobotState& current) const {
-  if (candidates.empty()) throw ConfigError("steering: best-of-N needs at least one candidate");
+SteeringResult FkSteering::score_candidates(const std::vector<ActionChunk>& candidates,
+                                            const ActionMask& mask,
+                                            const RobotState& current) const {
+  if (candidates.empty()) throw ConfigError("steering: no candidate chunks to choose from");
   require_finite(current);
   SteeringResult result;
   result.active_basin = reward_.basins().nearest(current.pose.position);
   result.final_terms = score(candidates, mask, current, result.active_basin);
-  for (std::size_t i = 1; i < candidates.size(); ++i) {  // ties: the first
-    if (result.final_terms[i].total() >
-        result.final_terms[static_cast<std::size_t>(result.chosen_particle)].total())
-      result.chosen_particle = static_cast<int>(i);
-  }
-  result.chunk = candidates[static_cast<std::size_t>(result.chosen_particle)];
-  finish(result, mask, current);
+  result.final_chunks = candidates;
   return result;
+}
+
+SteeringResult FkSteering::choose(SteeringResult scored, const std::vector<ActionChunk>& candidates,
+                                  int index, const ActionMask& mask,
+                                  const RobotState& current) const {
+  if (index < 0 || static_cast<std::size_t>(index) >= candidates.size() ||
+      candidates.size() != scored.final_terms.size()) {
+    throw ConfigError(fmt::format("steering: candidate {} of {} scored ({} given)", index,
+                                  scored.final_terms.size(), candidates.size()));
+  }
+  scored.chosen_particle = index;
+  scored.chunk = candidates[static_cast<std::size_t>(index)];
+  finish(scored, mask, current);
+  return scored;
+}
+
+SteeringResult FkSteering::best_of(const std::vector<ActionChunk>& candidates,
+                                   const ActionMask& mask, const RobotState& current) const {
+  SteeringResult scored = score_candidates(candidates, mask, current);
+  int best = 0;
+  for (std::size_t i = 1; i < candidates.size(); ++i) {  // ties: the first
+    if (scored.final_terms[i].total() > scored.final_terms[static_cast<std::size_t>(best)].total())
+      best = static_cast<int>(i);
+  }
+  return choose(std::move(scored), candidates, best, mask, current);
 }
 
 SteeringResult FkSteering::sample(Sampler& sampler, const RobotState& current, Rng& rng) const {
@@ -137,7 +157,8 @@ SteeringResult FkSteering::sample(Sampler& sampler, const RobotState& current, R
   const bool outside = reward_.phi(current.pose.position, j) == 0.0;
   if (!config_.steer || (outside && config_.base_outside_basin)) {
     result.chunk = sample_base(sampler, rng);
-    result.final_terms = score({result.chunk}, mask, current, j);
+    result.final_chunks = {result.chunk};
+    result.final_terms = score(result.final_chunks, mask, current, j);
     finish(result, mask, current);
     return result;
   }
@@ -202,7 +223,8 @@ SteeringResult FkSteering::sample(Sampler& sampler, const RobotState& current, R
     }
   }
   result.lineage_log_potential = std::move(lineage);
-  result.chunk = std::move(chunks[static_cast<std::size_t>(result.chosen_particle)]);
+  result.chunk = chunks[static_cast<std::size_t>(result.chosen_particle)];
+  result.final_chunks = std::move(chunks);
   finish(result, mask, current);
   return result;
 }

@@ -42,6 +42,13 @@ std::string report_html(const ReportPage& page) {
   body +=
       fmt::format("<p>{}</p>\n<p>Data: {}; tables: <a href=\"summary.md\">summary.md</a>.</p>\n",
                   xml_escape(page.intro), links);
+  for (const ReportVideo& v : page.videos) {
+    body += fmt::format(
+        "<figure><video id=\"{}\" src=\"{}\" poster=\"{}\" controls loop muted autoplay "
+        "playsinline preload=\"auto\" style=\"max-width:100%\"></video><figcaption>{}</figcaption>"
+        "</figure>\n",
+        xml_escape(v.id), xml_escape(v.file), xml_escape(v.poster), xml_escape(v.caption));
+  }
   for (const ReportTable& t : page.tables) {
     body += fmt::format("<h2>{}</h2>\n<table><tr>", xml_escape(t.title));
     for (const std::string& h : t.header) body += "<th>" + xml_escape(h) + "</th>";

@@ -100,7 +100,7 @@ bool is_served(const std::filesystem::path& policy) {
 }
 
 RolloutEpisode run_trial(const TrialSpec& t, double latency_s, ChunkPolicy& policy, int t_pred,
-                         double policy_rate_hz) {
+                         double policy_rate_hz, const TrialDisplay* display = nullptr) {
   RolloutConfig rc;
   rc.env.task = t.task;
   rc.env.profile = t.person;
@@ -115,13 +115,18 @@ RolloutEpisode run_trial(const TrialSpec& t, double latency_s, ChunkPolicy& poli
   rc.executor.latency_s = latency_s;
   rc.executor.mode = latency_s > 0.0 ? InferenceMode::kAsync : InferenceMode::kBlocking;
   rc.executor.policy_rate_hz = policy_rate_hz;
-  Rollout rollout(rc, policy);
+  std::unique_ptr<ChunkPolicy> wrapped;
+  if (display && display->wrap) wrapped = display->wrap(policy);
+  Rollout rollout(rc, wrapped ? *wrapped : policy);
   Rng rng(t.seed);
-  return rollout.run(t.seed, rng);
+  std::function<void(double)> on_step;
+  if (display && display->on_step) on_step = [&](double) { display->on_step(rollout.env()); };
+  return rollout.run(t.seed, rng, on_step);
 }
 
 RolloutEpisode run_local_trial(const TrialSpec& t, double latency_s, const Policy& policy,
-                               const Policy* weak, const Basins* basins) {
+                               const Policy* weak, const Basins* basins,
+                               const TrialDisplay* display = nullptr) {
   std::optional<FkSteering> steering;
   if (t.condition.steered()) {
     SteeringConfig sc;
@@ -133,7 +138,7 @@ RolloutEpisode run_local_trial(const TrialSpec& t, double latency_s, const Polic
   LocalPolicy local(policy, std::move(steering), t.transition.guidance,
                     weak ? std::optional<Policy>(*weak) : std::nullopt);
   return run_trial(t, latency_s, local, policy.config().window.t_pred,
-                   policy.config().window.policy_rate_hz);
+                   policy.config().window.policy_rate_hz, display);
 }
 
 }  // namespace
@@ -212,6 +217,27 @@ void run_trials(const std::vector<TrialSpec>& trials, const TrialRunOptions& opt
     threads.emplace_back(worker);
   for (std::thread& t : threads) t.join();
   if (failure) std::rethrow_exception(failure);
+}
+
+RolloutEpisode run_displayed_trial(const TrialSpec& t, const TrialRunOptions& options,
+                                   const TrialDisplay& display) {
+  if (is_served(t.policy)) {
+    throw ConfigError(fmt::format("a displayed trial samples in-process; {} is a policy server",
+                                  t.policy.string()));
+  }
+  std::optional<Basins> basins;
+  if (t.condition.steered()) {
+    if (options.basins.empty()) {
+      throw ConfigError(
+          fmt::format("condition {} steers or pulls: give --basins basins.json", t.condition.name));
+    }
+    basins.emplace(Basins::load(options.basins));
+  }
+  const Policy policy = Policy::load(t.policy);
+  std::optional<Policy> weak;
+  if (!t.weak_policy.empty()) weak.emplace(Policy::load(t.weak_policy));
+  return run_local_trial(t, t.latency_s.value_or(options.latency_s), policy,
+                         weak ? &*weak : nullptr, basins ? &*basins : nullptr, &display);
 }
 
 PolicyIdentity policy_identity(const std::filesystem::path& policy) {

@@ -31,10 +31,6 @@ TransitionCell parse_transition_cell(const std::string& name) {
   cell.steer = strip("+steer");
   cell.strategy = transition_strategy(base);
   cell.strategy.name = name;
-  if ((cell.steer || cell.pull) && cell.strategy.guidance.kind == ChunkGuidance::Kind::kBid) {
-    throw ConfigError(fmt::format(
-        "transitions: \"{}\": BID with FK steering or the pull is not built; use bid alone", name));
-  }
   return cell;
 }
 

@@ -326,6 +326,9 @@ def bid(req):
             dn = dist(s[:, None], wk[None, :])
             neg = np.sort(dn, axis=1)[:, :k].mean(1)
     loss = lb[kept] + pos - neg
+    if req.get("reward"):  # tandem's basin criterion
+        r = np.array(req["reward"], dtype=float)[kept]
+        loss = loss + req["basin_weight"] * (max(r.max(), 0.0) - r)
     return {"chosen": int(kept[np.argmin(loss)]), "backward": lb.tolist(), "loss": loss.tolist()}
 
 

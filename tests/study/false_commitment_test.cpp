@@ -8,6 +8,7 @@
 #include <regex>
 
 #include "oracle.hpp"
+#include "study/paired_drift.hpp"
 #include "study/tiny_policy.hpp"
 #include "tandem/core/error.hpp"
 #include "tandem/core/statistics.hpp"
@@ -93,15 +94,10 @@ TEST(FalseCommitmentStudy, SteeringAndThePullLowerTheDriftOfATrainedPolicy) {
   c.trials = 3;
   c.duration_s = 6.0;
   c.particles = 8;
-  const auto trials = run_false_commitment_study(c);
-  std::vector<double> base, steered;
-  for (const IdleTrialResult& r : trials)
-    (r.condition == "speed" ? base : steered).push_back(r.drift_m);
-  ASSERT_EQ(base.size(), 3U);
-  ASSERT_EQ(steered.size(), 3U);
   // measured 0.52 m against 0.11 m (2026-12-18)
-  for (int k = 0; k < 3; ++k) EXPECT_LT(steered[k], base[k]) << "trial " << k;
-  EXPECT_LT(mean(steered), 0.5 * mean(base));
+  test::expect_paired_drift_halved(
+      run_false_commitment_study(c),
+      [](const IdleTrialResult& r) { return r.condition == "speed"; }, 3);
 }
 
 TEST(FalseCommitmentStudy, ShardsMergeIntoTheSameFilesAsOneRun) {

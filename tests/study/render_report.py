@@ -1,8 +1,9 @@
 """Renders study reports in headless Chromium and reports what a reader would see.
 
 Request (JSON file): {"pages": ["/abs/dir/index.html", ...]}. Answer: per page the title, every
-img (id, complete, naturalWidth) as the browser loaded it, and the console messages Chromium
-logged while loading (the page's own and those of resources that failed)."""
+img (id, complete, naturalWidth) and every video (id, readyState, size, duration, error code and
+the red channel's spread over its first frame) as the browser loaded them, and the console
+messages Chromium logged while loading (the page's own and those of resources that failed)."""
 
 import html
 import json
@@ -15,13 +16,38 @@ CHECK = """<!DOCTYPE html><html><head><meta charset="utf-8"></head><body>
 <iframe id="f" src="index.html" width="1200" height="900"></iframe>
 <script>
 const f = document.getElementById('f');
-f.addEventListener('load', () => {
+// a video once it has a frame (or failed): its size, duration and the spread of that frame's
+// pixels (0 for a blank frame)
+function inspect(v) {
+  return new Promise(resolve => {
+    const done = () => {
+      const out = {id: v.id, ready: v.readyState, width: v.videoWidth, height: v.videoHeight,
+                   duration: v.duration, error: v.error ? v.error.code : 0, spread: null};
+      try {
+        const c = document.createElement('canvas');
+        c.width = v.videoWidth;
+        c.height = v.videoHeight;
+        const g = c.getContext('2d');
+        g.drawImage(v, 0, 0);
+        const p = g.getImageData(0, 0, c.width, c.height).data;
+        let lo = 255, hi = 0;
+        for (let i = 0; i < p.length; i += 4) { lo = Math.min(lo, p[i]); hi = Math.max(hi, p[i]); }
+        out.spread = hi - lo;
+      } catch (e) { out.canvas_error = String(e); }
+      resolve(out);
+    };
+    if (v.readyState >= 2 || v.error) done();
+    else { v.addEventListener('loadeddata', done); v.addEventListener('error', done); }
+  });
+}
+f.addEventListener('load', async () => {
   const d = f.contentDocument;
   const images = Array.from(d.querySelectorAll('img')).map(
       i => ({id: i.id, complete: i.complete, width: i.naturalWidth}));
+  const videos = await Promise.all(Array.from(d.querySelectorAll('video')).map(inspect));
   const pre = document.createElement('pre');
   pre.id = 'result';
-  pre.textContent = JSON.stringify({title: d.title, images: images});
+  pre.textContent = JSON.stringify({title: d.title, images: images, videos: videos});
   document.body.appendChild(pre);
 });
 </script></body></html>

@@ -8,6 +8,7 @@
 #include <regex>
 
 #include "oracle.hpp"
+#include "study/paired_drift.hpp"
 #include "study/tiny_policy.hpp"
 #include "tandem/core/error.hpp"
 #include "tandem/core/statistics.hpp"
@@ -90,6 +91,21 @@ TEST(TransitionsStudy, WritesEveryFileAndEachStrategyJoinsChunksItsOwnWay) {
     EXPECT_NE(html.find(id), std::string::npos) << id;
 }
 
+TEST(TransitionsStudy, TheBasinCriterionAndThePullLowerBidsDrift) {
+  // BID alone lets the tiny DiT wander at the waiting pose; the basin reward as BID's third
+  // criterion and the pull must cut its drift on the same seeded idle trials, by a margin
+  TransitionsConfig c = tiny_study();
+  c.strategies = {"bid", "bid+steer+pull"};
+  c.latency_ms = {0};
+  c.idle_trials = 3;
+  c.duration_s = 6.0;
+  c.task_trials = 0;
+  // measured 0.48 / 0.53 / 0.48 m against 0.07 m each (2026-12-18)
+  test::expect_paired_drift_halved(
+      run_transitions_study(c), [](const TransitionTrialResult& r) { return r.strategy == "bid"; },
+      3);
+}
+
 TEST(TransitionsStudy, TheCliRunsShardsAndMergesThem) {
   const TransitionsConfig c = tiny_study();
   const std::string common = "study transitions --policy " + c.policy.string() +
@@ -123,8 +139,6 @@ TEST(TransitionsStudy, BadInputIsRefusedWithTheFieldOrLine) {
   TransitionsConfig c = tiny_study();
   c.strategies = {"align", "smooth"};
   refused(c, "one of align, plain, ensemble");
-  c.strategies = {"bid+steer"};
-  refused(c, "BID with FK steering");
   c = tiny_study();
   c.basins.clear();
   refused(c, "needs --basins");

@@ -13,6 +13,7 @@
 #include "tandem/study/jerk_study.hpp"
 #include "tandem/study/models_speed_study.hpp"
 #include "tandem/study/people_study.hpp"
+#include "tandem/study/steering_video.hpp"
 #include "tandem/study/study_shards.hpp"
 #include "tandem/study/transitions_study.hpp"
 #include "tandem/study/user_study.hpp"
@@ -138,6 +139,38 @@ void add_study_command(CLI::App& app) {
   trc->add_option("--t-exec", tr->config.t_exec, "T_a")->capture_default_str();
   trc->callback(
       [tr, trc] { run_study(*trc, *tr, run_transitions_study, write_transitions_report); });
+
+  auto video = std::make_shared<StudyCli<SteeringVideoConfig>>();
+  CLI::App* vc = cmd->add_subcommand(
+      "steering-video",
+      "An unsteered and a steered idle trial side by side (WebM), the particles drawn");
+  vc->add_option("--policy", video->config.policy, "Mini-Chair run directory or checkpoint")
+      ->required();
+  vc->add_option("--basins", video->config.basins, "the policy's basins JSON")->required();
+  vc->add_option("--out", video->out, "results folder")->required();
+  CLI::Option* person = vc->add_option("--profile", video->config.profile, "collaborator profile")
+                            ->capture_default_str();
+  vc->add_option("--population", video->config.population,
+                 "the person is the first of a population")
+      ->excludes(person);
+  vc->add_option("--seed", video->config.seed, "both trials' seed")->capture_default_str();
+  vc->add_option("--particles", video->config.particles, "M")->capture_default_str();
+  vc->add_option("--t-exec", video->config.t_exec, "T_a")->capture_default_str();
+  vc->add_option("--speed", video->config.speed, "speed-up")->capture_default_str();
+  vc->add_option("--duration", video->config.duration_s, "simulated seconds per trial")
+      ->capture_default_str();
+  vc->add_option("--width", video->config.width, "pixels of each half")->capture_default_str();
+  vc->add_option("--height", video->config.height, "pixels")->capture_default_str();
+  vc->add_option("--fps", video->config.fps, "frames per simulated second")->capture_default_str();
+  vc->callback([video] {
+    set_compute_threads(1);
+    Progress progress("steering-video", 2);
+    write_steering_video(video->config, video->out, [&](int done, int total) {
+      progress.update(done, fmt::format("{} of {} trials filmed", done, total));
+    });
+    progress.finish();
+    print_summary(video->out);
+  });
 
   auto jerk = std::make_shared<StudyCli<JerkStudyConfig>>();
   CLI::App* jc = cmd->add_subcommand("jerk", "Hand-overs per T_a: per-timestep jerk (box, KDE)");

@@ -60,6 +60,9 @@ struct ChunkDecision {
   double reward = -1.0;  ///< steering reward of the chosen particle (-1: not steered)
   int active_basin = -1;
   double pull_weight = 0.0;
+  /// The chunks the choice was made among (steering's final particles, BID's candidates), in
+  /// the policy's action space and unpulled; empty when one chunk was sampled. For displays.
+  std::vector<ActionChunk> particles;
   /// The state the chunk's deltas are relative to when it is not the observation's (state
   /// roll-forward conditions on ChunkContext::execution_state).
   std::optional<RobotState> reference;

@@ -50,8 +50,9 @@ struct ChunkGuidance {
 class LocalPolicy final : public ChunkPolicy {
  public:
   /// Without `steering` the base policy is sampled (one particle). `weak`: BID's weaker policy
-  /// (an early checkpoint of the same run). Throws ConfigError for BID with steering (not built)
-  /// or a weak policy whose chunks differ in shape or mask.
+  /// (an early checkpoint of the same run). BID with `steering`: the basin reward is BID's third
+  /// criterion (when steering.steer) and the chosen sample is pulled (when steering.pull).
+  /// Throws ConfigError for a weak policy whose chunks differ in shape or mask.
   LocalPolicy(Policy policy, std::optional<FkSteering> steering, ChunkGuidance guidance = {},
               std::optional<Policy> weak = std::nullopt);
 

@@ -28,11 +28,15 @@ struct FixtureSpec {
   Eigen::Vector4d rgba{0.6, 0.6, 0.6, 1.0};
 };
 
+/// The largest view a Renderer draws (the offscreen buffer; the camera images' size if larger).
+inline constexpr int kMaxViewWidth = 640;
+inline constexpr int kMaxViewHeight = 480;
+
 /// What goes into a scene besides the robot, the table and the two hands.
 struct SceneSpec {
   std::vector<ObjectSpec> objects;
   std::vector<FixtureSpec> fixtures;
-  int image_width = 96;  ///< offscreen buffer size for the cameras
+  int image_width = 96;  ///< the cameras' image size (pixels)
   int image_height = 96;
 };
 

@@ -3,6 +3,7 @@
 // previous plan (backward) and close to the other good samples yet far from a weaker policy's
 // (forward contrast) (docs/transitions.md).
 
+#include <span>
 #include <vector>
 
 #include "tandem/core/action.hpp"
@@ -14,8 +15,12 @@ struct BidConfig {
   int samples = 15;    ///< N, from the policy and from the weak policy each
   int modes = 3;       ///< num_mode: M = N / modes samples of each are kept
   double decay = 0.5;  ///< rho of the backward weights rho^i
-  /// Throws ConfigError naming the field unless samples >= 1, 1 <= modes <= samples and
-  /// 0 < decay <= 1.
+  /// c of the basin criterion c (r_max - r), in the distances' unit (m) per unit of reward; a
+  /// reward 0.1 below the best costs 0.1 c = 10 cm, more than the coherence terms' few cm, so in
+  /// the basin the reward decides and BID's terms break ties (docs/transitions.md)
+  double basin_weight = 1.0;
+  /// Throws ConfigError naming the field unless samples >= 1, 1 <= modes <= samples,
+  /// 0 < decay <= 1 and basin_weight >= 0 is finite.
   void validate() const;
 };
 
@@ -24,7 +29,7 @@ struct BidChoice {
   int chosen = 0;                ///< index into the strong samples
   std::vector<double> backward;  ///< L_B per strong sample (0 without a prior)
   std::vector<int> kept;         ///< the strong samples kept by L_B, best first
-  std::vector<double> loss;      ///< L_B + positive - negative, per kept sample
+  std::vector<double> loss;      ///< L_B + positive - negative (+ basin), per kept sample
 };
 
 /// The per-step L2 distance of two chunks (all 8 dimensions), averaged over their common steps.
@@ -35,10 +40,13 @@ struct BidChoice {
 /// sum rho^j over the common rows; empty: no backward term and every sample kept. Of the M
 /// lowest-L_B strong and weak samples, the chosen one minimises L_B + positive - negative:
 /// positive = mean distance to its M/2 nearest other kept strong samples, negative = mean of its
-/// M/2 smallest distances to the kept weak samples (0 without `weak`). Throws ConfigError for an
-/// invalid config or no strong samples.
+/// M/2 smallest distances to the kept weak samples (0 without `weak`). `basin_reward`: the basin
+/// reward r of each strong sample (FK steering's); when given, each kept sample's loss gains
+/// basin_weight (r_max - r), r_max the best kept reward (0 for all outside the basin). Throws
+/// ConfigError for an invalid config, no strong samples or a reward count other than theirs.
 [[nodiscard]] BidChoice bid_select(const std::vector<ActionChunk>& strong,
                                    const std::vector<ActionChunk>& weak, const ActionChunk& prior,
-                                   const BidConfig& config);
+                                   const BidConfig& config,
+                                   std::span<const double> basin_reward = {});
 
 }  // namespace tandem

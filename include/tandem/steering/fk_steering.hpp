@@ -39,6 +39,7 @@ struct SteeringResult {
   int chosen_particle = 0;   ///< l*, index among the final particles
   int resamplings = 0;       ///< resampling steps performed
   std::vector<RewardTerms> final_terms;       ///< per final particle
+  std::vector<ActionChunk> final_chunks;      ///< the final particles (or candidates), unpulled
   std::vector<double> lineage_log_potential;  ///< sum of log G_tau along each final lineage
 };
 
@@ -69,6 +70,18 @@ class FkSteering {
   /// ConfigError for no candidates, DataError as sample() does.
   [[nodiscard]] SteeringResult best_of(const std::vector<ActionChunk>& candidates,
                                        const ActionMask& mask, const RobotState& current) const;
+
+  /// The candidates' reward terms against the active basin of `current` (active_basin and
+  /// final_terms; nothing chosen yet), for choosers other than best-of-N such as BID's basin
+  /// criterion. Throws ConfigError for no candidates, DataError as sample() does.
+  [[nodiscard]] SteeringResult score_candidates(const std::vector<ActionChunk>& candidates,
+                                                const ActionMask& mask,
+                                                const RobotState& current) const;
+  /// Commits candidate `index` of `scored` (score_candidates of the same candidates): its chunk
+  /// and terms, pulled as sample() pulls. Throws ConfigError for an index out of range.
+  [[nodiscard]] SteeringResult choose(SteeringResult scored,
+                                      const std::vector<ActionChunk>& candidates, int index,
+                                      const ActionMask& mask, const RobotState& current) const;
 
   /// The reward the steering uses.
   [[nodiscard]] const BasinReward& reward() const { return reward_; }

@@ -23,6 +23,14 @@ struct ReportFigure {
   std::string caption;
 };
 
+/// A video file in the study folder, shown with its poster image before it plays.
+struct ReportVideo {
+  std::string id;
+  std::string file;
+  std::string poster;
+  std::string caption;
+};
+
 /// What a study writes besides its CSV files.
 struct ReportPage {
   std::string title;
@@ -30,6 +38,7 @@ struct ReportPage {
   std::vector<std::string> csv_files;  ///< linked from the page
   std::vector<ReportTable> tables;
   std::vector<ReportFigure> figures;
+  std::vector<ReportVideo> videos{};  ///< shown above the tables
 };
 
 /// "mean (SD)" with `decimals` digits, SD with ddof 1 (0 for one value); "-" when empty.
@@ -38,7 +47,7 @@ struct ReportPage {
 /// The tables as GitHub Markdown under a "# title" heading.
 [[nodiscard]] std::string report_markdown(const ReportPage& page);
 
-/// A standalone HTML page with the tables and every figure as an img.
+/// A standalone HTML page with every video, the tables and every figure as an img.
 [[nodiscard]] std::string report_html(const ReportPage& page);
 
 /// Writes summary.md and index.html into `dir`, each atomically.

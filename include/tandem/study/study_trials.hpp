@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <functional>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -95,6 +96,21 @@ struct TrialRunOptions {
 void run_trials(const std::vector<TrialSpec>& trials, const TrialRunOptions& options,
                 const std::function<void(std::size_t, const RolloutEpisode&)>& consume,
                 const std::function<void(int, int)>& progress = {});
+
+/// What a display sees of a trial as it runs (the steering video).
+struct TrialDisplay {
+  /// Wraps the trial's policy: the executor queries the returned one, which may call `policy`
+  /// (it outlives the wrapper).
+  std::function<std::unique_ptr<ChunkPolicy>(ChunkPolicy& policy)> wrap;
+  /// Sees the simulator after every step.
+  std::function<void(const sim::Env& env)> on_step;
+};
+
+/// Runs trial `t` of an in-process policy on this thread, with `display` looking on. Throws
+/// ConfigError for a policy server or a steered trial without options.basins, and what
+/// run_trials throws.
+RolloutEpisode run_displayed_trial(const TrialSpec& t, const TrialRunOptions& options,
+                                   const TrialDisplay& display);
 
 /// The task a policy was trained on and its family ("dit" or "flow"), from its checkpoint.
 struct PolicyIdentity {

@@ -30,8 +30,8 @@ struct TransitionsConfig {
   std::filesystem::path basins;       ///< for +steer / +pull cells
   std::filesystem::path weak_policy;  ///< BID's weaker policy (an early checkpoint); optional
   std::vector<std::string> strategies{
-      "align", "align+steer+pull", "plain", "ensemble",    "aggregate",
-      "rtc",   "rtc+steer+pull",   "bid",   "roll-forward"};
+      "align", "align+steer+pull", "plain", "ensemble",       "aggregate",
+      "rtc",   "rtc+steer+pull",   "bid",   "bid+steer+pull", "roll-forward"};
   std::vector<double> latency_ms{0, 100, 300};
   int idle_trials = 4;             ///< idle trials per cell (false commitments, drift)
   double duration_s = 120.0;       ///< simulated seconds per idle trial
