@@ -2,7 +2,7 @@
 # Policy time per executed second for every chunk-transition strategy, side by side in one run
 # on one core: the same 60 s idle trial (seed 0, train-1, speed 1.5, T_a 8) per strategy and
 # latency, `tandem rollout`'s "wall time: policy" divided by the simulated seconds.
-# Usage: bench/transitions_speed.sh [build dir] [work dir]
+# Usage: bench/transitions_speed.sh [build dir] [work dir]   (STRATEGIES="a b ..." for a subset)
 set -eu
 BUILD=${1:-build/default}
 WORK=${2:-bench-results/transitions}
@@ -11,9 +11,11 @@ TANDEM=${TANDEM:-$BUILD/tools/tandem/tandem}
 export OMP_NUM_THREADS=1
 P="$PEOPLE/population-20k"
 B="$PEOPLE/population-basins.json"
+STRATEGIES=${STRATEGIES:-align align+steer+pull plain ensemble aggregate rtc rtc+steer+pull bid \
+  bid+steer+pull roll-forward}
 echo "strategy latency_ms policy_s_per_s"
 for L in 0 300; do
-  for S in align align+steer+pull plain ensemble aggregate rtc rtc+steer+pull bid roll-forward; do
+  for S in $STRATEGIES; do
     base=${S%%+*}
     extra=""
     case "$S" in *+steer+pull) extra="--steer --pull --basins $B" ;; esac
