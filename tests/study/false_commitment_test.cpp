@@ -16,6 +16,7 @@
 #include "tandem/study/false_commitment_study.hpp"
 #include "tandem/study/study_trials.hpp"
 #include "tandem/study/svg_plot.hpp"
+#include "tandem/study/transitions_study.hpp"
 
 namespace tandem {
 namespace {
@@ -178,6 +179,19 @@ TEST(FalseCommitmentStudy, LatencyDelaysEveryChunkAndMustNotBeNegative) {
   ASSERT_EQ(late.size(), 1U);
   EXPECT_EQ(late[0].seed, prompt[0].seed);
   EXPECT_NE(late[0].drift_m, prompt[0].drift_m);
+  // and it is the 150 ms trial: the transitions study's alignment cell, which sets the latency
+  // per trial instead of per run, drifts exactly as far on the same seed and person
+  TransitionsConfig t;
+  t.policy = c.policy;
+  t.strategies = {"align"};
+  t.latency_ms = {150.0};
+  t.idle_trials = 1;
+  t.task_trials = 0;
+  t.duration_s = c.duration_s;
+  t.t_exec = 4;
+  const std::vector<TransitionTrialResult> same = run_transitions_study(t);
+  ASSERT_EQ(same.size(), 1U);
+  EXPECT_EQ(same[0].drift_m, late[0].drift_m);
   c.latency_ms = -1.0;
   EXPECT_THROW(c.validate(), ConfigError);
 }

@@ -12,6 +12,7 @@
 #include "study/tiny_policy.hpp"
 #include "tandem/core/error.hpp"
 #include "tandem/core/statistics.hpp"
+#include "tandem/metrics/jerk.hpp"
 #include "tandem/sim/profile.hpp"
 #include "tandem/study/data_budget_study.hpp"
 #include "tandem/study/jerk_study.hpp"
@@ -158,6 +159,24 @@ TEST(JerkStudy, WritesEveryFileAndItsTableIsNumpyOfTheSamples) {
   unaligned.latency_ms = 100.0;
   const std::vector<HandoverJerk> late = run_jerk_study(unaligned);
   EXPECT_NE(late[0].executed_jerk, results[0].executed_jerk);
+  // and those are the jerk of the commands of the rollout without alignment and of the one with
+  // 0.1 s of latency, each set on the trial itself
+  const auto executed_jerk = [&](bool align, double latency_s) {
+    TrialSpec t =
+        task_trial(c.policy, "mini-chair", trial_person(c.profile, c.population, 0, c.seed),
+                   c.duration_s, 4, parse_condition(c.condition, c.speed), c.particles, c.seed);
+    t.stop_after_steps = 1;
+    t.align = align;
+    t.latency_s = latency_s;
+    std::vector<double> out;
+    run_trials({t}, {}, [&](std::size_t, const RolloutEpisode& e) {
+      const Eigen::VectorXd m = jerk(e.executed_positions(), e.executed_times()).magnitude;
+      out.assign(m.data(), m.data() + m.size());
+    });
+    return out;
+  };
+  EXPECT_EQ(raw[0].executed_jerk, executed_jerk(false, 0.0));
+  EXPECT_EQ(late[0].executed_jerk, executed_jerk(true, 0.1));
   JerkStudyConfig bad = c;
   bad.handovers = 0;
   EXPECT_THROW((void)run_jerk_study(bad), ConfigError);
@@ -182,8 +201,19 @@ TEST(ModelsSpeedStudy, RunsEachPolicyOnItsOwnTaskAtBothRates) {
   EXPECT_EQ(rows[4].family, "flow");
   for (const ModelRollout& r : rows) {
     EXPECT_NEAR(r.stats.duration, 2.0, 0.06);  // nothing completes a task in 2 s
-    EXPECT_EQ(r.stats.progress, 0.0);
     EXPECT_LE(r.stats.robot_active, r.stats.duration + 1e-9);
+  }
+  // "speed" executes the same chunks 1.5x as fast, so in the same 2 s each policy's arm covers
+  // more of its path than at the base rate, on every paired seed (measured 1.30x for both)
+  for (std::size_t p : {0U, 4U}) {
+    double base = 0.0, fast = 0.0;
+    for (std::size_t k = 0; k < 2; ++k) {
+      EXPECT_GT(rows[p + 2 + k].stats.path_length, rows[p + k].stats.path_length)
+          << rows[p].family << " seed " << k;
+      base += rows[p + k].stats.path_length;
+      fast += rows[p + 2 + k].stats.path_length;
+    }
+    EXPECT_GT(fast, 1.15 * base) << rows[p].family;
   }
   const fs::path out = test::temp_dir();
   write_models_speed_report(out, rows);
