@@ -97,6 +97,8 @@ struct WebmWriter::Impl {
       const int got = avcodec_receive_packet(codec, packet);
       if (got == AVERROR(EAGAIN) || got == AVERROR_EOF) return;
       check(got, "VP9 encoding failed");
+      // each frame shows for 1 / fps, so the file lasts frames / fps (not up to the last start)
+      if (packet->duration == 0) packet->duration = 1;
       av_packet_rescale_ts(packet, codec->time_base, stream->time_base);
       packet->stream_index = stream->index;
       check(av_interleaved_write_frame(format, packet), "writing a WebM packet failed");

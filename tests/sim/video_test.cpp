@@ -116,7 +116,7 @@ TEST(WebmWriter, DecodesBackToTheFramesItWasGiven) {
   EXPECT_EQ(back.width, 64);
   EXPECT_EQ(back.height, 48);
   EXPECT_NEAR(back.fps, 10.0, 1e-9);
-  EXPECT_NEAR(back.duration_s, 1.2, 0.11);  // 12 frames of 0.1 s
+  EXPECT_NEAR(back.duration_s, 1.2, 0.005);  // 12 frames of 0.1 s
   ASSERT_EQ(back.frames.size(), 12U);
   for (int f = 0; f < 12; ++f) {
     // lossy, but the moving square must be where it was: the frame matches its own pattern far

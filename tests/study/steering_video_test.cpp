@@ -126,7 +126,7 @@ TEST(SteeringVideo, WritesAVideoChromiumPlaysWithBothTrialsSideBySide) {
   EXPECT_GE(video["ready"].get<int>(), 2) << video.dump();
   EXPECT_EQ(video["width"], 320) << video.dump();  // the two halves
   EXPECT_EQ(video["height"], 120) << video.dump();
-  EXPECT_NEAR(video["duration"].get<double>(), 2.0, 0.21) << video.dump();
+  EXPECT_NEAR(video["duration"].get<double>(), 2.0, 0.02) << video.dump();  // 10 frames of 0.2 s
   EXPECT_GT(video["spread"].get<int>(), 50) << video.dump();  // a picture, not a blank frame
 
   c.width = 161;
