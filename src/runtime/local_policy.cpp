@@ -106,13 +106,13 @@ PolicyObservation policy_observation(const std::deque<ObservationFrame>& history
 
 namespace {
 
-ChunkDecision steered_decision(const SteeringResult& r) {
+ChunkDecision steered_decision(SteeringResult r) {
   ChunkDecision d;
-  d.chunk = r.chunk;
+  d.chunk = std::move(r.chunk);
   d.reward = r.chosen.total();
   d.active_basin = r.active_basin;
   d.pull_weight = r.pull_weight;
-  if (r.final_chunks.size() > 1) d.particles = r.final_chunks;
+  if (r.final_chunks.size() > 1) d.particles = std::move(r.final_chunks);
   return d;
 }
 
@@ -154,19 +154,21 @@ ChunkDecision LocalPolicy::decide(const std::deque<ObservationFrame>& history,
     // the candidates' row 0 runs once the reply arrives, d steps after the request
     const Eigen::Index skip = std::min<Eigen::Index>(context.delay_steps, context.planned.rows());
     const ActionChunk prior = context.planned.bottomRows(context.planned.rows() - skip);
-    if (!steering) {
-      d.chunk = strong[static_cast<std::size_t>(
-          bid_select(absolute(strong), weak, prior, guidance_.bid).chosen)];
-    } else {
-      // the basin reward as BID's third criterion (steer), the pull on the chosen sample (pull)
-      SteeringResult scored = steering->score_candidates(strong, mask(), obs.reference);
-      std::vector<double> reward;
+    // with steering: the basin reward as BID's third criterion (steer), the pull on the chosen
+    // sample (pull)
+    std::optional<SteeringResult> scored;
+    std::vector<double> reward;
+    if (steering) {
+      scored = steering->score_candidates(strong, mask(), obs.reference);
       if (steering->config().steer) {
-        for (const RewardTerms& t : scored.final_terms) reward.push_back(t.total());
+        for (const RewardTerms& t : scored->final_terms) reward.push_back(t.total());
       }
-      const int chosen = bid_select(absolute(strong), weak, prior, guidance_.bid, reward).chosen;
-      d = steered_decision(
-          steering->choose(std::move(scored), strong, chosen, mask(), obs.reference));
+    }
+    const int chosen = bid_select(absolute(strong), weak, prior, guidance_.bid, reward).chosen;
+    if (scored) {
+      d = steered_decision(steering->choose(std::move(*scored), chosen, mask(), obs.reference));
+    } else {
+      d.chunk = strong[static_cast<std::size_t>(chosen)];
     }
   } else {
     d = sample_decision(*sampler, steering, obs.reference, rng);

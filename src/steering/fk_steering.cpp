@@ -120,16 +120,14 @@ SteeringResult FkSteering::score_candidates(const std::vector<ActionChunk>& cand
   return result;
 }
 
-SteeringResult FkSteering::choose(SteeringResult scored, const std::vector<ActionChunk>& candidates,
-                                  int index, const ActionMask& mask,
+SteeringResult FkSteering::choose(SteeringResult scored, int index, const ActionMask& mask,
                                   const RobotState& current) const {
-  if (index < 0 || static_cast<std::size_t>(index) >= candidates.size() ||
-      candidates.size() != scored.final_terms.size()) {
-    throw ConfigError(fmt::format("steering: candidate {} of {} scored ({} given)", index,
-                                  scored.final_terms.size(), candidates.size()));
+  if (index < 0 || static_cast<std::size_t>(index) >= scored.final_chunks.size()) {
+    throw ConfigError(
+        fmt::format("steering: candidate {} of {} scored", index, scored.final_chunks.size()));
   }
   scored.chosen_particle = index;
-  scored.chunk = candidates[static_cast<std::size_t>(index)];
+  scored.chunk = scored.final_chunks[static_cast<std::size_t>(index)];
   finish(scored, mask, current);
   return scored;
 }
@@ -142,7 +140,7 @@ SteeringResult FkSteering::best_of(const std::vector<ActionChunk>& candidates,
     if (scored.final_terms[i].total() > scored.final_terms[static_cast<std::size_t>(best)].total())
       best = static_cast<int>(i);
   }
-  return choose(std::move(scored), candidates, best, mask, current);
+  return choose(std::move(scored), best, mask, current);
 }
 
 SteeringResult FkSteering::sample(Sampler& sampler, const RobotState& current, Rng& rng) const {

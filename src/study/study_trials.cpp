@@ -141,6 +141,16 @@ RolloutEpisode run_local_trial(const TrialSpec& t, double latency_s, const Polic
                    policy.config().window.policy_rate_hz, display);
 }
 
+// the basins of a trial that steers or pulls, loaded once into `basins`
+void require_basins(const TrialSpec& t, const TrialRunOptions& options,
+                    std::optional<Basins>& basins) {
+  if (options.basins.empty()) {
+    throw ConfigError(
+        fmt::format("condition {} steers or pulls: give --basins basins.json", t.condition.name));
+  }
+  if (!basins) basins.emplace(Basins::load(options.basins));
+}
+
 }  // namespace
 
 void run_trials(const std::vector<TrialSpec>& trials, const TrialRunOptions& options,
@@ -163,11 +173,7 @@ void run_trials(const std::vector<TrialSpec>& trials, const TrialRunOptions& opt
           "--pull, or tandem proxy); give unsteered conditions",
           t.condition.name, t.policy.string()));
     }
-    if (options.basins.empty()) {
-      throw ConfigError(
-          fmt::format("condition {} steers or pulls: give --basins basins.json", t.condition.name));
-    }
-    if (!basins) basins.emplace(Basins::load(options.basins));
+    require_basins(t, options, basins);
   }
   std::atomic<std::size_t> next{0};
   std::atomic<int> done{0};
@@ -226,13 +232,7 @@ RolloutEpisode run_displayed_trial(const TrialSpec& t, const TrialRunOptions& op
                                   t.policy.string()));
   }
   std::optional<Basins> basins;
-  if (t.condition.steered()) {
-    if (options.basins.empty()) {
-      throw ConfigError(
-          fmt::format("condition {} steers or pulls: give --basins basins.json", t.condition.name));
-    }
-    basins.emplace(Basins::load(options.basins));
-  }
+  if (t.condition.steered()) require_basins(t, options, basins);
   const Policy policy = Policy::load(t.policy);
   std::optional<Policy> weak;
   if (!t.weak_policy.empty()) weak.emplace(Policy::load(t.weak_policy));

@@ -351,14 +351,14 @@ TEST(FkSteering, BestOfNPicksTheChunkThatStaysAndPullsItTowardTheBasin) {
   // because the pull weight comes from every candidate's terms, not the chosen one's
   const SteeringResult scored = steering.score_candidates(candidates, ActionMask(), robot);
   EXPECT_EQ(scored.final_terms[1].total(), r.final_terms[1].total());
-  const SteeringResult leaving = steering.choose(scored, candidates, 0, ActionMask(), robot);
+  const SteeringResult leaving = steering.choose(scored, 0, ActionMask(), robot);
   EXPECT_EQ(leaving.chosen_particle, 0);
   EXPECT_EQ(leaving.chosen.total(), 0.0);
   EXPECT_NEAR(leaving.pull_weight, w, 1e-12);
   const Eigen::Vector3d end = candidates[0].row(15).head<3>().transpose();
   EXPECT_LT((leaving.chunk.row(15).head<3>().transpose() - ((1.0 - w) * end + w * kBasin)).norm(),
             1e-12);
-  EXPECT_THROW((void)steering.choose(scored, candidates, 2, ActionMask(), robot), ConfigError);
+  EXPECT_THROW((void)steering.choose(scored, 2, ActionMask(), robot), ConfigError);
 }
 
 }  // namespace

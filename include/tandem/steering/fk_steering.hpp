@@ -77,11 +77,11 @@ class FkSteering {
   [[nodiscard]] SteeringResult score_candidates(const std::vector<ActionChunk>& candidates,
                                                 const ActionMask& mask,
                                                 const RobotState& current) const;
-  /// Commits candidate `index` of `scored` (score_candidates of the same candidates): its chunk
-  /// and terms, pulled as sample() pulls. Throws ConfigError for an index out of range.
-  [[nodiscard]] SteeringResult choose(SteeringResult scored,
-                                      const std::vector<ActionChunk>& candidates, int index,
-                                      const ActionMask& mask, const RobotState& current) const;
+  /// Commits candidate `index` of `scored` (from score_candidates, which keeps the candidates in
+  /// final_chunks): its chunk and terms, pulled as sample() pulls. Throws ConfigError for an
+  /// index out of range.
+  [[nodiscard]] SteeringResult choose(SteeringResult scored, int index, const ActionMask& mask,
+                                      const RobotState& current) const;
 
   /// The reward the steering uses.
   [[nodiscard]] const BasinReward& reward() const { return reward_; }
