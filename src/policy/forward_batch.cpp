@@ -1,10 +1,17 @@
 #include "tandem/policy/forward_batch.hpp"
 
 #include <fmt/format.h>
+#include <torch/torch.h>
 
 #include "tandem/core/error.hpp"
 
 namespace tandem {
+
+struct ForwardBatch::Request {
+  torch::Tensor x, t, memory, out;
+  std::exception_ptr error;
+  bool waiting = false;
+};
 
 ForwardBatch::Seat::Seat(Seat&& other) noexcept : batch_(other.batch_), index_(other.index_) {
   other.batch_ = nullptr;
@@ -69,6 +76,8 @@ int ForwardBatch::calls() const {
   std::lock_guard lock(mutex_);
   return calls_;
 }
+
+ForwardBatch::~ForwardBatch() = default;
 
 torch::Tensor ForwardBatch::forward(int index, const torch::Tensor& x, const torch::Tensor& t,
                                     const torch::Tensor& memory) {

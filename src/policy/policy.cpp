@@ -7,6 +7,7 @@
 #include "tandem/core/error.hpp"
 #include "tandem/policy/ddim_sampler.hpp"
 #include "tandem/policy/flow_sampler.hpp"
+#include "tandem/policy/networks.hpp"
 
 namespace tandem {
 
@@ -67,7 +68,7 @@ Policy Policy::load(const std::filesystem::path& path) {
 Policy::Policy(CheckpointMeta meta, PolicyNetwork network)
     : meta_(std::make_shared<const CheckpointMeta>(std::move(meta))),
       image_sizes_(tandem::image_sizes(*meta_)),
-      network_(std::move(network)) {
+      network_(network.ptr()) {
   network_->eval();
 }
 
@@ -84,8 +85,7 @@ ChunkCodec Policy::codec() const { return chunk_codec(config(), meta_->actions);
 
 torch::Tensor Policy::forward(const torch::Tensor& x, const torch::Tensor& t,
                               const torch::Tensor& memory) const {
-  PolicyNetwork network = network_;  // shares the weights; ModuleHolder's -> is non-const
-  return network->forward(x, t, memory);
+  return network_->forward(x, t, memory);
 }
 
 std::unique_ptr<Sampler> Policy::bind(const PolicyObservation& observation) const {
@@ -116,8 +116,7 @@ std::unique_ptr<Sampler> Policy::bind(const PolicyObservation& observation,
   torch::InferenceMode guard;
   const ObservationTensors obs = observation_tensors(meta_->states, c.window.obs_horizon,
                                                      observation.states, observation.images);
-  PolicyNetwork network = network_;  // shares the weights; ModuleHolder's -> is non-const
-  const torch::Tensor memory = network->encode(obs);
+  const torch::Tensor memory = network_->encode(obs);
   const int horizon = c.window.t_pred;
   Denoiser denoiser = [call = std::move(call), memory, horizon](const ParticleBatch& x,
                                                                 double time) {

@@ -4,8 +4,6 @@
 // complete one. A step directory is written under a temporary name and renamed when complete, and
 // `latest` is replaced atomically after it, so a crash never leaves a half-written checkpoint.
 
-#include <torch/torch.h>
-
 #include <filesystem>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -13,6 +11,15 @@
 
 #include "tandem/data/normalizer.hpp"
 #include "tandem/policy/policy_config.hpp"
+
+// declared only: reading a checkpoint's metadata needs no LibTorch, whose headers take ~13 s to
+// compile in every translation unit that includes them
+namespace torch::nn {
+class Module;
+}  // namespace torch::nn
+namespace torch::optim {
+class Optimizer;
+}  // namespace torch::optim
 
 namespace tandem {
 

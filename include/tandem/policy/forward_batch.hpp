@@ -46,6 +46,7 @@ class ForwardBatch {
 
   /// A batch of `seats` (>= 1) samplers of `policy`, which must outlive it.
   ForwardBatch(const Policy& policy, int seats);
+  ~ForwardBatch();
   ForwardBatch(const ForwardBatch&) = delete;
   ForwardBatch& operator=(const ForwardBatch&) = delete;
 
@@ -55,13 +56,8 @@ class ForwardBatch {
   [[nodiscard]] int calls() const;
 
  private:
-  struct Request {
-    torch::Tensor x, t, memory, out;
-    std::exception_ptr error;
-    bool waiting = false;
-  };
-  torch::Tensor forward(int index, const torch::Tensor& x, const torch::Tensor& t,
-                        const torch::Tensor& memory);
+  struct Request;  // a seat's call: its tensors and error (LibTorch's types, in the source)
+  at::Tensor forward(int index, const at::Tensor& x, const at::Tensor& t, const at::Tensor& memory);
   void leave();
   void run_locked();
 

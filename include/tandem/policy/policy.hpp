@@ -8,10 +8,19 @@
 
 #include "tandem/data/windows.hpp"
 #include "tandem/policy/checkpoint.hpp"
-#include "tandem/policy/networks.hpp"
 #include "tandem/steering/sampler.hpp"
 
+// Declared only, so that users of a Policy (runtime, studies, serving, tools) compile without
+// LibTorch's headers (~13 s per translation unit); tandem/policy/networks.hpp defines them.
+namespace at {
+class Tensor;
+}  // namespace at
+
 namespace tandem {
+
+struct ObservationTensors;
+class PolicyNetwork;
+class PolicyNetworkImpl;
 
 /// One observation as the policy reads it.
 struct PolicyObservation {
@@ -36,8 +45,8 @@ struct PolicyObservation {
                                                    const std::vector<std::string>& image_keys);
 
 /// One network evaluation: particles [B, T_p, 8], times [B], encoded observations [B or 1, ...].
-using NetworkCall = std::function<torch::Tensor(const torch::Tensor& x, const torch::Tensor& t,
-                                                const torch::Tensor& memory)>;
+using NetworkCall =
+    std::function<at::Tensor(const at::Tensor& x, const at::Tensor& t, const at::Tensor& memory)>;
 
 /// A trained DiT or flow policy (EMA weights) with its normalisation statistics:
 ///
@@ -62,8 +71,8 @@ class Policy {
                                               NetworkCall call) const;
   /// The network's output for particles `x` [B, T_p, 8] at times `t` [B], conditioned on
   /// encoded observations `memory` [B or 1, tokens, E]; inference only, callable from any thread.
-  [[nodiscard]] torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& t,
-                                      const torch::Tensor& memory) const;
+  [[nodiscard]] at::Tensor forward(const at::Tensor& x, const at::Tensor& t,
+                                   const at::Tensor& memory) const;
   /// The settings the policy was trained with.
   [[nodiscard]] const PolicyConfig& config() const { return meta_->config.policy; }
   /// Checkpoint metadata (normalisation, dataset fingerprint, training curve).
@@ -78,7 +87,7 @@ class Policy {
  private:
   std::shared_ptr<const CheckpointMeta> meta_;
   std::vector<ImageSize> image_sizes_;
-  PolicyNetwork network_;
+  std::shared_ptr<PolicyNetworkImpl> network_;
 };
 
 }  // namespace tandem
