@@ -3,7 +3,8 @@
 # dit-small trained for STEPS (60 000) steps on 300 and on 1000 Mini-Chair demos, a new person per
 # demo from the `demonstrators` population, both evaluated by `tandem study people` on the same 20
 # new people inside the training range and 20 outside it (paired, `--seed 9000` as in
-# docs/results.md). The two chains run side by side, one core each. Reuses
+# docs/results.md), then the false-commitment study at T_a 12 and 16 with new people for the
+# 300-demo policy. The two chains run side by side, one core each. Reuses
 # bench-results/people-quality/population300.h5 when bench/people_quality.sh's 300-demo run left it.
 # Usage: bench/people_scale.sh [build dir] [work dir]   (STEPS=N, EPISODES=N to change sizes)
 set -eu
@@ -46,3 +47,13 @@ for people in new-inside new-outside; do
     > "$WORK/study-$people.log" 2>&1
   tail -n 12 "$WORK/study-$people.log"
 done
+# finding (ii) with new people for the 300-demo policy, T_a 12 and 16, with the basins of the first
+# 100 of its demos (bench/people_quality.sh's population.h5: the same seed draws the same people;
+# MeanShift seeded from every waiting point of all 300 took over 15 min and was stopped)
+BASINS=bench-results/people-quality/population-basins.json
+[ -f "$BASINS" ] || "$TANDEM" basins --dataset bench-results/people-quality/population.h5 \
+  --out "$BASINS"
+"$TANDEM" study false-commitments --policy "$WORK/population300-${k}k" --basins "$BASINS" \
+  --t-exec 12,16 --population new-inside --trials 4 --out "$WORK/false-commitments" \
+  > "$WORK/false-commitments.log" 2>&1
+tail -n 20 "$WORK/false-commitments.log"

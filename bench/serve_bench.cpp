@@ -4,8 +4,9 @@
 //                         for an 8-D state plus two 224 x 224 x 3 images, from tandem's C++
 //                         RemotePolicy and an openpi-style Python client; requests/s with 4
 //                         Python clients at once
-//   batching [requests]   requests/s of 1 and 4 concurrent clients with --max-batch 1 and 4, side
-//                         by side, unsteered and steered (M = 16 + pull), state policy
+//   batching [requests]   requests/s of 1 and 4 concurrent clients one at a time, in batches and
+//                         on two inference threads, side by side, unsteered and steered
+//                         (M = 16 + pull), state policy
 //   hostile               a 50 MB list frame and a 64 MiB array against a state policy: time to
 //                         refusal and the server's peak memory, at the policy's frame size and
 //                         with the frame limit raised to 128 MiB (the decoder's own bounds)
@@ -145,32 +146,38 @@ int batching(int requests) {
   SteeringConfig steer;  // M = 16, pull on; inside the basin for every request below
   steer.base_outside_basin = false;
   const FkSteering steering(Basins(0.05, {Basin{Eigen::Vector3d(0.3, 0.0, 0.4), 0.5, 50}}), steer);
-  // one at a time; batches of what is waiting; batches that wait up to 3 ms for more
-  const std::vector<std::pair<int, double>> settings = {{1, 0.0}, {4, 0.0}, {4, 3.0}};
+  struct Setting {
+    int threads, max_batch;
+    double window_ms;
+  };
+  // one at a time first (the ratios' base); batches on one inference thread; two threads
+  const std::vector<Setting> settings = {{1, 1, 0.0}, {1, 4, 0.0}, {1, 4, 3.0},
+                                         {2, 1, 0.0}, {2, 2, 0.0}, {2, 4, 0.0}};
   fmt::print(
-      "| steering | clients | requests/s: --max-batch 1 | --max-batch 4 | --max-batch 4 "
-      "--batch-window-ms 3 | best ratio | policy time per request, median (ms) |\n"
-      "|---|---|---|---|---|---|---|\n");
+      "| steering | clients | --inference-threads | --max-batch | --batch-window-ms | requests/s "
+      "| / one at a time | policy time per request, median (ms) |\n"
+      "|---|---|---|---|---|---|---|---|\n");
   for (const bool steered : {false, true}) {
     auto served = std::make_shared<const serve::ServedPolicy>(
         policy, steered ? std::optional<FkSteering>(steering) : std::nullopt,
         serve::ServeOptions{});
     for (const int clients : {1, 4}) {
-      std::vector<double> rate, policy_ms;
-      for (const auto& [max_batch, window_ms] : settings) {
+      double base = 0.0;
+      for (const Setting& setting : settings) {
         serve::ServerConfig config;
-        config.max_batch = max_batch;
-        config.batch_window_ms = window_ms;
+        config.inference_threads = setting.threads;
+        config.max_batch = setting.max_batch;
+        config.batch_window_ms = setting.window_ms;
         const Serving serving(served, config);
         const nlohmann::json r = client(fmt::format("throughput {} {} {}", serving.port(), clients,
                                                     steered ? requests / 4 : requests));
-        rate.push_back(r["requests_per_s"].get<double>());
-        policy_ms.push_back(r["policy_ms_median"].get<double>());
+        const double rate = r["requests_per_s"].get<double>();
+        if (base == 0.0) base = rate;
+        fmt::print("| {} | {} | {} | {} | {:g} | {:.1f} | {:.2f} | {:.1f} |\n",
+                   steered ? "M = 16 + pull" : "none", clients, setting.threads, setting.max_batch,
+                   setting.window_ms, rate, rate / base, r["policy_ms_median"].get<double>());
+        std::fflush(stdout);
       }
-      fmt::print("| {} | {} | {:.1f} | {:.1f} | {:.1f} | {:.2f} | {:.1f} / {:.1f} / {:.1f} |\n",
-                 steered ? "M = 16 + pull" : "none", clients, rate[0], rate[1], rate[2],
-                 std::max(rate[1], rate[2]) / rate[0], policy_ms[0], policy_ms[1], policy_ms[2]);
-      std::fflush(stdout);
     }
   }
   return 0;

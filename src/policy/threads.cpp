@@ -5,7 +5,7 @@
 #include <malloc.h>
 #endif
 #include <fmt/format.h>
-#include <torch/torch.h>
+#include <ATen/Parallel.h>
 
 #include "tandem/core/error.hpp"
 
@@ -17,7 +17,7 @@ bool set_compute_threads(int threads, int blas_threads) {
                                   threads, blas_threads));
   }
   (void)retain_freed_memory();
-  torch::set_num_threads(threads);
+  at::set_num_threads(threads);
   // looked up at run time: libtorch reaches OpenBLAS through libblas.so.3, which may be another
   // BLAS
   using SetThreads = void (*)(int);

@@ -22,7 +22,11 @@ InferenceQueue::InferenceQueue(std::size_t capacity, const Policy* policy, Batch
     throw ConfigError(fmt::format("serve: batch_window_ms must be between 0 and 1000, got {}",
                                   batching.window_ms));
   }
-  thread_ = std::thread([this] { loop(); });
+  if (batching.workers < 1 || batching.workers > 64) {
+    throw ConfigError(
+        fmt::format("serve: inference_threads must be between 1 and 64, got {}", batching.workers));
+  }
+  for (int i = 0; i < batching.workers; ++i) workers_.emplace_back([this] { loop(); });
 }
 
 InferenceQueue::~InferenceQueue() {
@@ -30,8 +34,8 @@ InferenceQueue::~InferenceQueue() {
     std::lock_guard lock(mutex_);
     stopping_ = true;
   }
-  ready_.notify_one();
-  thread_.join();
+  ready_.notify_all();
+  for (std::thread& worker : workers_) worker.join();
 }
 
 bool InferenceQueue::post(Job job) {
@@ -40,7 +44,9 @@ bool InferenceQueue::post(Job job) {
     if (jobs_.size() >= capacity_) return false;
     jobs_.push_back(std::move(job));
   }
-  ready_.notify_one();
+  // all: the one that can take the job may not be the first to wake (a worker gathering a
+  // batch waits on the same condition)
+  ready_.notify_all();
   return true;
 }
 
@@ -60,11 +66,13 @@ void InferenceQueue::loop() {
     std::vector<Job> jobs;
     {
       std::unique_lock lock(mutex_);
-      ready_.wait(lock, [this] { return stopping_ || !jobs_.empty(); });
+      ready_.wait(lock, [this] { return stopping_ || (!jobs_.empty() && !gathering_); });
       if (jobs_.empty()) return;
       if (max > 1 && batching_.window_ms > 0.0 && !stopping_) {
+        gathering_ = true;
         ready_.wait_for(lock, std::chrono::duration<double, std::milli>(batching_.window_ms),
                         [&] { return stopping_ || jobs_.size() >= max; });
+        gathering_ = false;
       }
       while (!jobs_.empty() && jobs.size() < max) {
         jobs.push_back(std::move(jobs_.front()));
@@ -72,6 +80,7 @@ void InferenceQueue::loop() {
       }
       if (jobs.size() > 1) batched_ += jobs.size();
     }
+    ready_.notify_all();  // what is left, or the end of the window, is another worker's
     run(jobs);
   }
 }

@@ -98,7 +98,8 @@ struct Shared {
         config(std::move(c)),
         limits(endpoint->decode_limits()),
         inference(static_cast<std::size_t>(config.max_queue), endpoint->batch_policy(),
-                  {endpoint->batch_policy() ? config.max_batch : 1, config.batch_window_ms}) {
+                  {endpoint->batch_policy() ? config.max_batch : 1, config.batch_window_ms,
+                   config.inference_threads}) {
     if (config.max_frame_bytes == 0) config.max_frame_bytes = endpoint->frame_bytes();
     // the observation time is read too, when the staleness check is on
     if (config.max_staleness_ms > 0.0) {

@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <condition_variable>
 #include <deque>
 #include <filesystem>
 #include <fstream>
@@ -420,17 +421,22 @@ TEST(Server, EachBadRequestGetsAnErrorFrameAndCode1011AndOthersKeepBeingServed) 
 
 TEST(Server, FourConcurrentClientsGet500RepliesEachInOrder) {
   const Trained& t = trained();
-  RunningServer server(served(t.run));
-  const nlohmann::json r = run_case(server, "load", {{"clients", 4}, {"requests", 500}});
-  for (const auto& c : r["clients"]) {
-    EXPECT_EQ(c["failures"], 0) << c.dump();
-    EXPECT_TRUE(c["ordered"].get<bool>()) << c.dump();
-    EXPECT_TRUE(c["own"].get<bool>()) << c.dump();
+  for (const int threads : {1, 2}) {  // batches on one inference thread, then side by side on two
+    ServerConfig config;
+    config.inference_threads = threads;
+    RunningServer server(served(t.run), config);
+    const nlohmann::json r = run_case(server, "load", {{"clients", 4}, {"requests", 500}});
+    for (const auto& c : r["clients"]) {
+      EXPECT_EQ(c["failures"], 0) << threads << " threads: " << c.dump();
+      EXPECT_TRUE(c["ordered"].get<bool>()) << threads << " threads: " << c.dump();
+      EXPECT_TRUE(c["own"].get<bool>()) << threads << " threads: " << c.dump();
+    }
+    EXPECT_EQ(server->stats().requests, 2000U);
+    EXPECT_EQ(server->stats().connections, 4U);
+    EXPECT_EQ(server->stats().errors, 0U);
+    std::cout << "load, " << threads
+              << " inference thread(s): " << r["requests_per_s"].get<double>() << " requests/s\n";
   }
-  EXPECT_EQ(server->stats().requests, 2000U);
-  EXPECT_EQ(server->stats().connections, 4U);
-  EXPECT_EQ(server->stats().errors, 0U);
-  std::cout << "load: " << r["requests_per_s"].get<double>() << " requests/s\n";
 }
 
 TEST(Server, AnApiKeyIsCheckedAtTheUpgradeWith401ForAMissingOrWrongKey) {
@@ -555,6 +561,35 @@ TEST(InferenceQueue, RefusesJobsBeyondItsCapacityAndRunsTheRestInOrder) {
   EXPECT_THROW(InferenceQueue(0, &policy), ConfigError);
   EXPECT_THROW(InferenceQueue(4, &policy, {.max_batch = 0}), ConfigError);
   EXPECT_THROW(InferenceQueue(4, nullptr, {.max_batch = 2}), ConfigError);  // nothing to share
+  EXPECT_THROW(InferenceQueue(4, &policy, {.workers = 0}), ConfigError);
+}
+
+// the first job waits for the second to finish: two workers run them side by side, one worker
+// runs the second only after the first gave up waiting
+TEST(InferenceQueue, TwoWorkersRunTwoJobsAtTheSameTime) {
+  for (const int workers : {1, 2}) {
+    std::mutex mutex;
+    std::condition_variable changed;
+    bool second_done = false;
+    bool first_saw_second = false;
+    {
+      InferenceQueue queue(4, nullptr, {.workers = workers});
+      ASSERT_TRUE(queue.post([&](ForwardBatch::Seat) {
+        std::unique_lock lock(mutex);
+        first_saw_second = changed.wait_for(lock, std::chrono::seconds(workers == 1 ? 1 : 30),
+                                            [&] { return second_done; });
+      }));
+      ASSERT_TRUE(queue.post([&](ForwardBatch::Seat) {
+        {
+          std::lock_guard lock(mutex);
+          second_done = true;
+        }
+        changed.notify_all();
+      }));
+    }
+    EXPECT_EQ(first_saw_second, workers == 2) << workers << " worker(s)";
+    EXPECT_TRUE(second_done);
+  }
 }
 
 // four clients' steered requests sampled together: one network call per denoising step for all

@@ -27,6 +27,7 @@ struct ServerFlags {
   double idle_timeout_s = 300.0;
   int max_connections = 8;
   int max_queue = 8;
+  int inference_threads = 1;
   double max_staleness_ms = 0.0;
   std::string api_key;
   std::string api_key_file;
@@ -89,6 +90,9 @@ void add_server_flags(CLI::App& cmd, ServerFlags& o, const std::string& frame_de
   cmd.add_option("--max-queue", o.max_queue,
                  "requests waiting for inference (more are answered busy, close 1013)")
       ->capture_default_str();
+  cmd.add_option("--inference-threads", o.inference_threads,
+                 "requests (or batches) inferred at the same time, one core each")
+      ->capture_default_str();
   cmd.add_option("--max-staleness-ms", o.max_staleness_ms,
                  "refuse observations whose observation/unix_time_s is older (0: off)")
       ->capture_default_str();
@@ -119,6 +123,7 @@ serve::ServerConfig server_config(const ServerFlags& o, const std::string& frame
   config.idle_timeout_s = o.idle_timeout_s;
   config.max_connections = o.max_connections;
   config.max_queue = o.max_queue;
+  config.inference_threads = o.inference_threads;
   config.max_staleness_ms = o.max_staleness_ms;
   config.api_key = api_key(o);
   config.log = log_line;
@@ -129,10 +134,10 @@ serve::ServerConfig server_config(const ServerFlags& o, const std::string& frame
 void run_server(serve::PolicyServer& server, const serve::ServerConfig& config) {
   server.stop_on_signals();
   log_line(fmt::format(
-      "limits: frames up to {} bytes, {} connections, {} queued requests, batches of up to {}, "
-      "idle {} s{}{}",
+      "limits: frames up to {} bytes, {} connections, {} queued requests, batches of up to {} "
+      "on {} inference thread(s), idle {} s{}{}",
       server.max_frame_bytes(), config.max_connections, config.max_queue, config.max_batch,
-      config.idle_timeout_s,
+      config.inference_threads, config.idle_timeout_s,
       config.max_staleness_ms > 0
           ? fmt::format(", observations at most {} ms old", config.max_staleness_ms)
           : std::string(),

@@ -1,8 +1,9 @@
 #pragma once
-// The server's inference thread: jobs run in arrival order; up to `max_batch` of those waiting
+// The server's inference threads: jobs run in arrival order; up to `max_batch` of those waiting
 // run together, each on its own thread, with their network calls joined into one forward pass
-// per denoising step (ForwardBatch). A bounded number wait, and a job beyond the bound is refused
-// at once (the server answers "busy") instead of growing the queue.
+// per denoising step (ForwardBatch). With several workers, batches run side by side (one core
+// each). A bounded number wait, and a job beyond the bound is refused at once (the server answers
+// "busy") instead of growing the queue.
 
 #include <condition_variable>
 #include <cstddef>
@@ -10,6 +11,7 @@
 #include <functional>
 #include <mutex>
 #include <thread>
+#include <vector>
 
 #include "tandem/policy/forward_batch.hpp"
 
@@ -19,9 +21,10 @@ namespace tandem::serve {
 struct BatchOptions {
   int max_batch = 1;       ///< jobs sampled together (1: one at a time)
   double window_ms = 0.0;  ///< after the first job, wait this long for more (0: take the waiting)
+  int workers = 1;         ///< batches that run at the same time, each on its own thread
 };
 
-/// One worker thread with a bounded queue:
+/// Worker threads with one bounded queue:
 ///
 ///   InferenceQueue queue(8, &policy, {.max_batch = 4});
 ///   if (!queue.post([](ForwardBatch::Seat seat) { session.infer(message, std::move(seat)); }))
@@ -32,11 +35,11 @@ class InferenceQueue {
   /// their own errors.
   using Job = std::function<void(ForwardBatch::Seat)>;
 
-  /// Starts the thread; at most `capacity` (>= 1) jobs wait besides those running. Batches
+  /// Starts the workers; at most `capacity` (>= 1) jobs wait besides those running. Batches
   /// share `policy`'s network calls (it must outlive the queue; none: max_batch must be 1).
-  /// Throws ConfigError for a capacity or batch option out of range.
+  /// Throws ConfigError for a capacity, batch or worker option out of range.
   InferenceQueue(std::size_t capacity, const Policy* policy, BatchOptions batching = {});
-  /// Runs the jobs already queued, then joins the thread.
+  /// Runs the jobs already queued, then joins the workers.
   ~InferenceQueue();
   InferenceQueue(const InferenceQueue&) = delete;
   InferenceQueue& operator=(const InferenceQueue&) = delete;
@@ -60,7 +63,8 @@ class InferenceQueue {
   const BatchOptions batching_;
   std::uint64_t batched_ = 0;
   bool stopping_ = false;
-  std::thread thread_;
+  bool gathering_ = false;  // a worker waits out the batch window; the others wait for it
+  std::vector<std::thread> workers_;
 };
 
 }  // namespace tandem::serve

@@ -35,6 +35,9 @@ struct ServerConfig {
   /// Requests waiting for the inference thread; a request beyond it is refused with "busy" and
   /// close code 1013 (try again later) instead of growing the queue.
   int max_queue = 8;
+  /// Requests (or batches of them) inferred at the same time, each on its own thread: one core
+  /// each. Requests of one connection never overlap (the next is read after the reply).
+  int inference_threads = 1;
   /// Up to this many waiting requests are sampled together, one forward pass per denoising step
   /// for all of them (each keeps its RNG, steering and pull; replies equal one-at-a-time
   /// serving to float32 rounding, not bit for bit: docs/serve.md). 1: one at a time. Endpoints
