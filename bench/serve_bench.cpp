@@ -4,9 +4,9 @@
 //                         for an 8-D state plus two 224 x 224 x 3 images, from tandem's C++
 //                         RemotePolicy and an openpi-style Python client; requests/s with 4
 //                         Python clients at once
-//   batching [requests]   requests/s of 1 and 4 concurrent clients one at a time, in batches and
-//                         on two inference threads, side by side, unsteered and steered
-//                         (M = 16 + pull), state policy
+//   batching [requests]   requests/s of 1 and 4 concurrent clients (4 as threads of one process
+//                         and as 4 processes) one at a time, in batches and on two inference
+//                         threads, side by side, unsteered and steered (M = 16 + pull)
 //   hostile               a 50 MB list frame and a 64 MiB array against a state policy: time to
 //                         refusal and the server's peak memory, at the policy's frame size and
 //                         with the frame limit raised to 128 MiB (the decoder's own bounds)
@@ -157,11 +157,13 @@ int batching(int requests) {
       "| steering | clients | --inference-threads | --max-batch | --batch-window-ms | requests/s "
       "| / one at a time | policy time per request, median (ms) |\n"
       "|---|---|---|---|---|---|---|---|\n");
+  // four clients as threads of one Python process, then as four processes (robots of their own)
+  const std::vector<std::pair<int, std::string>> groups = {{1, ""}, {4, ""}, {4, " processes"}};
   for (const bool steered : {false, true}) {
     auto served = std::make_shared<const serve::ServedPolicy>(
         policy, steered ? std::optional<FkSteering>(steering) : std::nullopt,
         serve::ServeOptions{});
-    for (const int clients : {1, 4}) {
+    for (const auto& [clients, how] : groups) {
       double base = 0.0;
       for (const Setting& setting : settings) {
         serve::ServerConfig config;
@@ -169,13 +171,15 @@ int batching(int requests) {
         config.max_batch = setting.max_batch;
         config.batch_window_ms = setting.window_ms;
         const Serving serving(served, config);
-        const nlohmann::json r = client(fmt::format("throughput {} {} {}", serving.port(), clients,
-                                                    steered ? requests / 4 : requests));
+        const nlohmann::json r =
+            client(fmt::format("throughput {} {} {}{}", serving.port(), clients,
+                               steered ? requests / 4 : requests, how));
         const double rate = r["requests_per_s"].get<double>();
         if (base == 0.0) base = rate;
-        fmt::print("| {} | {} | {} | {} | {:g} | {:.1f} | {:.2f} | {:.1f} |\n",
-                   steered ? "M = 16 + pull" : "none", clients, setting.threads, setting.max_batch,
-                   setting.window_ms, rate, rate / base, r["policy_ms_median"].get<double>());
+        fmt::print("| {} | {}{} | {} | {} | {:g} | {:.1f} | {:.2f} | {:.1f} |\n",
+                   steered ? "M = 16 + pull" : "none", clients, how, setting.threads,
+                   setting.max_batch, setting.window_ms, rate, rate / base,
+                   r["policy_ms_median"].get<double>());
         std::fflush(stdout);
       }
     }

@@ -1,12 +1,15 @@
 """Client side of bench/serve_bench.cpp's hardening figures, against a tandem server on PORT:
 
-    serve_hardening.py throughput PORT CLIENTS REQUESTS   requests/s with CLIENTS clients at once
+    serve_hardening.py throughput PORT CLIENTS REQUESTS [processes]
+                                                          requests/s with CLIENTS clients at once
+                                                          (threads, or a process each)
     serve_hardening.py hostile PORT KIND                  time until a hostile frame is refused
     serve_hardening.py fuzz PORT SECONDS MIN_FRAMES       mutated frames until both bounds are met
 
 Each prints one JSON object on stdout. Frames are packed as openpi's msgpack_numpy does."""
 
 import json
+import multiprocessing
 import os
 import random
 import socket
@@ -23,25 +26,50 @@ import openpi_client as client  # noqa: E402
 from serve_roundtrip import make_observation  # noqa: E402
 
 
-def throughput(port, clients, requests):
-    done = [0] * clients
-    policy_ms = [[] for _ in range(clients)]
+def client_requests(port, c, requests, start=None):
+    """Client c's run: REQUESTS replies; the server's policy time of each (ms)."""
+    ws, metadata = client.connect(port)
+    obs = make_observation(metadata, np.random.default_rng(c))
+    if start is not None:
+        start.wait()
+    policy_ms = [client.infer(ws, obs)["policy_timing"]["infer_ms"] for _ in range(requests)]
+    ws.close()
+    return policy_ms
 
-    def run(c):
-        ws, metadata = client.connect(port)
-        obs = make_observation(metadata, np.random.default_rng(c))
-        for _ in range(requests):
-            policy_ms[c].append(client.infer(ws, obs)["policy_timing"]["infer_ms"])
-            done[c] += 1
-        ws.close()
 
+def client_process(port, c, requests, start, answers):
+    answers.put(client_requests(port, c, requests, start) + [time.monotonic()])
+
+
+def throughput(port, clients, requests, processes=False):
+    """Threads of this process, or one process per client (as robots on their own machines)."""
     for c in range(clients):  # warm-up, one request each
         ws, metadata = client.connect(port)
         client.infer(ws, make_observation(metadata, np.random.default_rng(c)))
         ws.close()
-    elapsed = client.run_concurrently(clients, run)
-    return {"requests_per_s": sum(done) / elapsed, "requests": sum(done),
-            "policy_ms_median": float(np.median(sum(policy_ms, [])))}
+    if processes:
+        start, answers = multiprocessing.Barrier(clients + 1), multiprocessing.Queue()
+        workers = [multiprocessing.Process(target=client_process,
+                                           args=(port, c, requests, start, answers))
+                   for c in range(clients)]
+        for w in workers:
+            w.start()
+        start.wait()
+        began = time.monotonic()
+        runs = [answers.get() for _ in workers]
+        for w in workers:
+            w.join()
+        elapsed = max(r.pop() for r in runs) - began
+    else:
+        runs = [None] * clients
+
+        def run(c):
+            runs[c] = client_requests(port, c, requests)
+
+        elapsed = client.run_concurrently(clients, run)
+    done = sum(len(r) for r in runs)
+    return {"requests_per_s": done / elapsed, "requests": done,
+            "policy_ms_median": float(np.median(sum(runs, [])))}
 
 
 def hostile_frame(kind):
@@ -139,7 +167,8 @@ def fuzz(port, seconds, min_frames):
 if __name__ == "__main__":
     mode, port = sys.argv[1], int(sys.argv[2])
     if mode == "throughput":
-        out = throughput(port, int(sys.argv[3]), int(sys.argv[4]))
+        out = throughput(port, int(sys.argv[3]), int(sys.argv[4]),
+                         len(sys.argv) > 5 and sys.argv[5] == "processes")
     elif mode == "hostile":
         out = hostile(port, sys.argv[3])
     else:
