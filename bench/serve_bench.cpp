@@ -27,9 +27,11 @@
 #include "tandem/core/error.hpp"
 #include "tandem/policy/threads.hpp"
 #include "tandem/policy/trainer.hpp"
+#include "tandem/runtime/openpi_client.hpp"
 #include "tandem/runtime/remote_policy.hpp"
 #include "tandem/serve/policy_server.hpp"
 #include "tandem/steering/fk_steering.hpp"
+#include "tandem/wire/msgpack_numpy.hpp"
 
 namespace tandem {
 namespace {
@@ -140,6 +142,70 @@ nlohmann::json client(const std::string& arguments) {
   return python_json("serve_hardening.py", arguments);
 }
 
+// an observation frame for what the server announces: strings, uint8 images of zeros, and a
+// robot at rest in every float field (as bench/serve_roundtrip.py's make_observation)
+std::string rest_observation(const nlohmann::json& metadata) {
+  wire::MessageWriter w;
+  const nlohmann::json& shapes = metadata.at("observation_shapes");
+  w.map(shapes.size());
+  for (const auto& [key, spec] : shapes.items()) {
+    w.key(key);
+    const std::string dtype = spec.at("dtype").get<std::string>();
+    const auto shape = spec.at("shape").get<std::vector<std::int64_t>>();
+    std::int64_t n = 1;
+    for (const std::int64_t d : shape) n *= d;
+    if (dtype == "str") {
+      w.string("hand over the screwdriver");
+    } else if (dtype == "|u1") {
+      w.array(wire::NdArray{dtype, shape, std::vector<std::uint8_t>(static_cast<std::size_t>(n))});
+    } else {
+      const std::vector<float> base = shape == std::vector<std::int64_t>{4}
+                                          ? std::vector<float>{0, 0, 0, 1}
+                                          : std::vector<float>{0.3F, 0, 0.4F, 0, 0, 0, 1, 1};
+      std::vector<float> values(static_cast<std::size_t>(n));
+      for (std::size_t i = 0; i < values.size(); ++i) values[i] = base[i % base.size()];
+      w.array(wire::NdArray::from_floats(values, shape));
+    }
+  }
+  return w.bytes();
+}
+
+// what serve_hardening.py's throughput measures, with tandem's own C++ client (what
+// `tandem run --remote` uses) on `clients` threads: requests/s and the median policy time
+nlohmann::json cpp_throughput(unsigned short port, int clients, int requests) {
+  const std::string url = fmt::format("ws://127.0.0.1:{}", port);
+  std::vector<std::vector<double>> policy_ms(static_cast<std::size_t>(clients));
+  std::vector<std::unique_ptr<OpenpiClient>> connections;
+  for (int c = 0; c < clients; ++c) {
+    connections.push_back(std::make_unique<OpenpiClient>(url));
+    (void)connections.back()->infer(rest_observation(connections.back()->metadata()));  // warm-up
+  }
+  const auto start = std::chrono::steady_clock::now();
+  std::vector<std::thread> threads;
+  for (int c = 0; c < clients; ++c) {
+    threads.emplace_back([&, c] {
+      OpenpiClient& connection = *connections[static_cast<std::size_t>(c)];
+      const std::string frame = rest_observation(connection.metadata());
+      for (int i = 0; i < requests; ++i) {
+        const std::string reply = connection.infer(frame);
+        const wire::Message m = wire::decode_message(
+            std::span(reinterpret_cast<const std::uint8_t*>(reply.data()), reply.size()));
+        policy_ms[static_cast<std::size_t>(c)].push_back(
+            std::get<double>(m.at("policy_timing/infer_ms")));
+      }
+    });
+  }
+  for (std::thread& t : threads) t.join();
+  const double elapsed =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  std::vector<double> all;
+  for (const auto& p : policy_ms) all.insert(all.end(), p.begin(), p.end());
+  std::nth_element(all.begin(), all.begin() + static_cast<std::ptrdiff_t>(all.size() / 2),
+                   all.end());
+  return {{"requests_per_s", static_cast<double>(all.size()) / elapsed},
+          {"policy_ms_median", all[all.size() / 2]}};
+}
+
 int batching(int requests) {
   set_compute_threads(1);
   const Policy policy = bench_policy(false);
@@ -157,8 +223,10 @@ int batching(int requests) {
       "| steering | clients | --inference-threads | --max-batch | --batch-window-ms | requests/s "
       "| / one at a time | policy time per request, median (ms) |\n"
       "|---|---|---|---|---|---|---|---|\n");
-  // four clients as threads of one Python process, then as four processes (robots of their own)
-  const std::vector<std::pair<int, std::string>> groups = {{1, ""}, {4, ""}, {4, " processes"}};
+  // four clients as threads of one Python process, as four processes (robots of their own), and
+  // as threads of tandem's C++ client (what a robot running `tandem run --remote` sends)
+  const std::vector<std::pair<int, std::string>> groups = {
+      {1, ""}, {4, ""}, {4, " processes"}, {4, " C++"}};
   for (const bool steered : {false, true}) {
     auto served = std::make_shared<const serve::ServedPolicy>(
         policy, steered ? std::optional<FkSteering>(steering) : std::nullopt,
@@ -171,9 +239,11 @@ int batching(int requests) {
         config.max_batch = setting.max_batch;
         config.batch_window_ms = setting.window_ms;
         const Serving serving(served, config);
+        const int n = steered ? requests / 4 : requests;
         const nlohmann::json r =
-            client(fmt::format("throughput {} {} {}{}", serving.port(), clients,
-                               steered ? requests / 4 : requests, how));
+            how == " C++"
+                ? cpp_throughput(serving.port(), clients, n)
+                : client(fmt::format("throughput {} {} {}{}", serving.port(), clients, n, how));
         const double rate = r["requests_per_s"].get<double>();
         if (base == 0.0) base = rate;
         fmt::print("| {} | {}{} | {} | {} | {:g} | {:.1f} | {:.2f} | {:.1f} |\n",
