@@ -25,6 +25,7 @@
 #include <thread>
 
 #include "tandem/core/error.hpp"
+#include "tandem/core/statistics.hpp"
 #include "tandem/policy/threads.hpp"
 #include "tandem/policy/trainer.hpp"
 #include "tandem/runtime/openpi_client.hpp"
@@ -32,11 +33,19 @@
 #include "tandem/serve/policy_server.hpp"
 #include "tandem/steering/fk_steering.hpp"
 #include "tandem/wire/msgpack_numpy.hpp"
+#include "tandem/wire/observation_schema.hpp"
 
 namespace tandem {
 namespace {
 
 constexpr int kSide = 224;
+
+// the robot at rest every request and window here shows: eef_pos, eef_quat (identity), gripper
+Eigen::RowVectorXf rest_state() {
+  Eigen::RowVectorXf s(kStateDim);
+  s << 0.3F, 0.0F, 0.4F, 0, 0, 0, 1, 1;
+  return s;
+}
 
 // windows of an 8-D robot state and two camera images, enough to build a policy of that shape
 WindowSet camera_windows(int count) {
@@ -48,7 +57,7 @@ WindowSet camera_windows(int count) {
   w.actions.resize(count, 16 * kStateDim);
   w.reference.resize(count, kStateDim);
   for (int i = 0; i < count; ++i) {
-    w.states.row(i) << 0.3F, 0.0F, 0.4F, 0, 0, 0, 1, 1;
+    w.states.row(i) = rest_state();
     w.reference.row(i) = w.states.row(i);
   }
   for (Eigen::Index i = 0; i < w.actions.size(); ++i)
@@ -142,31 +151,14 @@ nlohmann::json client(const std::string& arguments) {
   return python_json("serve_hardening.py", arguments);
 }
 
-// an observation frame for what the server announces: strings, uint8 images of zeros, and a
-// robot at rest in every float field (as bench/serve_roundtrip.py's make_observation)
+// bench_policy(false)'s observation (one frame of the rest state), encoded as
+// RemotePolicy encodes what `tandem run --remote` sends, for the schema the server announced
 std::string rest_observation(const nlohmann::json& metadata) {
+  PolicyObservation obs;
+  obs.states = rest_state();
+  obs.reference = RobotState::from_vector(rest_state().transpose().cast<double>());
   wire::MessageWriter w;
-  const nlohmann::json& shapes = metadata.at("observation_shapes");
-  w.map(shapes.size());
-  for (const auto& [key, spec] : shapes.items()) {
-    w.key(key);
-    const std::string dtype = spec.at("dtype").get<std::string>();
-    const auto shape = spec.at("shape").get<std::vector<std::int64_t>>();
-    std::int64_t n = 1;
-    for (const std::int64_t d : shape) n *= d;
-    if (dtype == "str") {
-      w.string("hand over the screwdriver");
-    } else if (dtype == "|u1") {
-      w.array(wire::NdArray{dtype, shape, std::vector<std::uint8_t>(static_cast<std::size_t>(n))});
-    } else {
-      const std::vector<float> base = shape == std::vector<std::int64_t>{4}
-                                          ? std::vector<float>{0, 0, 0, 1}
-                                          : std::vector<float>{0.3F, 0, 0.4F, 0, 0, 0, 1, 1};
-      std::vector<float> values(static_cast<std::size_t>(n));
-      for (std::size_t i = 0; i < values.size(); ++i) values[i] = base[i % base.size()];
-      w.array(wire::NdArray::from_floats(values, shape));
-    }
-  }
+  wire::ObservationSchema::from_metadata(metadata).encode(obs, "", w);
   return w.bytes();
 }
 
@@ -200,10 +192,8 @@ nlohmann::json cpp_throughput(unsigned short port, int clients, int requests) {
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   std::vector<double> all;
   for (const auto& p : policy_ms) all.insert(all.end(), p.begin(), p.end());
-  std::nth_element(all.begin(), all.begin() + static_cast<std::ptrdiff_t>(all.size() / 2),
-                   all.end());
   return {{"requests_per_s", static_cast<double>(all.size()) / elapsed},
-          {"policy_ms_median", all[all.size() / 2]}};
+          {"policy_ms_median", median(all)}};
 }
 
 int batching(int requests) {
