@@ -38,7 +38,7 @@ def client_requests(port, c, requests, start=None):
 
 
 def client_process(port, c, requests, start, answers):
-    answers.put(client_requests(port, c, requests, start) + [time.monotonic()])
+    answers.put((client_requests(port, c, requests, start), time.monotonic()))
 
 
 def throughput(port, clients, requests, processes=False):
@@ -56,10 +56,10 @@ def throughput(port, clients, requests, processes=False):
             w.start()
         start.wait()
         began = time.monotonic()
-        runs = [answers.get() for _ in workers]
+        runs, ends = zip(*[answers.get() for _ in workers])
         for w in workers:
             w.join()
-        elapsed = max(r.pop() for r in runs) - began
+        elapsed = max(ends) - began
     else:
         runs = [None] * clients
 

@@ -32,7 +32,7 @@ struct ServerConfig {
   /// answers pings; a peer that answers nothing at all is dropped as well.
   double idle_timeout_s = 300.0;
   int max_connections = 8;  ///< further websocket upgrades get HTTP 503
-  /// Requests waiting for the inference thread; a request beyond it is refused with "busy" and
+  /// Requests waiting for the inference threads; a request beyond it is refused with "busy" and
   /// close code 1013 (try again later) instead of growing the queue.
   int max_queue = 8;
   /// Requests (or batches of them) inferred at the same time, each on its own thread: one core
