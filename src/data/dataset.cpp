@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <array>
 #include <cstdio>
+#include <memory>
 #include <nlohmann/json.hpp>
 
 #include "tandem/core/action.hpp"
@@ -377,7 +378,7 @@ DatasetWriter::~DatasetWriter() {
   if (file_ >= 0) H5Fclose(file_);  // the .partial file keeps every completed episode
 }
 
-void DatasetWriter::append(const EpisodeRecord& e) {
+void DatasetWriter::append(const EpisodeRecord& e, Split split) {
   e.validate();
   const std::string name = fmt::format("demo_{}", count_);
   Handle data(H5Gopen2(file_, "data", H5P_DEFAULT), H5Gclose);
@@ -413,7 +414,7 @@ void DatasetWriter::append(const EpisodeRecord& e) {
   attr_number(demo, "seed", H5T_STD_U64LE, H5T_NATIVE_UINT64, e.seed);
   attr_bool(demo, "success", e.success);
   attr_number(demo, "progress", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, e.progress);
-  names_.push_back(name);
+  names_.emplace_back(name, split);
   frames_ += static_cast<std::int64_t>(n);
   ++count_;
   H5Fflush(file_, H5F_SCOPE_GLOBAL);
@@ -424,11 +425,12 @@ void DatasetWriter::close(int valid_every) {
   std::vector<std::string> train;
   std::vector<std::string> valid;
   for (std::size_t i = 0; i < names_.size(); ++i) {
-    (valid_every > 0 &&
-             i % static_cast<std::size_t>(valid_every) == static_cast<std::size_t>(valid_every - 1)
-         ? valid
-         : train)
-        .push_back(names_[i]);
+    const auto& [name, split] = names_[i];
+    const bool is_valid = split == Split::by_position
+                              ? valid_every > 0 && i % static_cast<std::size_t>(valid_every) ==
+                                                       static_cast<std::size_t>(valid_every - 1)
+                              : split == Split::valid;
+    (is_valid ? valid : train).push_back(name);
   }
   {
     Handle mask = group(file_, "mask");
@@ -498,6 +500,8 @@ Dataset::Dataset(const std::filesystem::path& path) : path_(path) {
 Dataset::~Dataset() {
   if (file_ >= 0) H5Fclose(file_);
 }
+
+bool Dataset::has_masks() const { return H5Lexists(file_, "mask", H5P_DEFAULT) > 0; }
 
 std::vector<std::string> Dataset::mask(const std::string& name) const {
   const std::string where = path_.string() + ": /mask";
@@ -641,6 +645,108 @@ void Dataset::read_image_frame(const std::string& demo, const std::string& key, 
   Handle memory_space(H5Screate_simple(1, &bytes, nullptr), H5Sclose);
   check(H5Dread(d, H5T_NATIVE_UINT8, memory_space, file_space, H5P_DEFAULT, out),
         "reading a frame of " + key);
+}
+
+namespace {
+
+// the cameras of a demo and their frame size, for the check that every merged demo has the same
+std::map<std::string, std::pair<int, int>> cameras_of(const EpisodeRecord& e) {
+  std::map<std::string, std::pair<int, int>> cameras;
+  for (const auto& [key, images] : e.images) cameras[key] = {images.height, images.width};
+  return cameras;
+}
+
+std::string describe(const std::map<std::string, std::pair<int, int>>& cameras) {
+  if (cameras.empty()) return "no cameras";
+  std::vector<std::string> parts;
+  for (const auto& [key, size] : cameras)
+    parts.push_back(fmt::format("{} {} x {}", key, size.first, size.second));
+  return fmt::format("{}", fmt::join(parts, ", "));
+}
+
+// throws when `b`'s file-level metadata differs from `a`'s in what training and rollouts rely on
+void check_same_kind(const Dataset& a, const Dataset& b) {
+  const auto differ = [&](const std::string& field, const std::string& va, const std::string& vb) {
+    throw DataError(fmt::format(
+        "{} and {} cannot be merged: /data attribute '{}' differs ({} vs {}); merge recordings "
+        "of one task made with the same settings",
+        a.path().string(), b.path().string(), field, va, vb));
+  };
+  const DatasetInfo& x = a.info();
+  const DatasetInfo& y = b.info();
+  if (x.task != y.task) differ("task", x.task, y.task);
+  if (x.fps != y.fps) differ("fps", fmt::format("{}", x.fps), fmt::format("{}", y.fps));
+  if (nlohmann::json::parse(x.env_config_json) != nlohmann::json::parse(y.env_config_json))
+    differ("env_args", x.env_config_json, y.env_config_json);
+  if (x.phase_codes != y.phase_codes)
+    differ("phase_names", codes_json(x.phase_codes).dump(), codes_json(y.phase_codes).dump());
+  if (x.robot_phase_codes != y.robot_phase_codes) {
+    differ("robot_phase_names", codes_json(x.robot_phase_codes).dump(),
+           codes_json(y.robot_phase_codes).dump());
+  }
+}
+
+// appends every demo of `sources` to `writer`, checking that all have the first demo's cameras
+void append_all(const std::vector<std::unique_ptr<Dataset>>& sources, DatasetWriter& writer,
+                int total, const std::function<void(int, int)>& on_demo) {
+  std::map<std::string, std::pair<int, int>> cameras;
+  std::string first_demo;
+  for (const auto& source : sources) {
+    // an interrupted recording's demos are split by their place in the merged file
+    const bool masked = source->has_masks();
+    const std::vector<std::string> valid =
+        masked ? source->mask("valid") : std::vector<std::string>{};
+    for (const std::string& demo : source->demos()) {
+      const EpisodeRecord e = source->read(demo, true);
+      const std::string where = fmt::format("{}: /data/{}", source->path().string(), demo);
+      if (first_demo.empty()) {
+        cameras = cameras_of(e);
+        first_demo = where;
+      } else if (cameras_of(e) != cameras) {
+        throw DataError(
+            fmt::format("{} has {}, but {} has {}: a merged dataset needs one set of "
+                        "cameras at one image size",
+                        where, describe(cameras_of(e)), first_demo, describe(cameras)));
+      }
+      const bool is_valid = std::find(valid.begin(), valid.end(), demo) != valid.end();
+      writer.append(e, !masked    ? DatasetWriter::Split::by_position
+                       : is_valid ? DatasetWriter::Split::valid
+                                  : DatasetWriter::Split::train);
+      if (on_demo) on_demo(writer.episodes(), total);
+    }
+  }
+}
+
+}  // namespace
+
+int merge_datasets(const std::vector<std::filesystem::path>& inputs,
+                   const std::filesystem::path& out, bool overwrite,
+                   const std::function<void(int, int)>& on_demo) {
+  if (inputs.empty()) throw DataError(out.string() + ": no datasets to merge");
+  std::vector<std::unique_ptr<Dataset>> sources;
+  int total = 0;
+  for (const std::filesystem::path& input : inputs) {
+    std::error_code ec;
+    if (std::filesystem::exists(out, ec) && std::filesystem::equivalent(input, out, ec)) {
+      throw DataError(
+          fmt::format("{}: the output is also an input; choose another output", out.string()));
+    }
+    sources.push_back(std::make_unique<Dataset>(input));
+    check_same_kind(*sources.front(), *sources.back());
+    total += static_cast<int>(sources.back()->demos().size());
+  }
+  auto writer = std::make_unique<DatasetWriter>(out, sources.front()->info(), overwrite);
+  try {
+    append_all(sources, *writer, total, on_demo);
+  } catch (...) {
+    // the inputs are intact: a half-merged file would only block the next try
+    writer.reset();
+    std::error_code ec;
+    std::filesystem::remove(out.string() + ".partial", ec);
+    throw;
+  }
+  writer->close();
+  return writer->episodes();
 }
 
 }  // namespace tandem

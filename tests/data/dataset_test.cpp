@@ -317,6 +317,94 @@ TEST(DatasetWriter, NeverReplacesARecordingUnlessAskedTo) {
   EXPECT_EQ(Dataset(path).demos().size(), 2u);
 }
 
+TEST(MergeDatasets, JoinsRecordingsInOrderAndEveryDemoKeepsItsMask) {
+  const std::string dir = test::temp_dir();
+  {
+    DatasetWriter a(dir + "/a.h5", info());
+    for (int d = 0; d < 3; ++d) a.append(episode(10 + d, static_cast<float>(d)));
+    a.close(2);  // a: demo_1 valid
+    DatasetWriter b(dir + "/b.h5", info());
+    for (int d = 0; d < 4; ++d) b.append(episode(20 + d, 10.0f + static_cast<float>(d)));
+    b.close(4);  // b: demo_3 valid
+  }
+  std::vector<std::pair<int, int>> progress;
+  EXPECT_EQ(merge_datasets({dir + "/a.h5", dir + "/b.h5"}, dir + "/all.h5", false,
+                           [&](int done, int total) { progress.emplace_back(done, total); }),
+            7);
+  EXPECT_EQ(progress.back(), std::make_pair(7, 7));
+  const Dataset all(dir + "/all.h5");
+  ASSERT_EQ(all.demos().size(), 7u);
+  EXPECT_EQ(all.mask("valid"), (std::vector<std::string>{"demo_1", "demo_6"}));
+  EXPECT_EQ(all.mask("train").size(), 5u);
+  // b's demo_2 is the merged demo_5, every array and attribute included
+  const EpisodeRecord original = episode(22, 12.0f);
+  const EpisodeRecord back = all.read("demo_5", true);
+  EXPECT_EQ(back.timestamps, original.timestamps);
+  EXPECT_EQ(back.actions, original.actions);
+  EXPECT_EQ(back.obs.at("eef_pos"), original.obs.at("eef_pos"));
+  EXPECT_EQ(back.images.at("scene_image").pixels, original.images.at("scene_image").pixels);
+  EXPECT_EQ(back.profile, "train-1");
+  EXPECT_EQ(back.seed, 42u);
+  // h5py sees one file of 7 demos, images still chunked frame by frame and compressed
+  const nlohmann::json layout = test::run_oracle({{"op", "h5_layout"}, {"path", dir + "/all.h5"}});
+  EXPECT_EQ(layout["data_attrs"]["total"], 10 + 11 + 12 + 20 + 21 + 22 + 23);
+  EXPECT_EQ(layout["datasets"]["data/demo_6/obs/scene_image"]["shape"],
+            nlohmann::json::array({23, 4, 5, 3}));
+  EXPECT_EQ(layout["datasets"]["data/demo_6/obs/scene_image"]["chunks"],
+            nlohmann::json::array({1, 4, 5, 3}));
+  EXPECT_EQ(layout["datasets"]["data/demo_6/obs/scene_image"]["compression"], "gzip");
+  EXPECT_EQ(layout["valid"], nlohmann::json::array({"demo_1", "demo_6"}));
+
+  // an interrupted recording (no masks) is split by position in the merged file
+  {
+    DatasetWriter c(dir + "/c.h5", info());
+    for (int d = 0; d < 3; ++d) c.append(episode(10, 0.0f));
+  }  // never closed: c.h5.partial
+  merge_datasets({dir + "/c.h5.partial", dir + "/a.h5"}, dir + "/partial.h5");
+  // c's demos by position (demo_9, demo_19, ... would be valid: none here), a's demo_1 -> demo_4
+  EXPECT_EQ(Dataset(dir + "/partial.h5").mask("valid"), (std::vector<std::string>{"demo_4"}));
+}
+
+TEST(MergeDatasets, RefusesRecordingsThatDoNotBelongTogether) {
+  const std::string dir = test::temp_dir();
+  const auto write = [&](const std::string& name, const DatasetInfo& i, int height) {
+    DatasetWriter w(dir + "/" + name, i);
+    EpisodeRecord e = episode(10, 0.0f);
+    e.images["scene_image"].height = height;
+    e.images["scene_image"].width = 20 / height;
+    w.append(e);
+    w.close();
+  };
+  write("a.h5", info(), 4);
+  DatasetInfo other_rate = info();
+  other_rate.fps = 15.0;
+  write("rate.h5", other_rate, 4);
+  write("size.h5", info(), 2);  // 2 x 10 frames instead of 4 x 5
+  const auto message = [&](const std::string& second) {
+    try {
+      merge_datasets({dir + "/a.h5", dir + "/" + second}, dir + "/out-" + second);
+    } catch (const DataError& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_EQ(message("rate.h5"), dir + "/a.h5 and " + dir +
+                                    "/rate.h5 cannot be merged: /data attribute 'fps' differs (20 "
+                                    "vs 15); merge recordings of one task made with the same "
+                                    "settings");
+  EXPECT_EQ(message("size.h5"), dir + "/size.h5: /data/demo_0 has scene_image 2 x 10, but " + dir +
+                                    "/a.h5: /data/demo_0 has scene_image 4 x 5: a merged dataset "
+                                    "needs one set of cameras at one image size");
+  EXPECT_FALSE(std::filesystem::exists(dir + "/out-rate.h5"));
+  EXPECT_FALSE(std::filesystem::exists(dir + "/out-size.h5"));
+  EXPECT_FALSE(std::filesystem::exists(dir + "/out-size.h5.partial"));  // nothing half-merged
+  // the output is never one of the inputs, and an existing output is kept
+  EXPECT_THROW(merge_datasets({dir + "/a.h5"}, dir + "/a.h5", true), DataError);
+  EXPECT_THROW(merge_datasets({dir + "/a.h5"}, dir + "/rate.h5"), DataError);
+  EXPECT_EQ(Dataset(dir + "/rate.h5").info().fps, 15.0);
+  EXPECT_THROW(merge_datasets({}, dir + "/none.h5"), DataError);
+}
+
 TEST(Leakage, HandWorkedWindows) {
   // 20 Hz frames: waiting (3) for 10 frames, then moving (4); windows every 2 frames, T_p = 3
   // cover i, i+2, i+4: the windows at 0, 2, 4 stay waiting, those at 6 and 8 reach frame 10+

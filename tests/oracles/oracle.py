@@ -107,7 +107,9 @@ def h5_layout(req):
         def visit(name, obj):
             if isinstance(obj, h5py.Dataset):
                 out["datasets"][name] = {"dtype": obj.dtype.str if obj.dtype.kind != "O" else "object",
-                                         "shape": list(obj.shape)}
+                                         "shape": list(obj.shape),
+                                         "chunks": list(obj.chunks) if obj.chunks else None,
+                                         "compression": obj.compression}
             else:
                 out["groups"][name] = True
             out["attrs"][name] = {k: (v.item() if hasattr(v, "item") else v) for k, v in obj.attrs.items()}

@@ -1,10 +1,12 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <filesystem>
 #include <map>
 #include <nlohmann/json.hpp>
 
 #include "commands.hpp"
+#include "progress.hpp"
 #include "tandem/core/error.hpp"
 #include "tandem/data/dataset.hpp"
 #include "tandem/data/leakage.hpp"
@@ -82,10 +84,10 @@ void run_info(const InfoOptions& o) {
   const int stride = window_stride(info, o.policy_hz);
   fmt::print("{}: task {}, {} episodes at {} Hz\n", o.file, info.task, dataset.demos().size(),
              info.fps);
-  try {
+  if (dataset.has_masks()) {
     fmt::print("  train {}  valid {}\n", dataset.mask("train").size(),
                dataset.mask("valid").size());
-  } catch (const DataError&) {
+  } else {
     fmt::print("  no /mask (not closed: a .partial recording?)\n");
   }
   double total = 0.0;
@@ -150,10 +152,29 @@ void run_info(const InfoOptions& o) {
   }
 }
 
+struct MergeOptions {
+  std::vector<std::string> inputs;
+  std::string out;
+  bool overwrite = false;
+};
+
+void run_merge(const MergeOptions& o) {
+  const std::vector<std::filesystem::path> inputs(o.inputs.begin(), o.inputs.end());
+  Progress progress("merging", 0);
+  const int demos = merge_datasets(inputs, o.out, o.overwrite, [&](int done, int total) {
+    progress.set_total(total);
+    progress.update(done);
+  });
+  progress.finish();
+  const Dataset merged(o.out);
+  fmt::print("{} demos from {} files ({} train, {} valid) -> {}\n", demos, inputs.size(),
+             merged.mask("train").size(), merged.mask("valid").size(), o.out);
+}
+
 }  // namespace
 
 void add_dataset_command(CLI::App& app) {
-  CLI::App* cmd = app.add_subcommand("dataset", "Inspect a dataset file");
+  CLI::App* cmd = app.add_subcommand("dataset", "Inspect or merge dataset files");
   cmd->require_subcommand(1);
   // both subcommands read a file and cut it into training windows
   const auto add = [cmd](const char* name, const char* help, void (*run)(const InfoOptions&)) {
@@ -171,6 +192,15 @@ void add_dataset_command(CLI::App& app) {
   add("info", "Episodes, durations, phases and action leakage", run_info);
   add("leakage", "Share of waiting windows whose chunk crosses the next transition, by type",
       run_leakage);
+  auto merge = std::make_shared<MergeOptions>();
+  CLI::App* sub = cmd->add_subcommand(
+      "merge", "Join recordings made in parallel into one dataset; every demo keeps its mask");
+  sub->add_option("inputs", merge->inputs, "datasets (.h5), in the order their demos are wanted")
+      ->required()
+      ->check(CLI::ExistingFile);
+  sub->add_option("--out", merge->out, "the merged dataset (.h5)")->required();
+  sub->add_flag("--overwrite", merge->overwrite, "replace an existing --out file");
+  sub->callback([merge] { run_merge(*merge); });
 }
 
 }  // namespace tandem::cli

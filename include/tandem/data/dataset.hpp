@@ -5,6 +5,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <map>
 #include <string>
 #include <vector>
@@ -35,10 +36,17 @@ class DatasetWriter {
   DatasetWriter(const DatasetWriter&) = delete;
   DatasetWriter& operator=(const DatasetWriter&) = delete;
 
+  /// Which mask an appended demo is listed in.
+  enum class Split {
+    by_position,  ///< decided by close(valid_every) from the demo's index
+    train,
+    valid,
+  };
+
   /// Appends /data/demo_<n>; throws DataError when the episode is inconsistent.
-  void append(const EpisodeRecord& episode);
-  /// Writes /mask/train and /mask/valid (every `valid_every`-th demo is a validation demo),
-  /// closes the file and renames it into place.
+  void append(const EpisodeRecord& episode, Split split = Split::by_position);
+  /// Writes /mask/train and /mask/valid (every `valid_every`-th demo appended by position is a
+  /// validation demo), closes the file and renames it into place.
   void close(int valid_every = 10);
   /// Episodes written so far.
   [[nodiscard]] int episodes() const { return count_; }
@@ -48,7 +56,7 @@ class DatasetWriter {
   std::filesystem::path partial_;
   long long file_ = -1;  // hid_t
   int count_ = 0;
-  std::vector<std::string> names_;
+  std::vector<std::pair<std::string, Split>> names_;
   std::int64_t frames_ = 0;  // frames in all appended episodes, for /data's `total`
 };
 
@@ -74,6 +82,8 @@ class Dataset {
   [[nodiscard]] const DatasetInfo& info() const { return info_; }
   /// Demo names (demo_0, demo_1, ...) in numeric order.
   [[nodiscard]] const std::vector<std::string>& demos() const { return demos_; }
+  /// Whether the file has /mask (an interrupted recording's .partial file has none).
+  [[nodiscard]] bool has_masks() const;
   /// Names listed in /mask/<name> ("train" or "valid"); throws DataError if absent.
   [[nodiscard]] std::vector<std::string> mask(const std::string& name) const;
   /// Reads one demo completely (images included when `with_images`); throws DataError naming the
@@ -93,5 +103,15 @@ class Dataset {
   DatasetInfo info_;
   std::vector<std::string> demos_;
 };
+
+/// Copies every demo of `inputs`, in order, into a new dataset `out` (demo_0, demo_1, ...), each
+/// keeping the train / valid mask it had and all its arrays and attributes: several recordings
+/// made in parallel become one training set. Throws DataError naming the files and the field when
+/// the inputs differ in task, rate, simulator settings, phase codes or cameras and image sizes,
+/// and refuses an existing `out` unless `overwrite`. `on_demo(done, total)` reports progress.
+/// Returns the number of demos written.
+int merge_datasets(const std::vector<std::filesystem::path>& inputs,
+                   const std::filesystem::path& out, bool overwrite = false,
+                   const std::function<void(int, int)>& on_demo = {});
 
 }  // namespace tandem
