@@ -1,24 +1,42 @@
 #!/bin/sh
 # Policies from pixels on 100 simulated Mini-Chair demos (the vision issue; docs/results.md
-# "Policies from pixels"): record both cameras at 84 px, train dit-vision (and flow-vision with
-# MODELS="dit-vision flow-vision"), open-loop error on the validation windows against the
-# mean-action baseline, and 10 closed-loop episodes each with a training and a held-out profile at
-# T_a 8 (the two profiles run in parallel). Recording takes ~90 min and 10 000 training steps
-# ~2.8 h per model on one core; STEPS=5000 halves the training.
+# "Policies from pixels"): record both cameras at 64 px in two processes at once (seeds 0 and 1,
+# 50 demos each, ~12 min) and merge them, train dit-vision on 2 ranks (30 000 steps, ~1 h here;
+# an interrupted run resumes from its last checkpoint), open-loop error on the validation windows
+# against the mean-action baseline, 10 closed-loop episodes each with a training and a held-out
+# profile at T_a 8, and the false-commitment study from pixels (findings i and ii) with the state
+# study's basins: fitted, as bench/studies.sh fits them, on 100 state demos of seed 0.
+# MODELS="dit-vision flow-vision" trains both; STEPS changes the length.
 # Usage: bench/vision_quality.sh [build dir] [work dir]
 set -eu
 BUILD=${1:-build/default}
-WORK=${2:-bench-results/vision-quality}
+WORK=${2:-bench-results/vision64}
 TANDEM=${TANDEM:-$BUILD/tools/tandem/tandem}
-STEPS=${STEPS:-10000}
+STEPS=${STEPS:-30000}
 MODELS=${MODELS:-dit-vision}
 mkdir -p "$WORK"
-[ -f "$WORK/demos.h5" ] || "$TANDEM" record --task mini-chair --episodes 100 --seed 0 \
-  --cameras scene,wrist --image-size 84 --out "$WORK/demos.h5"
+if [ ! -f "$WORK/demos.h5" ]; then
+  for seed in 0 1; do
+    [ -f "$WORK/demos-$seed.h5" ] || "$TANDEM" record --task mini-chair --episodes 50 \
+      --seed $seed --cameras scene,wrist --image-size 64 --out "$WORK/demos-$seed.h5" \
+      --overwrite > "$WORK/record-$seed.log" 2>&1 &
+  done
+  wait
+  "$TANDEM" dataset merge "$WORK/demos-0.h5" "$WORK/demos-1.h5" --out "$WORK/demos.h5"
+fi
+if [ ! -f "$WORK/basins.json" ]; then
+  [ -f "$WORK/state-demos.h5" ] || "$TANDEM" record --task mini-chair --episodes 100 \
+    --profiles train --seed 0 --out "$WORK/state-demos.h5" --overwrite
+  "$TANDEM" basins --dataset "$WORK/state-demos.h5" --out "$WORK/basins.json"
+fi
+# what the policy sees around the person's first readiness signals
+/usr/bin/python3 bench/vision_frames.py "$WORK/demos.h5" demo_0 "$WORK/signals-64px.png"
 for model in $MODELS; do
-  # frames in memory (3.3 GB for these 100 demos) train ~1.5x faster than through the cache
-  [ -f "$WORK/$model/latest" ] || "$TANDEM" train --config configs/$model.yaml \
-    --dataset "$WORK/demos.h5" --out "$WORK/$model" --steps "$STEPS" --set train.image_cache_mb=0
+  resume=""
+  [ -f "$WORK/$model/latest" ] && resume=--resume
+  # frames in memory (~2 GB per rank at 64 px) train faster than through the cache
+  "$TANDEM" train --config configs/$model.yaml --dataset "$WORK/demos.h5" --out "$WORK/$model" \
+    --steps "$STEPS" --nproc 2 $resume --set train.image_cache_mb=0
   echo "== $model: open loop"
   "$TANDEM" evaluate --policy "$WORK/$model" --dataset "$WORK/demos.h5" --max-windows 1000
   echo "== $model: closed loop, train-1 (seed 5000) and held-out-1 (seed 6000), T_a 8"
@@ -28,4 +46,7 @@ for model in $MODELS; do
     --t-exec 8 --seed 6000 --out "$WORK/$model-held-out-1.h5" > "$WORK/$model-held-out-1.log" 2>&1
   wait
   cat "$WORK/$model-train-1.log" "$WORK/$model-held-out-1.log"
+  echo "== $model: false commitments from pixels (T_a 4 / 8 / 12 / 16, 4 idle trials of 300 s)"
+  "$TANDEM" study false-commitments --policy "$WORK/$model" --basins "$WORK/basins.json" \
+    --conditions speed,speed+steer+pull --trials 4 --out "$WORK/$model-false-commitments"
 done

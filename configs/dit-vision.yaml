@@ -1,16 +1,17 @@
 # DiT noise-prediction policy from pixels (docs/policies.md "Policies from pixels"): two RGB cameras
 # and proprioception, as the paper's robot sees. Record its data with
-#   tandem record --cameras scene,wrist --image-size 84 ...
+#   tandem record --cameras scene,wrist --image-size 64 ...
 # The camera encoder follows Diffusion Policy's image recipe (ResNet trunk with GroupNorm,
-# spatial-softmax keypoints, random 76 x 76 crops of the 84 x 84 frames in training, the centre
-# crop at inference) at a quarter of ResNet-18's width: its two encoders take about 1 s per step
-# of batch 64 on one core here, width 32 2.8x that and ResNet-18's full width 13 s
-# (docs/benchmarks.md "Policies from pixels"); 64 px frames would halve the cost.
+# spatial-softmax keypoints, random 58 x 58 crops of the 64 x 64 frames in training, the centre
+# crop at inference; robomimic crops 76 of 84, the same 0.9) at a quarter of ResNet-18's width.
+# 64 px rather than robomimic's 84: the person's reaching arm, the readiness cue, is still ~10 x 2
+# pixels of the scene camera (docs/results/vision/signals-64px.png), and a training step costs
+# about half (docs/benchmarks.md "Policies from pixels"); width 32 costs 2.8x width 16.
 name: dit-vision
 policy:
   model: {type: dit, hidden: 64, heads: 4, encoder_layers: 1, decoder_layers: 3, mlp_ratio: 4,
           vision: {width: 16, blocks: [2, 2, 2, 2], keypoints: 32, features: 64,
-                   crop_height: 76, crop_width: 76}}
+                   crop_height: 58, crop_width: 58}}
   obs_horizon: 2
   t_pred: 16
   policy_rate_hz: 10

@@ -232,7 +232,7 @@ TEST(PolicyConfig, YamlPresetsOverridesAndUnknownFields) {
     EXPECT_EQ(v.policy.window.image_keys, (std::vector<std::string>{"scene_image", "wrist_image"}));
     EXPECT_EQ(v.policy.window.state_keys,
               (std::vector<std::string>{"eef_pos", "eef_quat", "gripper"}));
-    EXPECT_EQ(v.policy.model.vision.crop_height, 76);
+    EXPECT_EQ(v.policy.model.vision.crop_height, 58);
     EXPECT_EQ(run_config_from_json(to_json(v)).policy.model.vision.blocks,
               (std::vector<int>{2, 2, 2, 2}));
   }
