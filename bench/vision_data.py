@@ -4,8 +4,8 @@ peak RSS of `tandem train` with camera frames in memory vs read on demand, for 1
 Mini-Chair demos with both cameras, and samples/s with 1 and 2 data-parallel ranks.
 
 Usage: bench/vision_data.py BUILD_DIR WORK_DIR [memory,ranks]   (WORK_DIR/demos.h5: 100 demos recorded with
-`tandem record --cameras scene,wrist --image-size 84`; the 300-demo file repeats them 3 times,
-which is the same for memory as 300 recordings)."""
+`tandem record --cameras scene,wrist --image-size 64`, bench/vision_quality.sh's; the 300-demo
+file repeats them 3 times, which is the same for memory as 300 recordings)."""
 import os
 import re
 import subprocess
@@ -73,8 +73,11 @@ if "memory" in parts:
                 vision + ["--dataset", path, "--steps", "10", "--set",
                           f"train.image_cache_mb={cache}"])
 for ranks in ((1, 2) if "ranks" in parts else ()):
-    run(f"dit-vision 100 demos, {ranks} rank(s)",
-        vision + ["--dataset", demos100, "--steps", "30", "--nproc", str(ranks)])
+    for cache in (0, 512):
+        where = "in memory" if cache == 0 else f"cache {cache} MiB"
+        run(f"dit-vision 100 demos, frames {where}, {ranks} rank(s)",
+            vision + ["--dataset", demos100, "--steps", "300", "--nproc", str(ranks),
+                      "--set", "train.log_every=25", "--set", f"train.image_cache_mb={cache}"])
     run(f"dit-small (state) 100 demos, {ranks} rank(s)",
         ["--config", "configs/dit-small.yaml", "--dataset", demos100, "--steps", "300",
          "--set", "train.log_every=50", "--nproc", str(ranks)])
