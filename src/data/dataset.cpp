@@ -725,11 +725,16 @@ int merge_datasets(const std::vector<std::filesystem::path>& inputs,
   if (inputs.empty()) throw DataError(out.string() + ": no datasets to merge");
   std::vector<std::unique_ptr<Dataset>> sources;
   int total = 0;
+  // the writer replaces `out` and writes `<out>.partial`: neither may be an input
+  const std::filesystem::path partial = out.string() + ".partial";
   for (const std::filesystem::path& input : inputs) {
-    std::error_code ec;
-    if (std::filesystem::exists(out, ec) && std::filesystem::equivalent(input, out, ec)) {
-      throw DataError(
-          fmt::format("{}: the output is also an input; choose another output", out.string()));
+    for (const std::filesystem::path& written : {out, partial}) {
+      std::error_code ec;
+      if (std::filesystem::exists(written, ec) && std::filesystem::equivalent(input, written, ec)) {
+        throw DataError(
+            fmt::format("{}: the merge would write over its input {}; choose another output file",
+                        out.string(), input.string()));
+      }
     }
     sources.push_back(std::make_unique<Dataset>(input));
     check_same_kind(*sources.front(), *sources.back());
@@ -742,7 +747,7 @@ int merge_datasets(const std::vector<std::filesystem::path>& inputs,
     // the inputs are intact: a half-merged file would only block the next try
     writer.reset();
     std::error_code ec;
-    std::filesystem::remove(out.string() + ".partial", ec);
+    std::filesystem::remove(partial, ec);
     throw;
   }
   writer->close();

@@ -363,6 +363,9 @@ TEST(MergeDatasets, JoinsRecordingsInOrderAndEveryDemoKeepsItsMask) {
   merge_datasets({dir + "/c.h5.partial", dir + "/a.h5"}, dir + "/partial.h5");
   // c's demos by position (demo_9, demo_19, ... would be valid: none here), a's demo_1 -> demo_4
   EXPECT_EQ(Dataset(dir + "/partial.h5").mask("valid"), (std::vector<std::string>{"demo_4"}));
+  // merging an interrupted recording into its own name would write over the .partial it reads
+  EXPECT_THROW(merge_datasets({dir + "/c.h5.partial"}, dir + "/c.h5", true), DataError);
+  EXPECT_EQ(Dataset(dir + "/c.h5.partial").demos().size(), 3u);
 }
 
 TEST(MergeDatasets, RefusesRecordingsThatDoNotBelongTogether) {
