@@ -4,6 +4,7 @@ from pixels"): for the first signals of one recorded demo, the scene and wrist f
 at, and 1 s after the signal, exactly as recorded (no resampling; shown 4x with nearest-neighbour
 pixels), as one PNG. Usage: bench/vision_frames.py DATASET DEMO OUT.png [SIGNALS]"""
 import json
+import os
 import struct
 import sys
 import zlib
@@ -24,7 +25,6 @@ def write_png(pixels, path):
     with open(path + ".partial", "wb") as f:
         f.write(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) +
                 chunk(b"IDAT", zlib.compress(raw, 9)) + chunk(b"IEND", b""))
-    import os
     os.replace(path + ".partial", path)
 
 

@@ -505,7 +505,7 @@ bool Dataset::has_masks() const { return H5Lexists(file_, "mask", H5P_DEFAULT) >
 
 std::vector<std::string> Dataset::mask(const std::string& name) const {
   const std::string where = path_.string() + ": /mask";
-  if (H5Lexists(file_, "mask", H5P_DEFAULT) <= 0) throw DataError(where + " is missing");
+  if (!has_masks()) throw DataError(where + " is missing");
   Handle mask(H5Gopen2(file_, "mask", H5P_DEFAULT), H5Gclose);
   return read_strings(mask, name, where);
 }
