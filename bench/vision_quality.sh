@@ -6,7 +6,8 @@
 # against the mean-action baseline, 10 closed-loop episodes each with a training and a held-out
 # profile at T_a 8, and the false-commitment study from pixels (findings i and ii) with the state
 # study's basins: fitted, as bench/studies.sh fits them, on 100 state demos of seed 0.
-# MODELS="dit-vision flow-vision" trains both; STEPS changes the length.
+# MODELS="dit-vision flow-vision" trains both; STEPS changes the length; SEEDS="0 1 2 3" records
+# 50 demos per seed (200 here; a work dir per demo count, e.g. bench-results/vision64-200).
 # Usage: bench/vision_quality.sh [build dir] [work dir]
 set -eu
 BUILD=${1:-build/default}
@@ -14,15 +15,19 @@ WORK=${2:-bench-results/vision64}
 TANDEM=${TANDEM:-$BUILD/tools/tandem/tandem}
 STEPS=${STEPS:-30000}
 MODELS=${MODELS:-dit-vision}
+SEEDS=${SEEDS:-0 1}
 mkdir -p "$WORK"
 if [ ! -f "$WORK/demos.h5" ]; then
-  for seed in 0 1; do
-    [ -f "$WORK/demos-$seed.h5" ] || "$TANDEM" record --task mini-chair --episodes 50 \
-      --seed $seed --cameras scene,wrist --image-size 64 --out "$WORK/demos-$seed.h5" \
-      --overwrite > "$WORK/record-$seed.log" 2>&1 &
-  done
-  wait
-  "$TANDEM" dataset merge "$WORK/demos-0.h5" "$WORK/demos-1.h5" --out "$WORK/demos.h5"
+  # two recordings at a time, one per core
+  for seed in $SEEDS; do
+    [ -f "$WORK/demos-$seed.h5" ] || echo "$seed"
+  done | xargs -r -P 2 -I SEED sh -c "\"$TANDEM\" record --task mini-chair --episodes 50 \
+    --seed SEED --cameras scene,wrist --image-size 64 --out \"$WORK/demos-SEED.h5\" \
+    --overwrite > \"$WORK/record-SEED.log\" 2>&1"
+  parts=""
+  for seed in $SEEDS; do parts="$parts $WORK/demos-$seed.h5"; done
+  # shellcheck disable=SC2086 # one argument per recording
+  "$TANDEM" dataset merge $parts --out "$WORK/demos.h5"
 fi
 if [ ! -f "$WORK/basins.json" ]; then
   [ -f "$WORK/state-demos.h5" ] || "$TANDEM" record --task mini-chair --episodes 100 \

@@ -11,6 +11,7 @@ import os
 import re
 import subprocess
 import sys
+import tempfile
 
 CHECK = """<!DOCTYPE html><html><head><meta charset="utf-8"></head><body>
 <iframe id="f" src="index.html" width="1200" height="900"></iframe>
@@ -59,15 +60,17 @@ def render(page):
     check = os.path.join(folder, "render-check.html")
     with open(check, "w") as f:
         f.write(CHECK)
-    try:
-        run = subprocess.run(
-            ["chromium", "--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
-             "--allow-file-access-from-files", "--enable-logging=stderr", "--v=0",
-             "--virtual-time-budget=10000", "--user-data-dir=" + os.path.join(folder, ".chromium"),
-             "--dump-dom", "file://" + check],
-            capture_output=True, text=True, timeout=120)
-    finally:
-        os.remove(check)
+    # a profile of its own, removed afterwards: none is left in the report folder
+    with tempfile.TemporaryDirectory(prefix="tandem-chromium-") as profile:
+        try:
+            run = subprocess.run(
+                ["chromium", "--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
+                 "--allow-file-access-from-files", "--enable-logging=stderr", "--v=0",
+                 "--virtual-time-budget=10000", "--user-data-dir=" + profile,
+                 "--dump-dom", "file://" + check],
+                capture_output=True, text=True, timeout=120)
+        finally:
+            os.remove(check)
     m = re.search(r'<pre id="result">(.*?)</pre>', run.stdout, re.S)
     console = [line for line in run.stderr.splitlines() if "CONSOLE" in line]
     result = json.loads(html.unescape(m.group(1))) if m else None
