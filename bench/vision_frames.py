@@ -1,8 +1,9 @@
 #!/usr/bin/python3
-"""What a vision policy sees around the person's readiness signals (docs/results.md "Policies
-from pixels"): for the first signals of one recorded demo, the scene and wrist frames 1 s before,
-at, and 1 s after the signal, exactly as recorded (no resampling; shown 4x with nearest-neighbour
-pixels), as one PNG. Usage: bench/vision_frames.py DATASET DEMO OUT.png [SIGNALS]"""
+"""What a vision policy sees around the person's readiness signals, or around any other kind of
+event (docs/results.md "Policies from pixels"): for the first such events of one recorded demo or
+rollout (recorded with images), the scene and wrist frames 1 s before, at, and 1 s after the
+event, exactly as recorded (no resampling; shown 4x with nearest-neighbour pixels), as one PNG.
+Usage: bench/vision_frames.py DATASET DEMO OUT.png [COUNT] [EVENT_KIND (default: signal)]"""
 import json
 import os
 import struct
@@ -30,14 +31,15 @@ def write_png(pixels, path):
 
 def main():
     dataset, demo, out = sys.argv[1:4]
-    signals = int(sys.argv[4]) if len(sys.argv) > 4 else 3
+    count = int(sys.argv[4]) if len(sys.argv) > 4 else 3
+    kind = sys.argv[5] if len(sys.argv) > 5 else "signal"
     with h5py.File(dataset, "r") as f:
         d = f["data"][demo]
         fps = float(f["data"].attrs["fps"])
         times = d["timestamps"][()]
-        events = [e for e in json.loads(d["events"][()]) if e["kind"] == "signal"][:signals]
+        events = [e for e in json.loads(d["events"][()]) if e["kind"] == kind][:count]
         if not events:
-            sys.exit(f"{dataset}: /data/{demo} has no signal events")
+            sys.exit(f"{dataset}: /data/{demo} has no {kind} events")
         rows = []
         for event in events:
             at = int(np.searchsorted(times, event["t"]))

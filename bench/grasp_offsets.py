@@ -1,0 +1,75 @@
+#!/usr/bin/python3
+"""Where the gripper closes relative to the nearest item, for grasps that held it and grasps that
+missed (docs/results.md "Policies from pixels"): for every closure in a recorded dataset or a
+rollout record (the gripper action crossing below 0.5), the offset from the tool centre point
+(eef_pos) to the nearest item's position at the moment of closing, split by what the closure did:
+"held" (the item moved with the gripper), "missed" (the simulator logged a grasp-miss when the
+gripper reopened) or "far" (no item within 8 cm, e.g. closing for a hand-over). Prints the median
+and 90th percentile of |dx|, |dy|, |dz| per outcome, in mm.
+Usage: bench/grasp_offsets.py FILE.h5 [FILE.h5 ...]"""
+import json
+import sys
+
+import h5py
+import numpy as np
+
+NEAR = 0.08  # m: the simulator's radius for "closed next to an item" (src/sim/env.cpp)
+
+
+def closures(demo):
+    """(frame of closing, frame of reopening or None) for each closure of one episode."""
+    closed = demo["actions"][:, -1] < 0.5
+    out, start = [], None
+    for i, c in enumerate(closed):
+        if c and start is None:
+            start = i
+        elif not c and start is not None:
+            out.append((start, i))
+            start = None
+    if start is not None:
+        out.append((start, None))
+    return out
+
+
+def classify(demo, fps):
+    obs = demo["obs"]
+    items = sorted(k for k in obs if k.endswith("_pos") and not k.startswith(("eef", "hand_")))
+    tcp = obs["eef_pos"][()]
+    positions = np.stack([obs[k][()] for k in items], 1)  # frames x items x 3
+    times = demo["timestamps"][()]
+    misses = [e["t"] for e in json.loads(demo["events"][()]) if e["kind"] == "grasp-miss"]
+    rows = []
+    for start, end in closures(demo):
+        offsets = positions[start] - tcp[start]
+        nearest = int(np.argmin(np.linalg.norm(offsets, axis=1)))
+        if np.linalg.norm(offsets[nearest]) > NEAR:
+            rows.append(("far", offsets[nearest]))
+            continue
+        stop = end if end is not None else len(times) - 1
+        later = min(stop, start + int(fps))  # one second into the closure, or its end
+        carried = np.linalg.norm(positions[later, nearest] - positions[start, nearest]) > 0.01
+        reopened = times[end] if end is not None else None
+        missed = reopened is not None and any(abs(t - reopened) <= 1.5 / fps for t in misses)
+        rows.append(("missed" if missed else "held" if carried else "other", offsets[nearest]))
+    return rows
+
+
+def main():
+    for path in sys.argv[1:]:
+        with h5py.File(path, "r") as f:
+            fps = float(f["data"].attrs["fps"])
+            rows = [r for name in f["data"] for r in classify(f["data"][name], fps)]
+        print(f"{path}: {len(rows)} closures")
+        for outcome in ("held", "missed", "other", "far"):
+            picked = np.array([o for kind, o in rows if kind == outcome]).reshape(-1, 3)
+            if not len(picked):
+                continue
+            a = 1000 * np.abs(picked)
+            med, p90 = np.median(a, 0), np.percentile(a, 90, 0)
+            print(f"  {outcome:6s} {len(picked):4d}  |dx| |dy| |dz| median {med[0]:5.1f} "
+                  f"{med[1]:5.1f} {med[2]:5.1f} mm, 90th percentile {p90[0]:5.1f} {p90[1]:5.1f} "
+                  f"{p90[2]:5.1f} mm; dz mean {1000 * picked[:, 2].mean():+5.1f} mm")
+
+
+if __name__ == "__main__":
+    main()
