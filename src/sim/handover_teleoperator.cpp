@@ -57,13 +57,13 @@ void HandoverTeleoperator::decide(const Observation& o, double now) {
         plan(receive_waypoints(o.objects[static_cast<std::size_t>(job_->object)].position), now);
         phase_ = TeleopPhase::kReceive;
       } else {
-        plan(fetch_waypoints(job_->object), now);
+        plan(fetch_waypoints(job_->object, job_->kind == TaskStep::Kind::kDeliver), now);
         phase_ = TeleopPhase::kFetch;
       }
       break;
     }
     case TeleopPhase::kFetch:
-      if (!holding(o, job_->object)) {
+      if (!holding(o, job_->object) && !miss_unnoticed_) {
         plan(regrasp_waypoints(job_->object), now);  // missed: open, and grasp again
       } else if (job_->kind == TaskStep::Kind::kPlace) {
         std::vector<Waypoint> place = place_waypoints(job_->rest);
@@ -76,6 +76,15 @@ void HandoverTeleoperator::decide(const Observation& o, double now) {
       }
       break;
     case TeleopPhase::kCarry:
+      if (miss_unnoticed_) {
+        miss_unnoticed_ = false;
+        if (!holding(o, job_->object)) {
+          // at the waiting pose the empty gripper gives the miss away: back for the item
+          plan(regrasp_waypoints(job_->object), now);
+          phase_ = TeleopPhase::kFetch;
+          break;
+        }
+      }
       // exactly on the waiting pose, so that waiting is perfectly still
       plan({{layout_.wait_pose, 0.0, 0.0, false}}, now);
       phase_ = TeleopPhase::kWait;

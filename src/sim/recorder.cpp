@@ -159,8 +159,8 @@ EpisodeRecord record_episode(Env& env, std::uint64_t seed, const Driver& driver,
   return builder.finish();
 }
 
-Driver teleoperator_driver(Env& env, std::uint64_t seed) {
-  std::shared_ptr<Teleoperator> teleop = make_teleoperator(env.options().task);
+Driver teleoperator_driver(Env& env, std::uint64_t seed, const TeleoperatorConfig& config) {
+  std::shared_ptr<Teleoperator> teleop = make_teleoperator(env.options().task, config);
   auto started = std::make_shared<bool>(false);
   return [teleop, started, &env, seed](const Observation& o, int& phase) {
     if (!*started) {

@@ -60,6 +60,7 @@ void Teleoperator::reset(std::uint64_t seed, const Observation& first, const Env
   gripper_ = first.robot.gripper > 0.5 ? 1.0 : 0.0;
   react_at_ = -1.0;
   miss_next_grasp_ = rng_.uniform() < config_.miss_probability;
+  miss_unnoticed_ = false;
   phase_ = TeleopPhase::kHome;
   start(env);
 }
@@ -100,16 +101,24 @@ bool Teleoperator::moving(double now) {
   }
 }
 
-std::vector<Teleoperator::Waypoint> Teleoperator::fetch_waypoints(int object) {
+std::vector<Teleoperator::Waypoint> Teleoperator::fetch_waypoints(int object,
+                                                                  bool may_go_unnoticed) {
   constexpr double kAbove = 0.12;
   constexpr double kLift = 0.15;
   const Eigen::Vector2d home = homes_[static_cast<std::size_t>(object)];
   const double z = half_heights_[static_cast<std::size_t>(object)];
   Eigen::Vector3d grasp(home.x(), home.y(), z);
-  if (miss_next_grasp_) {
+  bool miss = miss_next_grasp_;
+  miss_next_grasp_ = false;
+  // drawn only when asked for, so that recordings without it keep their random sequence
+  if (!miss && may_go_unnoticed && config_.unnoticed_miss_probability > 0.0 &&
+      rng_.uniform() < config_.unnoticed_miss_probability) {
+    miss = true;
+    miss_unnoticed_ = true;
+  }
+  if (miss) {
     // a grasp aimed beside the item: the fingers close on nothing and it tries again
     grasp.x() += half_lengths_[static_cast<std::size_t>(object)] + 0.02;
-    miss_next_grasp_ = false;
   }
   return {{Eigen::Vector3d(grasp.x(), grasp.y(), kAbove), 1.0, 0.0, true},
           {grasp, 1.0, 0.1, false},

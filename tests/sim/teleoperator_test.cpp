@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <functional>
 #include <iostream>
 #include <nlohmann/json.hpp>
@@ -98,6 +99,37 @@ TEST(Teleoperator, CompletesAbstractAssemblyWithPopulationDraws) {
 }
 
 TEST(Teleoperator, CompletesRadioWithPopulationDraws) { expect_population_served("radio", 4, 0); }
+
+TEST(Teleoperator, RecoversFromMissesNoticedOnlyAtTheWaitingPose) {
+  // recovery demos: every pick of an item to hand over misses, unnoticed until the empty gripper
+  // reaches the waiting pose, then it goes back for the item and the task still completes
+  EnvOptions options;
+  options.task = "mini-chair";
+  Env env(options);
+  TeleoperatorConfig config;
+  config.miss_probability = 0.0;
+  config.unnoticed_miss_probability = 1.0;
+  const EpisodeRecord r = record_episode(env, 7, teleoperator_driver(env, 8, config));
+  ASSERT_TRUE(r.success);
+  int deliveries = 0;
+  for (const TaskStep& s : env.task_steps()) deliveries += s.kind == TaskStep::Kind::kDeliver;
+  ASSERT_GE(deliveries, 2);
+  const Eigen::Vector3d wait = env.task().layout().wait_pose;
+  const FrameMatrix& tcp = r.obs.at("eef_pos");
+  const FrameMatrix& gripper = r.obs.at("gripper");
+  int misses = 0;
+  for (const auto& e : nlohmann::json::parse(r.events_json)) {
+    if (e["kind"] != "grasp-miss") continue;
+    ++misses;
+    // the frame before the gripper reopens: closed on nothing, at the waiting pose
+    const auto at =
+        std::lower_bound(r.timestamps.begin(), r.timestamps.end(), e["t"].get<double>() - 1e-9);
+    const Eigen::Index i = std::max<Eigen::Index>(0, (at - r.timestamps.begin()) - 1);
+    EXPECT_LT((tcp.row(i).transpose().cast<double>() - wait).norm(), 0.03) << "miss at " << e["t"];
+    EXPECT_LT(gripper(i, 0), 0.05) << "miss at " << e["t"];
+  }
+  EXPECT_EQ(misses, deliveries);  // each delivery's first pick, and no regrasp misses
+}
 
 TEST(Teleoperator, RadioHasTheHandOversAndStepsOfThePaper) {
   // 2 tool hand-overs (R2H and H2R), 8 object hand-overs, 2 sequential robot steps

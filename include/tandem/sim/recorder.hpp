@@ -11,6 +11,7 @@
 #include "tandem/data/dataset.hpp"
 #include "tandem/data/episode.hpp"
 #include "tandem/sim/env.hpp"
+#include "tandem/sim/teleoperator.hpp"
 
 namespace tandem::sim {
 
@@ -70,7 +71,8 @@ using Driver = std::function<StateVector(const Observation&, int& phase)>;
                                            const std::vector<std::string>& cameras = {},
                                            const ResetOptions& reset = {});
 
-/// The teleoperator as a Driver, reset for `seed`.
-[[nodiscard]] Driver teleoperator_driver(Env& env, std::uint64_t seed);
+/// The teleoperator (configured by `config`) as a Driver, reset for `seed`.
+[[nodiscard]] Driver teleoperator_driver(Env& env, std::uint64_t seed,
+                                         const TeleoperatorConfig& config = {});
 
 }  // namespace tandem::sim

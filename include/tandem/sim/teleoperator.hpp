@@ -22,6 +22,9 @@ struct TeleoperatorConfig {
   double speed = 0.25;            ///< mean speed of a minimum-jerk segment (m/s)
   double noise = 0.003;           ///< standard deviation of via-point noise (m)
   double miss_probability = 0.2;  ///< chance per episode that the first grasp misses
+  /// Chance per pick of an item to hand over that the grasp misses unnoticed: the empty gripper
+  /// is carried to the waiting pose before it goes back for the item (recovery demonstrations).
+  double unnoticed_miss_probability = 0.0;
 };
 
 /// What the teleoperator is doing (recorded per frame as robot_phase).
@@ -70,8 +73,9 @@ class Teleoperator {
 
   /// Replaces the plan with `waypoints`, starting now.
   void plan(std::vector<Waypoint> waypoints, double now);
-  /// Picking `object` from its tray spot (the first pick of some episodes misses).
-  [[nodiscard]] std::vector<Waypoint> fetch_waypoints(int object);
+  /// Picking `object` from its tray spot (the first pick of some episodes misses; with
+  /// `may_go_unnoticed`, a pick may also miss unnoticed, which sets miss_unnoticed_).
+  [[nodiscard]] std::vector<Waypoint> fetch_waypoints(int object, bool may_go_unnoticed = false);
   /// After a missed grasp: open, then fetch_waypoints(object) again.
   [[nodiscard]] std::vector<Waypoint> regrasp_waypoints(int object);
   /// Putting the held item down to rest at `rest` (its centre), then lifting.
@@ -89,6 +93,7 @@ class Teleoperator {
   TeleopPhase phase_ = TeleopPhase::kHome;
   Eigen::Vector3d command_ = Eigen::Vector3d::Zero();
   bool miss_next_grasp_ = false;
+  bool miss_unnoticed_ = false;  ///< the last pick missed and the miss is not noticed yet
 
  private:
   bool moving(double now);
