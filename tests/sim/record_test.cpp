@@ -86,6 +86,8 @@ TEST(Record, BadOptionsFailClearlyAndLeaveNoFile) {
       {"--episodes 2 --profiles train-9",
        "tandem: error: unknown collaborator profile 'train-9'; known: train-1, train-2, train-3, "
        "held-out-1, held-out-2 (or the groups 'train' and 'held-out')\n"},
+      {"--episodes 1 --unnoticed-misses 1.5",
+       "tandem: error: --unnoticed-misses must be a probability in [0, 1], got 1.5\n"},
   };
   for (const Case& c : cases) {
     const test::CliResult r = test::run_cli("record " + c.args + " --out " + dir + "/d.h5");

@@ -12,6 +12,7 @@
 #include "tandem/sim/population.hpp"
 #include "tandem/sim/recorder.hpp"
 #include "tandem/sim/renderer.hpp"
+#include "tandem/sim/teleoperator.hpp"
 
 namespace tandem::cli {
 
@@ -29,7 +30,7 @@ struct RecordOptions {
   int image_size = 96;
   bool idle = false;
   bool overwrite = false;
-  double unnoticed_misses = 0.0;  ///< the teleoperator's unnoticed_miss_probability
+  sim::TeleoperatorConfig teleoperator;
 };
 
 std::vector<std::string> split_list(const std::string& list) {
@@ -54,9 +55,10 @@ void run_record(const RecordOptions& o) {
   }
   if (o.people < 0) throw ConfigError(fmt::format("--people must be >= 0, got {}", o.people));
   if (o.people > 0 && !population) throw ConfigError("--people needs --population");
-  if (!(o.unnoticed_misses >= 0.0 && o.unnoticed_misses <= 1.0)) {
+  const double unnoticed_misses = o.teleoperator.unnoticed_miss_probability;
+  if (!(unnoticed_misses >= 0.0 && unnoticed_misses <= 1.0)) {
     throw ConfigError(fmt::format("--unnoticed-misses must be a probability in [0, 1], got {}",
-                                  o.unnoticed_misses));
+                                  unnoticed_misses));
   }
   const std::vector<std::string> cameras = split_list(o.cameras);
   for (const std::string& c : cameras) {
@@ -82,8 +84,6 @@ void run_record(const RecordOptions& o) {
   sim::Env env(env_options);
   std::unique_ptr<sim::Renderer> renderer;
   if (!cameras.empty()) renderer = std::make_unique<sim::Renderer>(env.scene());
-  sim::TeleoperatorConfig teleoperator;
-  teleoperator.unnoticed_miss_probability = o.unnoticed_misses;
   Progress progress("recording", o.episodes);
   int successes = 0;
   double simulated = 0.0;
@@ -94,7 +94,7 @@ void run_record(const RecordOptions& o) {
                    : profiles[static_cast<std::size_t>(e) % profiles.size()];
     const std::uint64_t seed = o.seed * 1000003ULL + static_cast<std::uint64_t>(e);
     const EpisodeRecord record =
-        sim::record_episode(env, seed, sim::teleoperator_driver(env, seed + 7919, teleoperator),
+        sim::record_episode(env, seed, sim::teleoperator_driver(env, seed + 7919, o.teleoperator),
                             renderer.get(), cameras, {.profile = profile, .idle = {}});
     writer.append(record);
     successes += record.success ? 1 : 0;
@@ -135,7 +135,7 @@ void add_record_command(CLI::App& app) {
   cmd->add_option("--image-size", options->image_size, "camera resolution (square)")
       ->capture_default_str();
   cmd->add_flag("--idle", options->idle, "idle trials: robot waits holding the tool, person idle");
-  cmd->add_option("--unnoticed-misses", options->unnoticed_misses,
+  cmd->add_option("--unnoticed-misses", options->teleoperator.unnoticed_miss_probability,
                   "chance per pick of an item to hand over that the grasp misses unnoticed until "
                   "the waiting pose, then goes back for it (recovery demos)")
       ->capture_default_str();
