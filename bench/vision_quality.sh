@@ -8,6 +8,8 @@
 # study's basins: fitted, as bench/studies.sh fits them, on 100 state demos of seed 0.
 # MODELS="dit-vision flow-vision" trains both; STEPS changes the length; SEEDS="0 1 2 3" records
 # 50 demos per seed (200 here; a work dir per demo count, e.g. bench-results/vision64-200).
+# A variant of the preset: SET is one --set override and TAG names its outputs, e.g.
+# SET="policy.model.vision.blocks=[2,2,2]" TAG=-b3 writes dit-vision-b3, dit-vision-b3-train-1.h5...
 # Usage: bench/vision_quality.sh [build dir] [work dir]
 set -eu
 BUILD=${1:-build/default}
@@ -16,6 +18,8 @@ TANDEM=${TANDEM:-$BUILD/tools/tandem/tandem}
 STEPS=${STEPS:-30000}
 MODELS=${MODELS:-dit-vision}
 SEEDS=${SEEDS:-0 1}
+SET=${SET:-}
+TAG=${TAG:-}
 mkdir -p "$WORK"
 if [ ! -f "$WORK/demos.h5" ]; then
   # two recordings at a time, one per core
@@ -36,12 +40,15 @@ if [ ! -f "$WORK/basins.json" ]; then
 fi
 # what the policy sees around the person's first readiness signals
 /usr/bin/python3 bench/vision_frames.py "$WORK/demos.h5" demo_0 "$WORK/signals-64px.png"
-for model in $MODELS; do
+for preset in $MODELS; do
+  model=$preset$TAG
   resume=""
   [ -f "$WORK/$model/latest" ] && resume=--resume
+  set --  # the variant's override, if any, as one quoted argument
+  [ -n "$SET" ] && set -- --set "$SET"
   # frames in memory (~2 GB per rank at 64 px) train faster than through the cache
-  "$TANDEM" train --config configs/$model.yaml --dataset "$WORK/demos.h5" --out "$WORK/$model" \
-    --steps "$STEPS" --nproc 2 $resume --set train.image_cache_mb=0
+  "$TANDEM" train --config "configs/$preset.yaml" --dataset "$WORK/demos.h5" --out "$WORK/$model" \
+    --steps "$STEPS" --nproc 2 $resume --set train.image_cache_mb=0 "$@"
   echo "== $model: open loop"
   "$TANDEM" evaluate --policy "$WORK/$model" --dataset "$WORK/demos.h5" --max-windows 1000
   echo "== $model: closed loop, train-1 (seed 5000) and held-out-1 (seed 6000), T_a 8"
