@@ -41,11 +41,25 @@ bool HandoverTeleoperator::handing_back(const Observation& o, int hand) const {
 }
 
 std::vector<Teleoperator::Waypoint> HandoverTeleoperator::receive_waypoints(
-    const Eigen::Vector3d& item) const {
+    const Eigen::Vector3d& item, const Eigen::Vector3d& aim_offset) const {
   // from above and a little on the robot's side, open, then close on the item's centre
-  return {{item + Eigen::Vector3d(0.0, -0.03, 0.07), 1.0, 0.0, false},
-          {item, 1.0, 0.1, false},
-          {item, 0.0, 0.35, false}};
+  const Eigen::Vector3d aim = item + aim_offset;
+  return {{aim + Eigen::Vector3d(0.0, -0.03, 0.07), 1.0, 0.0, false},
+          {aim, 1.0, 0.1, false},
+          {aim, 0.0, 0.35, false}};
+}
+
+Eigen::Vector3d HandoverTeleoperator::takeback_aim() {
+  // drawn only when asked for, so that recordings without it keep their random sequence
+  if (config_.takeback_miss_probability <= 0.0 ||
+      rng_.uniform() >= config_.takeback_miss_probability) {
+    return Eigen::Vector3d::Zero();
+  }
+  // the fingertips end 3 cm above the tool's centre (2 cm above its top) and up to 1.5 cm to
+  // one side, where a vision policy's take-back misses land (docs/results.md)
+  constexpr double kAbove = 0.035;
+  constexpr double kBeside = 0.015;
+  return {0.0, kBeside * (2.0 * rng_.uniform() - 1.0), kAbove};
 }
 
 void HandoverTeleoperator::decide(const Observation& o, double now) {
@@ -54,7 +68,9 @@ void HandoverTeleoperator::decide(const Observation& o, double now) {
       job_ = next_job(o, now);
       if (!job_) break;
       if (job_->kind == TaskStep::Kind::kTakeBack) {
-        plan(receive_waypoints(o.objects[static_cast<std::size_t>(job_->object)].position), now);
+        plan(receive_waypoints(o.objects[static_cast<std::size_t>(job_->object)].position,
+                               takeback_aim()),
+             now);
         phase_ = TeleopPhase::kReceive;
       } else {
         plan(fetch_waypoints(job_->object, job_->kind == TaskStep::Kind::kDeliver), now);

@@ -40,7 +40,13 @@ class HandoverTeleoperator : public Teleoperator {
 
  private:
   void decide(const Observation& o, double now) override;
-  [[nodiscard]] std::vector<Waypoint> receive_waypoints(const Eigen::Vector3d& item) const;
+  /// Taking `item` out of the person's hand, closing at item + aim_offset.
+  [[nodiscard]] std::vector<Waypoint> receive_waypoints(
+      const Eigen::Vector3d& item,
+      const Eigen::Vector3d& aim_offset = Eigen::Vector3d::Zero()) const;
+  /// Where the first grasp of a take-back closes relative to the item: zero, or with chance
+  /// takeback_miss_probability above and beside it, on nothing.
+  [[nodiscard]] Eigen::Vector3d takeback_aim();
 
   std::optional<TeleopJob> job_;
 };

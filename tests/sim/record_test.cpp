@@ -88,6 +88,8 @@ TEST(Record, BadOptionsFailClearlyAndLeaveNoFile) {
        "held-out-1, held-out-2 (or the groups 'train' and 'held-out')\n"},
       {"--episodes 1 --unnoticed-misses 1.5",
        "tandem: error: --unnoticed-misses must be a probability in [0, 1], got 1.5\n"},
+      {"--episodes 1 --takeback-misses -0.1",
+       "tandem: error: --takeback-misses must be a probability in [0, 1], got -0.1\n"},
   };
   for (const Case& c : cases) {
     const test::CliResult r = test::run_cli("record " + c.args + " --out " + dir + "/d.h5");

@@ -131,6 +131,50 @@ TEST(Teleoperator, RecoversFromMissesNoticedOnlyAtTheWaitingPose) {
   EXPECT_EQ(misses, deliveries);  // each delivery's first pick, and no regrasp misses
 }
 
+TEST(Teleoperator, RecoversFromTakeBacksThatCloseOnNothing) {
+  // recovery demos: every take-back's first grasp closes above and beside the tool the person
+  // holds out; the teleoperator sees the empty fingers, grasps again and the task completes
+  EnvOptions options;
+  options.task = "mini-chair";
+  Env env(options);
+  TeleoperatorConfig config;
+  config.miss_probability = 0.0;
+  config.takeback_miss_probability = 1.0;
+  const EpisodeRecord r = record_episode(env, 7, teleoperator_driver(env, 8, config));
+  ASSERT_TRUE(r.success);
+  int take_backs = 0;
+  for (const TaskStep& s : env.task_steps()) take_backs += s.kind == TaskStep::Kind::kTakeBack;
+  ASSERT_EQ(take_backs, 2);
+  const FrameMatrix& tcp = r.obs.at("eef_pos");
+  const FrameMatrix& gripper = r.obs.at("gripper");
+  const FrameMatrix& left = r.obs.at("hand_left_pos");
+  const FrameMatrix& right = r.obs.at("hand_right_pos");
+  const std::vector<FrameMatrix> tools = {r.obs.at("seat_screwdriver_pos"),
+                                          r.obs.at("back_screwdriver_pos")};
+  int misses = 0;
+  for (const auto& e : nlohmann::json::parse(r.events_json)) {
+    if (e["kind"] != "grasp-miss") continue;
+    ++misses;
+    // the frame before the gripper reopens: closed on nothing, 3.5 cm above a tool in the hand
+    const auto at =
+        std::lower_bound(r.timestamps.begin(), r.timestamps.end(), e["t"].get<double>() - 1e-9);
+    const Eigen::Index i = std::max<Eigen::Index>(0, (at - r.timestamps.begin()) - 1);
+    EXPECT_LT(gripper(i, 0), 0.05) << "miss at " << e["t"];
+    const Eigen::Vector3f p = tcp.row(i).transpose();
+    const FrameMatrix& tool =
+        (tools[0].row(i).transpose() - p).norm() < (tools[1].row(i).transpose() - p).norm()
+            ? tools[0]
+            : tools[1];
+    const Eigen::Vector3f above = p - tool.row(i).transpose();
+    EXPECT_NEAR(above.z(), 0.035, 0.01) << "miss at " << e["t"];
+    EXPECT_LE(std::abs(above.y()), 0.02) << "miss at " << e["t"];
+    EXPECT_LT(std::min((left.row(i) - tool.row(i)).norm(), (right.row(i) - tool.row(i)).norm()),
+              0.1f)
+        << "the tool is not in the person's hand at " << e["t"];
+  }
+  EXPECT_EQ(misses, take_backs);  // each take-back's first grasp, and no miss on the retry
+}
+
 TEST(Teleoperator, RadioHasTheHandOversAndStepsOfThePaper) {
   // 2 tool hand-overs (R2H and H2R), 8 object hand-overs, 2 sequential robot steps
   EnvOptions options;

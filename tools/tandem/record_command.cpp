@@ -4,6 +4,7 @@
 #include <memory>
 #include <optional>
 #include <sstream>
+#include <utility>
 
 #include "commands.hpp"
 #include "progress.hpp"
@@ -55,10 +56,12 @@ void run_record(const RecordOptions& o) {
   }
   if (o.people < 0) throw ConfigError(fmt::format("--people must be >= 0, got {}", o.people));
   if (o.people > 0 && !population) throw ConfigError("--people needs --population");
-  const double unnoticed_misses = o.teleoperator.unnoticed_miss_probability;
-  if (!(unnoticed_misses >= 0.0 && unnoticed_misses <= 1.0)) {
-    throw ConfigError(fmt::format("--unnoticed-misses must be a probability in [0, 1], got {}",
-                                  unnoticed_misses));
+  for (const auto& [option, chance] :
+       {std::pair{"--unnoticed-misses", o.teleoperator.unnoticed_miss_probability},
+        std::pair{"--takeback-misses", o.teleoperator.takeback_miss_probability}}) {
+    if (!(chance >= 0.0 && chance <= 1.0)) {
+      throw ConfigError(fmt::format("{} must be a probability in [0, 1], got {}", option, chance));
+    }
   }
   const std::vector<std::string> cameras = split_list(o.cameras);
   for (const std::string& c : cameras) {
@@ -138,6 +141,10 @@ void add_record_command(CLI::App& app) {
   cmd->add_option("--unnoticed-misses", options->teleoperator.unnoticed_miss_probability,
                   "chance per pick of an item to hand over that the grasp misses unnoticed until "
                   "the waiting pose, then goes back for it (recovery demos)")
+      ->capture_default_str();
+  cmd->add_option("--takeback-misses", options->teleoperator.takeback_miss_probability,
+                  "chance per take-back that the first grasp closes on nothing above and beside "
+                  "the tool the person holds out, then grasps again (recovery demos)")
       ->capture_default_str();
   cmd->callback([options] { run_record(*options); });
 }

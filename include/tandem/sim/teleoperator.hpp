@@ -25,6 +25,9 @@ struct TeleoperatorConfig {
   /// Chance per pick of an item to hand over that the grasp misses unnoticed: the empty gripper
   /// is carried to the waiting pose before it goes back for the item (recovery demonstrations).
   double unnoticed_miss_probability = 0.0;
+  /// Chance per take-back that the first grasp closes on nothing, above and beside the tool the
+  /// person holds out; the teleoperator sees the empty fingers, opens and grasps again.
+  double takeback_miss_probability = 0.0;
 };
 
 /// What the teleoperator is doing (recorded per frame as robot_phase).
