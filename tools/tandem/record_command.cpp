@@ -31,7 +31,7 @@ struct RecordOptions {
   int image_size = 96;
   bool idle = false;
   bool overwrite = false;
-  sim::TeleoperatorConfig teleoperator;
+  sim::TeleoperatorConfig teleoperator;  ///< the expert (--unnoticed-misses, --takeback-misses)
 };
 
 std::vector<std::string> split_list(const std::string& list) {
