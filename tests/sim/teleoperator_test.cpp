@@ -100,6 +100,27 @@ TEST(Teleoperator, CompletesAbstractAssemblyWithPopulationDraws) {
 
 TEST(Teleoperator, CompletesRadioWithPopulationDraws) { expect_population_served("radio", 4, 0); }
 
+// A Mini-Chair recovery demo recorded with `config` (no scripted first-grasp miss), the number of
+// its steps of `kind`, and for each grasp-miss event the frame just before the gripper reopened.
+struct RecoveryDemo {
+  EpisodeRecord record;
+  int steps = 0;
+  std::vector<Eigen::Index> miss_frames;
+};
+
+RecoveryDemo record_recovery(Env& env, TeleoperatorConfig config, TaskStep::Kind kind) {
+  config.miss_probability = 0.0;
+  RecoveryDemo demo{record_episode(env, 7, teleoperator_driver(env, 8, config)), 0, {}};
+  for (const TaskStep& s : env.task_steps()) demo.steps += s.kind == kind ? 1 : 0;
+  const std::vector<double>& t = demo.record.timestamps;
+  for (const auto& e : nlohmann::json::parse(demo.record.events_json)) {
+    if (e["kind"] != "grasp-miss") continue;
+    const auto at = std::lower_bound(t.begin(), t.end(), e["t"].get<double>() - 1e-9);
+    demo.miss_frames.push_back(std::max<Eigen::Index>(0, (at - t.begin()) - 1));
+  }
+  return demo;
+}
+
 TEST(Teleoperator, RecoversFromMissesNoticedOnlyAtTheWaitingPose) {
   // recovery demos: every pick of an item to hand over misses, unnoticed until the empty gripper
   // reaches the waiting pose, then it goes back for the item and the task still completes
@@ -107,28 +128,20 @@ TEST(Teleoperator, RecoversFromMissesNoticedOnlyAtTheWaitingPose) {
   options.task = "mini-chair";
   Env env(options);
   TeleoperatorConfig config;
-  config.miss_probability = 0.0;
   config.unnoticed_miss_probability = 1.0;
-  const EpisodeRecord r = record_episode(env, 7, teleoperator_driver(env, 8, config));
-  ASSERT_TRUE(r.success);
-  int deliveries = 0;
-  for (const TaskStep& s : env.task_steps()) deliveries += s.kind == TaskStep::Kind::kDeliver;
-  ASSERT_GE(deliveries, 2);
+  const RecoveryDemo demo = record_recovery(env, config, TaskStep::Kind::kDeliver);
+  ASSERT_TRUE(demo.record.success);
+  ASSERT_GE(demo.steps, 2);
   const Eigen::Vector3d wait = env.task().layout().wait_pose;
-  const FrameMatrix& tcp = r.obs.at("eef_pos");
-  const FrameMatrix& gripper = r.obs.at("gripper");
-  int misses = 0;
-  for (const auto& e : nlohmann::json::parse(r.events_json)) {
-    if (e["kind"] != "grasp-miss") continue;
-    ++misses;
-    // the frame before the gripper reopens: closed on nothing, at the waiting pose
-    const auto at =
-        std::lower_bound(r.timestamps.begin(), r.timestamps.end(), e["t"].get<double>() - 1e-9);
-    const Eigen::Index i = std::max<Eigen::Index>(0, (at - r.timestamps.begin()) - 1);
-    EXPECT_LT((tcp.row(i).transpose().cast<double>() - wait).norm(), 0.03) << "miss at " << e["t"];
-    EXPECT_LT(gripper(i, 0), 0.05) << "miss at " << e["t"];
+  const FrameMatrix& tcp = demo.record.obs.at("eef_pos");
+  const FrameMatrix& gripper = demo.record.obs.at("gripper");
+  for (const Eigen::Index i : demo.miss_frames) {
+    // closed on nothing, at the waiting pose
+    EXPECT_LT((tcp.row(i).transpose().cast<double>() - wait).norm(), 0.03) << "frame " << i;
+    EXPECT_LT(gripper(i, 0), 0.05) << "frame " << i;
   }
-  EXPECT_EQ(misses, deliveries);  // each delivery's first pick, and no regrasp misses
+  // each delivery's first pick, and no regrasp misses
+  EXPECT_EQ(static_cast<int>(demo.miss_frames.size()), demo.steps);
 }
 
 TEST(Teleoperator, RecoversFromTakeBacksThatCloseOnNothing) {
@@ -138,41 +151,30 @@ TEST(Teleoperator, RecoversFromTakeBacksThatCloseOnNothing) {
   options.task = "mini-chair";
   Env env(options);
   TeleoperatorConfig config;
-  config.miss_probability = 0.0;
   config.takeback_miss_probability = 1.0;
-  const EpisodeRecord r = record_episode(env, 7, teleoperator_driver(env, 8, config));
-  ASSERT_TRUE(r.success);
-  int take_backs = 0;
-  for (const TaskStep& s : env.task_steps()) take_backs += s.kind == TaskStep::Kind::kTakeBack;
-  ASSERT_EQ(take_backs, 2);
+  const RecoveryDemo demo = record_recovery(env, config, TaskStep::Kind::kTakeBack);
+  ASSERT_TRUE(demo.record.success);
+  ASSERT_EQ(demo.steps, 2);
+  const EpisodeRecord& r = demo.record;
   const FrameMatrix& tcp = r.obs.at("eef_pos");
   const FrameMatrix& gripper = r.obs.at("gripper");
   const FrameMatrix& left = r.obs.at("hand_left_pos");
   const FrameMatrix& right = r.obs.at("hand_right_pos");
-  const std::vector<FrameMatrix> tools = {r.obs.at("seat_screwdriver_pos"),
-                                          r.obs.at("back_screwdriver_pos")};
-  int misses = 0;
-  for (const auto& e : nlohmann::json::parse(r.events_json)) {
-    if (e["kind"] != "grasp-miss") continue;
-    ++misses;
-    // the frame before the gripper reopens: closed on nothing, 3.5 cm above a tool in the hand
-    const auto at =
-        std::lower_bound(r.timestamps.begin(), r.timestamps.end(), e["t"].get<double>() - 1e-9);
-    const Eigen::Index i = std::max<Eigen::Index>(0, (at - r.timestamps.begin()) - 1);
-    EXPECT_LT(gripper(i, 0), 0.05) << "miss at " << e["t"];
-    const Eigen::Vector3f p = tcp.row(i).transpose();
-    const FrameMatrix& tool =
-        (tools[0].row(i).transpose() - p).norm() < (tools[1].row(i).transpose() - p).norm()
-            ? tools[0]
-            : tools[1];
-    const Eigen::Vector3f above = p - tool.row(i).transpose();
-    EXPECT_NEAR(above.z(), 0.035, 0.01) << "miss at " << e["t"];
-    EXPECT_LE(std::abs(above.y()), 0.02) << "miss at " << e["t"];
+  const FrameMatrix& seat = r.obs.at("seat_screwdriver_pos");
+  const FrameMatrix& back = r.obs.at("back_screwdriver_pos");
+  for (const Eigen::Index i : demo.miss_frames) {
+    // closed on nothing, 3.5 cm above a tool in the person's hand
+    EXPECT_LT(gripper(i, 0), 0.05) << "frame " << i;
+    const auto p = tcp.row(i);
+    const FrameMatrix& tool = (seat.row(i) - p).norm() < (back.row(i) - p).norm() ? seat : back;
+    EXPECT_NEAR(p(2) - tool(i, 2), 0.035, 0.01) << "frame " << i;
+    EXPECT_LE(std::abs(p(1) - tool(i, 1)), 0.02) << "frame " << i;
     EXPECT_LT(std::min((left.row(i) - tool.row(i)).norm(), (right.row(i) - tool.row(i)).norm()),
               0.1f)
-        << "the tool is not in the person's hand at " << e["t"];
+        << "the tool is not in the person's hand at frame " << i;
   }
-  EXPECT_EQ(misses, take_backs);  // each take-back's first grasp, and no miss on the retry
+  // each take-back's first grasp, and no miss on the retry
+  EXPECT_EQ(static_cast<int>(demo.miss_frames.size()), demo.steps);
 }
 
 TEST(Teleoperator, RadioHasTheHandOversAndStepsOfThePaper) {
