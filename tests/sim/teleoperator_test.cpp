@@ -100,23 +100,35 @@ TEST(Teleoperator, CompletesAbstractAssemblyWithPopulationDraws) {
 
 TEST(Teleoperator, CompletesRadioWithPopulationDraws) { expect_population_served("radio", 4, 0); }
 
-// A Mini-Chair recovery demo recorded with `config` (no scripted first-grasp miss), the number of
-// its steps of `kind`, and for each grasp-miss event the frame just before the gripper reopened.
+// A Mini-Chair recovery demo recorded with the miss chance `chance` at 1 (and no scripted
+// first-grasp miss), the number of its steps of `kind`, and for each grasp-miss event the frame
+// just before the gripper reopened, where the fingers must have closed on nothing.
 struct RecoveryDemo {
   EpisodeRecord record;
   int steps = 0;
   std::vector<Eigen::Index> miss_frames;
+  Eigen::Vector3d wait_pose;
 };
 
-RecoveryDemo record_recovery(Env& env, TeleoperatorConfig config, TaskStep::Kind kind) {
+RecoveryDemo record_recovery(double TeleoperatorConfig::*chance, TaskStep::Kind kind) {
+  EnvOptions options;
+  options.task = "mini-chair";
+  Env env(options);
+  TeleoperatorConfig config;
   config.miss_probability = 0.0;
-  RecoveryDemo demo{record_episode(env, 7, teleoperator_driver(env, 8, config)), 0, {}};
+  config.*chance = 1.0;
+  RecoveryDemo demo{record_episode(env, 7, teleoperator_driver(env, 8, config)),
+                    0,
+                    {},
+                    env.task().layout().wait_pose};
   for (const TaskStep& s : env.task_steps()) demo.steps += s.kind == kind ? 1 : 0;
   const std::vector<double>& t = demo.record.timestamps;
   for (const auto& e : nlohmann::json::parse(demo.record.events_json)) {
     if (e["kind"] != "grasp-miss") continue;
     const auto at = std::lower_bound(t.begin(), t.end(), e["t"].get<double>() - 1e-9);
     demo.miss_frames.push_back(std::max<Eigen::Index>(0, (at - t.begin()) - 1));
+    EXPECT_LT(demo.record.obs.at("gripper")(demo.miss_frames.back(), 0), 0.05)
+        << "the fingers met something at the miss at " << e["t"];
   }
   return demo;
 }
@@ -124,21 +136,14 @@ RecoveryDemo record_recovery(Env& env, TeleoperatorConfig config, TaskStep::Kind
 TEST(Teleoperator, RecoversFromMissesNoticedOnlyAtTheWaitingPose) {
   // recovery demos: every pick of an item to hand over misses, unnoticed until the empty gripper
   // reaches the waiting pose, then it goes back for the item and the task still completes
-  EnvOptions options;
-  options.task = "mini-chair";
-  Env env(options);
-  TeleoperatorConfig config;
-  config.unnoticed_miss_probability = 1.0;
-  const RecoveryDemo demo = record_recovery(env, config, TaskStep::Kind::kDeliver);
+  const RecoveryDemo demo =
+      record_recovery(&TeleoperatorConfig::unnoticed_miss_probability, TaskStep::Kind::kDeliver);
   ASSERT_TRUE(demo.record.success);
   ASSERT_GE(demo.steps, 2);
-  const Eigen::Vector3d wait = env.task().layout().wait_pose;
   const FrameMatrix& tcp = demo.record.obs.at("eef_pos");
-  const FrameMatrix& gripper = demo.record.obs.at("gripper");
   for (const Eigen::Index i : demo.miss_frames) {
-    // closed on nothing, at the waiting pose
-    EXPECT_LT((tcp.row(i).transpose().cast<double>() - wait).norm(), 0.03) << "frame " << i;
-    EXPECT_LT(gripper(i, 0), 0.05) << "frame " << i;
+    EXPECT_LT((tcp.row(i).transpose().cast<double>() - demo.wait_pose).norm(), 0.03)
+        << "not at the waiting pose at frame " << i;
   }
   // each delivery's first pick, and no regrasp misses
   EXPECT_EQ(static_cast<int>(demo.miss_frames.size()), demo.steps);
@@ -147,24 +152,18 @@ TEST(Teleoperator, RecoversFromMissesNoticedOnlyAtTheWaitingPose) {
 TEST(Teleoperator, RecoversFromTakeBacksThatCloseOnNothing) {
   // recovery demos: every take-back's first grasp closes above and beside the tool the person
   // holds out; the teleoperator sees the empty fingers, grasps again and the task completes
-  EnvOptions options;
-  options.task = "mini-chair";
-  Env env(options);
-  TeleoperatorConfig config;
-  config.takeback_miss_probability = 1.0;
-  const RecoveryDemo demo = record_recovery(env, config, TaskStep::Kind::kTakeBack);
+  const RecoveryDemo demo =
+      record_recovery(&TeleoperatorConfig::takeback_miss_probability, TaskStep::Kind::kTakeBack);
   ASSERT_TRUE(demo.record.success);
   ASSERT_EQ(demo.steps, 2);
   const EpisodeRecord& r = demo.record;
   const FrameMatrix& tcp = r.obs.at("eef_pos");
-  const FrameMatrix& gripper = r.obs.at("gripper");
   const FrameMatrix& left = r.obs.at("hand_left_pos");
   const FrameMatrix& right = r.obs.at("hand_right_pos");
   const FrameMatrix& seat = r.obs.at("seat_screwdriver_pos");
   const FrameMatrix& back = r.obs.at("back_screwdriver_pos");
   for (const Eigen::Index i : demo.miss_frames) {
-    // closed on nothing, 3.5 cm above a tool in the person's hand
-    EXPECT_LT(gripper(i, 0), 0.05) << "frame " << i;
+    // 3.5 cm above a tool in the person's hand
     const auto p = tcp.row(i);
     const FrameMatrix& tool = (seat.row(i) - p).norm() < (back.row(i) - p).norm() ? seat : back;
     EXPECT_NEAR(p(2) - tool(i, 2), 0.035, 0.01) << "frame " << i;
