@@ -10,6 +10,7 @@
 # 50 demos per seed (200 here; a work dir per demo count, e.g. bench-results/vision64-200).
 # A variant of the preset: SET is one --set override and TAG names its outputs, e.g.
 # SET="policy.model.vision.blocks=[2,2,2]" TAG=-b3 writes dit-vision-b3, dit-vision-b3-train-1.h5...
+# RECORD adds options to the recordings, e.g. RECORD="--takeback-misses 0.3" (recovery demos).
 # Usage: bench/vision_quality.sh [build dir] [work dir]
 set -eu
 BUILD=${1:-build/default}
@@ -20,6 +21,7 @@ MODELS=${MODELS:-dit-vision}
 SEEDS=${SEEDS:-0 1}
 SET=${SET:-}
 TAG=${TAG:-}
+RECORD=${RECORD:-}
 mkdir -p "$WORK"
 if [ ! -f "$WORK/demos.h5" ]; then
   # two recordings at a time, one per core
@@ -27,7 +29,7 @@ if [ ! -f "$WORK/demos.h5" ]; then
     [ -f "$WORK/demos-$seed.h5" ] || echo "$seed"
   done | xargs -r -P 2 -I SEED sh -c "\"$TANDEM\" record --task mini-chair --episodes 50 \
     --seed SEED --cameras scene,wrist --image-size 64 --out \"$WORK/demos-SEED.h5\" \
-    --overwrite > \"$WORK/record-SEED.log\" 2>&1"
+    --overwrite $RECORD > \"$WORK/record-SEED.log\" 2>&1"
   parts=""
   for seed in $SEEDS; do parts="$parts $WORK/demos-$seed.h5"; done
   # shellcheck disable=SC2086 # one argument per recording
