@@ -105,6 +105,7 @@ if(TANDEM_WITH_SIM AND TARGET tandem::data)
       src/sim/collaborator.cpp
       src/sim/env.cpp
       src/sim/events.cpp
+      src/sim/execution_noise.cpp
       src/sim/mini_chair.cpp
       src/sim/handover_teleoperator.cpp
       src/sim/population.cpp

@@ -10,7 +10,9 @@
 # 50 demos per seed (200 here; a work dir per demo count, e.g. bench-results/vision64-200).
 # A variant of the preset: SET is one --set override and TAG names its outputs, e.g.
 # SET="policy.model.vision.blocks=[2,2,2]" TAG=-b3 writes dit-vision-b3, dit-vision-b3-train-1.h5...
-# RECORD adds options to the recordings, e.g. RECORD="--takeback-misses 0.3" (recovery demos).
+# RECORD adds options to the recordings, e.g. RECORD="--takeback-misses 0.3" (recovery demos) or
+# RECORD="--perturb-position 0.015 --perturb-reclose 0.5" (perturbed demos, DART); the merge
+# keeps the completed demos only (every plain demo completes).
 # Usage: bench/vision_quality.sh [build dir] [work dir]
 set -eu
 BUILD=${1:-build/default}
@@ -33,7 +35,7 @@ if [ ! -f "$WORK/demos.h5" ]; then
   parts=""
   for seed in $SEEDS; do parts="$parts $WORK/demos-$seed.h5"; done
   # shellcheck disable=SC2086 # one argument per recording
-  "$TANDEM" dataset merge $parts --out "$WORK/demos.h5"
+  "$TANDEM" dataset merge $parts --out "$WORK/demos.h5" --successful-only
 fi
 if [ ! -f "$WORK/basins.json" ]; then
   [ -f "$WORK/state-demos.h5" ] || "$TANDEM" record --task mini-chair --episodes 100 \

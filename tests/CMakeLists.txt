@@ -43,6 +43,7 @@ endif()
 if(TARGET tandem::sim)
   tandem_test(tandem_sim_tests LIBRARIES tandem::sim tandem::metrics SOURCES
     sim/env_test.cpp
+    sim/execution_noise_test.cpp
     sim/population_test.cpp
     sim/record_test.cpp
     sim/teleoperator_test.cpp

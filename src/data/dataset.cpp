@@ -688,7 +688,8 @@ void check_same_kind(const Dataset& a, const Dataset& b) {
 
 // appends every demo of `sources` to `writer`, checking that all have the first demo's cameras
 void append_all(const std::vector<std::unique_ptr<Dataset>>& sources, DatasetWriter& writer,
-                int total, const std::function<void(int, int)>& on_demo) {
+                int total, const MergeOptions& options) {
+  int done = 0;
   std::map<std::string, std::pair<int, int>> cameras;
   std::string first_demo;
   for (const auto& source : sources) {
@@ -709,10 +710,12 @@ void append_all(const std::vector<std::unique_ptr<Dataset>>& sources, DatasetWri
                         where, describe(cameras_of(e)), first_demo, describe(cameras)));
       }
       const bool is_valid = std::find(valid.begin(), valid.end(), demo) != valid.end();
-      writer.append(e, !masked    ? DatasetWriter::Split::by_position
-                       : is_valid ? DatasetWriter::Split::valid
-                                  : DatasetWriter::Split::train);
-      if (on_demo) on_demo(writer.episodes(), total);
+      if (e.success || !options.successful_only) {
+        writer.append(e, !masked    ? DatasetWriter::Split::by_position
+                         : is_valid ? DatasetWriter::Split::valid
+                                    : DatasetWriter::Split::train);
+      }
+      if (options.on_demo) options.on_demo(++done, total);
     }
   }
 }
@@ -720,8 +723,7 @@ void append_all(const std::vector<std::unique_ptr<Dataset>>& sources, DatasetWri
 }  // namespace
 
 int merge_datasets(const std::vector<std::filesystem::path>& inputs,
-                   const std::filesystem::path& out, bool overwrite,
-                   const std::function<void(int, int)>& on_demo) {
+                   const std::filesystem::path& out, const MergeOptions& options) {
   if (inputs.empty()) throw DataError(out.string() + ": no datasets to merge");
   std::vector<std::unique_ptr<Dataset>> sources;
   int total = 0;
@@ -740,9 +742,9 @@ int merge_datasets(const std::vector<std::filesystem::path>& inputs,
     check_same_kind(*sources.front(), *sources.back());
     total += static_cast<int>(sources.back()->demos().size());
   }
-  auto writer = std::make_unique<DatasetWriter>(out, sources.front()->info(), overwrite);
+  auto writer = std::make_unique<DatasetWriter>(out, sources.front()->info(), options.overwrite);
   try {
-    append_all(sources, *writer, total, on_demo);
+    append_all(sources, *writer, total, options);
   } catch (...) {
     // the inputs are intact: a half-merged file would only block the next try
     writer.reset();

@@ -3,6 +3,7 @@
 #include <memory>
 #include <nlohmann/json.hpp>
 
+#include "tandem/sim/execution_noise.hpp"
 #include "tandem/sim/renderer.hpp"
 #include "tandem/sim/teleoperator.hpp"
 
@@ -139,7 +140,8 @@ EpisodeRecord EpisodeBuilder::finish() {
 }
 
 EpisodeRecord record_episode(Env& env, std::uint64_t seed, const Driver& driver, Renderer* renderer,
-                             const std::vector<std::string>& cameras, const ResetOptions& reset) {
+                             const std::vector<std::string>& cameras, const ResetOptions& reset,
+                             ExecutionNoise* execution) {
   Observation o = env.reset(seed, reset);
   EpisodeBuilder builder(env, seed);
   bool done = false;
@@ -151,7 +153,12 @@ EpisodeRecord record_episode(Env& env, std::uint64_t seed, const Driver& driver,
       for (const std::string& camera : cameras) images[camera] = renderer->render(env, camera);
     }
     builder.add_frame(o, observation_features(env, o), action, phase, images);
-    const StepResult r = env.step(action);
+    StateVector executed = action;
+    if (execution) {
+      executed = execution->perturb(action, o);
+      builder.add_info("executed_action", executed.cast<float>());
+    }
+    const StepResult r = env.step(executed);
     builder.add_events(r.events);
     o = r.observation;
     done = r.done;

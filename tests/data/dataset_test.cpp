@@ -328,9 +328,10 @@ TEST(MergeDatasets, JoinsRecordingsInOrderAndEveryDemoKeepsItsMask) {
     b.close(4);  // b: demo_3 valid
   }
   std::vector<std::pair<int, int>> progress;
-  EXPECT_EQ(merge_datasets({dir + "/a.h5", dir + "/b.h5"}, dir + "/all.h5", false,
-                           [&](int done, int total) { progress.emplace_back(done, total); }),
-            7);
+  EXPECT_EQ(
+      merge_datasets({dir + "/a.h5", dir + "/b.h5"}, dir + "/all.h5",
+                     {.on_demo = [&](int done, int total) { progress.emplace_back(done, total); }}),
+      7);
   EXPECT_EQ(progress.back(), std::make_pair(7, 7));
   const Dataset all(dir + "/all.h5");
   ASSERT_EQ(all.demos().size(), 7u);
@@ -364,8 +365,33 @@ TEST(MergeDatasets, JoinsRecordingsInOrderAndEveryDemoKeepsItsMask) {
   // c's demos by position (demo_9, demo_19, ... would be valid: none here), a's demo_1 -> demo_4
   EXPECT_EQ(Dataset(dir + "/partial.h5").mask("valid"), (std::vector<std::string>{"demo_4"}));
   // merging an interrupted recording into its own name would write over the .partial it reads
-  EXPECT_THROW(merge_datasets({dir + "/c.h5.partial"}, dir + "/c.h5", true), DataError);
+  EXPECT_THROW(merge_datasets({dir + "/c.h5.partial"}, dir + "/c.h5", {.overwrite = true}),
+               DataError);
   EXPECT_EQ(Dataset(dir + "/c.h5.partial").demos().size(), 3u);
+}
+
+TEST(MergeDatasets, SuccessfulOnlyLeavesOutTheEpisodesThatDidNotComplete) {
+  const std::string dir = test::temp_dir();
+  {
+    DatasetWriter a(dir + "/a.h5", info());
+    for (int d = 0; d < 4; ++d) {
+      EpisodeRecord e = episode(10, static_cast<float>(d));
+      e.success = d != 2;
+      a.append(e);
+    }
+    a.close(2);  // demo_1 and demo_3 valid
+  }
+  int last_done = 0;
+  EXPECT_EQ(merge_datasets(
+                {dir + "/a.h5"}, dir + "/ok.h5",
+                {.successful_only = true, .on_demo = [&](int done, int) { last_done = done; }}),
+            3);
+  EXPECT_EQ(last_done, 4);  // progress counts every demo read
+  const Dataset ok(dir + "/ok.h5");
+  ASSERT_EQ(ok.demos().size(), 3u);
+  EXPECT_EQ(ok.read("demo_2").actions, episode(10, 3.0f).actions);  // a's demo_3
+  EXPECT_EQ(ok.mask("valid"), (std::vector<std::string>{"demo_1", "demo_2"}));
+  EXPECT_EQ(merge_datasets({dir + "/a.h5"}, dir + "/all.h5"), 4);
 }
 
 TEST(MergeDatasets, RefusesRecordingsThatDoNotBelongTogether) {
@@ -402,7 +428,7 @@ TEST(MergeDatasets, RefusesRecordingsThatDoNotBelongTogether) {
   EXPECT_FALSE(std::filesystem::exists(dir + "/out-size.h5"));
   EXPECT_FALSE(std::filesystem::exists(dir + "/out-size.h5.partial"));  // nothing half-merged
   // the output is never one of the inputs, and an existing output is kept
-  EXPECT_THROW(merge_datasets({dir + "/a.h5"}, dir + "/a.h5", true), DataError);
+  EXPECT_THROW(merge_datasets({dir + "/a.h5"}, dir + "/a.h5", {.overwrite = true}), DataError);
   EXPECT_THROW(merge_datasets({dir + "/a.h5"}, dir + "/rate.h5"), DataError);
   EXPECT_EQ(Dataset(dir + "/rate.h5").info().fps, 15.0);
   EXPECT_THROW(merge_datasets({}, dir + "/none.h5"), DataError);

@@ -152,23 +152,30 @@ void run_info(const InfoOptions& o) {
   }
 }
 
-struct MergeOptions {
+struct MergeCommandOptions {
   std::vector<std::string> inputs;
   std::string out;
-  bool overwrite = false;
+  MergeOptions merge;
 };
 
-void run_merge(const MergeOptions& o) {
+void run_merge(const MergeCommandOptions& o) {
   const std::vector<std::filesystem::path> inputs(o.inputs.begin(), o.inputs.end());
   Progress progress("merging", 0);
-  const int demos = merge_datasets(inputs, o.out, o.overwrite, [&](int done, int total) {
+  MergeOptions options = o.merge;
+  int read = 0;
+  options.on_demo = [&](int done, int total) {
     progress.set_total(total);
     progress.update(done);
-  });
+    read = total;
+  };
+  const int demos = merge_datasets(inputs, o.out, options);
   progress.finish();
   const Dataset merged(o.out);
-  fmt::print("{} demos from {} files ({} train, {} valid) -> {}\n", demos, inputs.size(),
-             merged.mask("train").size(), merged.mask("valid").size(), o.out);
+  fmt::print("{} demos from {} files ({} train, {} valid{}) -> {}\n", demos, inputs.size(),
+             merged.mask("train").size(), merged.mask("valid").size(),
+             o.merge.successful_only ? fmt::format("; {} not completed, left out", read - demos)
+                                     : std::string(),
+             o.out);
 }
 
 }  // namespace
@@ -192,14 +199,16 @@ void add_dataset_command(CLI::App& app) {
   add("info", "Episodes, durations, phases and action leakage", run_info);
   add("leakage", "Share of waiting windows whose chunk crosses the next transition, by type",
       run_leakage);
-  auto merge = std::make_shared<MergeOptions>();
+  auto merge = std::make_shared<MergeCommandOptions>();
   CLI::App* sub = cmd->add_subcommand(
       "merge", "Join recordings made in parallel into one dataset; every demo keeps its mask");
   sub->add_option("inputs", merge->inputs, "datasets (.h5), in the order their demos are wanted")
       ->required()
       ->check(CLI::ExistingFile);
   sub->add_option("--out", merge->out, "the merged dataset (.h5)")->required();
-  sub->add_flag("--overwrite", merge->overwrite, "replace an existing --out file");
+  sub->add_flag("--overwrite", merge->merge.overwrite, "replace an existing --out file");
+  sub->add_flag("--successful-only", merge->merge.successful_only,
+                "leave out the demos whose episode did not complete (e.g. perturbed demos)");
   sub->callback([merge] { run_merge(*merge); });
 }
 

@@ -10,6 +10,7 @@
 #include "progress.hpp"
 #include "tandem/core/error.hpp"
 #include "tandem/data/dataset.hpp"
+#include "tandem/sim/execution_noise.hpp"
 #include "tandem/sim/population.hpp"
 #include "tandem/sim/recorder.hpp"
 #include "tandem/sim/renderer.hpp"
@@ -32,6 +33,7 @@ struct RecordOptions {
   bool idle = false;
   bool overwrite = false;
   sim::TeleoperatorConfig teleoperator;  ///< the expert (--unnoticed-misses, --takeback-misses)
+  sim::ExecutionNoiseConfig execution;   ///< DART (--perturb-position, --perturb-reclose)
 };
 
 std::vector<std::string> split_list(const std::string& list) {
@@ -58,11 +60,17 @@ void run_record(const RecordOptions& o) {
   if (o.people > 0 && !population) throw ConfigError("--people needs --population");
   for (const auto& [option, chance] :
        {std::pair{"--unnoticed-misses", o.teleoperator.unnoticed_miss_probability},
-        std::pair{"--takeback-misses", o.teleoperator.takeback_miss_probability}}) {
+        std::pair{"--takeback-misses", o.teleoperator.takeback_miss_probability},
+        std::pair{"--perturb-reclose", o.execution.reclose_probability}}) {
     if (!(chance >= 0.0 && chance <= 1.0)) {
       throw ConfigError(fmt::format("{} must be a probability in [0, 1], got {}", option, chance));
     }
   }
+  if (!(o.execution.position_sd >= 0.0 && o.execution.position_sd <= 0.2)) {
+    throw ConfigError(
+        fmt::format("--perturb-position must be 0 to 0.2 m, got {}", o.execution.position_sd));
+  }
+  o.execution.validate();
   const std::vector<std::string> cameras = split_list(o.cameras);
   for (const std::string& c : cameras) {
     if (c != "scene" && c != "wrist") {
@@ -96,9 +104,12 @@ void run_record(const RecordOptions& o) {
         population ? population->person(o.people > 0 ? e % o.people : e, o.seed)
                    : profiles[static_cast<std::size_t>(e) % profiles.size()];
     const std::uint64_t seed = o.seed * 1000003ULL + static_cast<std::uint64_t>(e);
-    const EpisodeRecord record =
-        sim::record_episode(env, seed, sim::teleoperator_driver(env, seed + 7919, o.teleoperator),
-                            renderer.get(), cameras, {.profile = profile, .idle = {}});
+    // the perturbation's own stream: recordings without it draw exactly what they did before
+    std::optional<sim::ExecutionNoise> execution;
+    if (o.execution.active()) execution.emplace(o.execution, seed + 104729);
+    const EpisodeRecord record = sim::record_episode(
+        env, seed, sim::teleoperator_driver(env, seed + 7919, o.teleoperator), renderer.get(),
+        cameras, {.profile = profile, .idle = {}}, execution ? &*execution : nullptr);
     writer.append(record);
     successes += record.success ? 1 : 0;
     simulated += record.timestamps.empty() ? 0.0 : record.timestamps.back();
@@ -145,6 +156,15 @@ void add_record_command(CLI::App& app) {
   cmd->add_option("--takeback-misses", options->teleoperator.takeback_miss_probability,
                   "chance per take-back that the first grasp closes on nothing above and beside "
                   "the tool the person holds out, then grasps again (recovery demos)")
+      ->capture_default_str();
+  cmd->add_option("--perturb-position", options->execution.position_sd,
+                  "perturbed demos (DART): the robot executes the teleoperator's targets plus a "
+                  "drifting offset of this standard deviation (m; z half of it, correlation time "
+                  "1 s) while the dataset records the targets themselves")
+      ->capture_default_str();
+  cmd->add_option("--perturb-reclose", options->execution.reclose_probability,
+                  "perturbed demos (DART): chance per release into the person's hand that the "
+                  "gripper closes again for 0.3-1 s while the dataset records it open")
       ->capture_default_str();
   cmd->callback([options] { run_record(*options); });
 }

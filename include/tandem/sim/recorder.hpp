@@ -15,6 +15,7 @@
 
 namespace tandem::sim {
 
+class ExecutionNoise;
 class Renderer;
 
 /// Names and codes of the per-frame phases, for the dataset's phase_names attributes.
@@ -65,11 +66,14 @@ using Driver = std::function<StateVector(const Observation&, int& phase)>;
 
 /// Runs one episode from reset(seed) to done with `driver`, one frame per control step: the
 /// observation, the action taken from it, the latent phase, the robot phase and every event.
-/// Renders the named cameras when `renderer` is given; `reset` may change the person.
+/// Renders the named cameras when `renderer` is given; `reset` may change the person. With
+/// `execution`, the robot executes its perturbation of each action while the action itself is
+/// recorded (DART), and info/executed_action holds what was executed.
 [[nodiscard]] EpisodeRecord record_episode(Env& env, std::uint64_t seed, const Driver& driver,
                                            Renderer* renderer = nullptr,
                                            const std::vector<std::string>& cameras = {},
-                                           const ResetOptions& reset = {});
+                                           const ResetOptions& reset = {},
+                                           ExecutionNoise* execution = nullptr);
 
 /// The teleoperator (configured by `config`) as a Driver, reset for `seed`.
 [[nodiscard]] Driver teleoperator_driver(Env& env, std::uint64_t seed,
