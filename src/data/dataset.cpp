@@ -745,6 +745,12 @@ int merge_datasets(const std::vector<std::filesystem::path>& inputs,
   auto writer = std::make_unique<DatasetWriter>(out, sources.front()->info(), options.overwrite);
   try {
     append_all(sources, *writer, total, options);
+    if (writer->episodes() == 0) {
+      throw DataError(
+          fmt::format("{}: none of the {} demos completed (idle trials never do); merge without "
+                      "--successful-only",
+                      out.string(), total));
+    }
   } catch (...) {
     // the inputs are intact: a half-merged file would only block the next try
     writer.reset();

@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <cmath>
 
 #include "tandem/core/error.hpp"
@@ -9,11 +10,6 @@
 namespace tandem::sim {
 
 namespace {
-
-// a release into the person's hand: the TCP is ~5.4 cm from the hand then (docs/results.md)
-constexpr double kNearHand = 0.12;
-// fingers that stopped on something are at least this open (an empty grip closes to ~0)
-constexpr double kHolding = 0.05;
 
 void require_range(const Range& r, const char* field) {
   if (!(std::isfinite(r.low) && std::isfinite(r.high) && r.low >= 0.0 && r.high >= r.low &&
@@ -52,7 +48,8 @@ void ExecutionNoiseConfig::validate() const {
 ExecutionNoise::ExecutionNoise(const ExecutionNoiseConfig& config, std::uint64_t seed)
     : config_((config.validate(), config)), rng_(seed) {}
 
-StateVector ExecutionNoise::perturb(const StateVector& commanded, const Observation& observed) {
+StateVector ExecutionNoise::perturb(const StateVector& commanded, const Observation& observed,
+                                    const std::vector<Event>& events) {
   const double now = observed.time;
   const double dt = last_time_ < 0.0 ? 0.0 : std::max(0.0, now - last_time_);
   last_time_ = now;
@@ -66,28 +63,23 @@ StateVector ExecutionNoise::perturb(const StateVector& commanded, const Observat
     for (int i = 0; i < 3; ++i) {
       offset_[i] = keep * offset_[i] + fresh * axis_scale[i] * rng_.normal();
     }
-  }
-  // full while the teleoperator moves, fading as it slows down: grasps, hand-overs and waits
-  // happen where it stands still, so they stay exact and every demo still completes
-  if (dt > 0.0 && config_.position_sd > 0.0) {
+    // full while the teleoperator moves, fading as it slows down: grasps, hand-overs and waits
+    // happen where it stands still, so they stay exact and the demos still complete
     const double speed = (commanded.head<3>() - last_command_).norm() / dt;
     executed.head<3>() += offset_ * std::min(1.0, speed / config_.full_offset_speed);
   }
   last_command_ = commanded.head<3>();
 
-  const bool open = commanded[kGripper] >= 0.5;
-  if (config_.reclose_probability > 0.0 && open && !was_open_ &&
-      observed.robot.gripper >= kHolding) {
-    double nearest = INFINITY;
-    for (const EePose& hand : observed.hands) {
-      nearest = std::min(nearest, (hand.position - observed.robot.pose.position).norm());
-    }
-    if (nearest <= kNearHand && rng_.uniform() < config_.reclose_probability) {
-      reclose_from_ = now + draw(rng_, config_.reclose_after);
+  // the simulator's own word for a release into the person's hand: its hand-over event
+  for (const Event& e : events) {
+    if (e.kind == EventKind::kHandover && config_.reclose_probability > 0.0 &&
+        rng_.uniform() < config_.reclose_probability) {
+      reclose_from_ = e.time + draw(rng_, config_.reclose_after);
       reclose_until_ = reclose_from_ + draw(rng_, config_.reclose_for);
     }
   }
-  was_open_ = open;
+  const bool open = commanded[kGripper] >= 0.5;
+  if (!open) reclose_from_ = reclose_until_ = -1.0;  // a new grasp: nothing left to perturb
   if (open && now >= reclose_from_ && now < reclose_until_) executed[kGripper] = 0.0;
   return executed;
 }

@@ -145,6 +145,7 @@ EpisodeRecord record_episode(Env& env, std::uint64_t seed, const Driver& driver,
   Observation o = env.reset(seed, reset);
   EpisodeBuilder builder(env, seed);
   bool done = false;
+  std::vector<Event> last_events;  // of the step that led to `o`
   while (!done) {
     int phase = -1;
     const StateVector action = driver(o, phase);
@@ -155,11 +156,12 @@ EpisodeRecord record_episode(Env& env, std::uint64_t seed, const Driver& driver,
     builder.add_frame(o, observation_features(env, o), action, phase, images);
     StateVector executed = action;
     if (execution) {
-      executed = execution->perturb(action, o);
+      executed = execution->perturb(action, o, last_events);
       builder.add_info("executed_action", executed.cast<float>());
     }
     const StepResult r = env.step(executed);
     builder.add_events(r.events);
+    last_events = r.events;
     o = r.observation;
     done = r.done;
   }

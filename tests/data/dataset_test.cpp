@@ -392,6 +392,21 @@ TEST(MergeDatasets, SuccessfulOnlyLeavesOutTheEpisodesThatDidNotComplete) {
   EXPECT_EQ(ok.read("demo_2").actions, episode(10, 3.0f).actions);  // a's demo_3
   EXPECT_EQ(ok.mask("valid"), (std::vector<std::string>{"demo_1", "demo_2"}));
   EXPECT_EQ(merge_datasets({dir + "/a.h5"}, dir + "/all.h5"), 4);
+  {
+    DatasetWriter none(dir + "/none.h5", info());
+    none.append(episode(10, 0.0f));  // not completed
+    none.close();
+  }
+  try {
+    (void)merge_datasets({dir + "/none.h5"}, dir + "/empty.h5", {.successful_only = true});
+    ADD_FAILURE() << "an empty merge was accepted";
+  } catch (const DataError& e) {
+    EXPECT_EQ(std::string(e.what()), dir +
+                                         "/empty.h5: none of the 1 demos completed (idle "
+                                         "trials never do); merge without --successful-only");
+  }
+  EXPECT_FALSE(std::filesystem::exists(dir + "/empty.h5"));
+  EXPECT_FALSE(std::filesystem::exists(dir + "/empty.h5.partial"));
 }
 
 TEST(MergeDatasets, RefusesRecordingsThatDoNotBelongTogether) {

@@ -1,13 +1,15 @@
 // Perturbed demonstrations (DART): the executed offset is the Ornstein-Uhlenbeck process it
-// claims to be, the gripper closes again only after a release into a hand, and a perturbed
-// recording keeps the teleoperator's own commands as its actions.
+// claims to be, the gripper closes again only after a hand-over, and a perturbed recording keeps
+// the teleoperator's own commands as its actions.
 
 #include "tandem/sim/execution_noise.hpp"
 
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <functional>
 #include <nlohmann/json.hpp>
+#include <tuple>
 #include <vector>
 
 #include "tandem/core/error.hpp"
@@ -18,13 +20,9 @@ namespace {
 
 constexpr double kDt = 0.05;  // the simulator's 20 Hz control rate
 
-Observation observation_at(double t, double fingers, double hand_distance) {
+Observation observation_at(double t) {
   Observation o;
   o.time = t;
-  o.robot.pose.position = Eigen::Vector3d(0.0, 0.1, 0.2);
-  o.robot.gripper = fingers;
-  o.hands[0].position = o.robot.pose.position + Eigen::Vector3d(0.0, hand_distance, 0.0);
-  o.hands[1].position = Eigen::Vector3d(0.5, 0.5, 0.5);
   return o;
 }
 
@@ -41,7 +39,7 @@ std::vector<Eigen::Vector3d> offsets(double speed, int n) {
   std::vector<Eigen::Vector3d> out;
   for (int i = 0; i < n; ++i) {
     const StateVector c = command(1.0, i * kDt, speed);
-    const StateVector e = noise.perturb(c, observation_at(i * kDt, 1.0, 0.5));
+    const StateVector e = noise.perturb(c, observation_at(i * kDt), {});
     out.push_back(e.head<3>() - c.head<3>());
     EXPECT_EQ(e.tail<5>(), c.tail<5>());  // orientation and gripper untouched
   }
@@ -50,23 +48,23 @@ std::vector<Eigen::Vector3d> offsets(double speed, int n) {
 
 TEST(ExecutionNoise, OffsetIsAnOrnsteinUhlenbeckProcessOfTheConfiguredSpread) {
   const int n = 200000;  // 10 000 s: ~5000 independent samples of a 1 s process
-  const std::vector<Eigen::Vector3d> offsets = tandem::sim::offsets(0.2, n);  // above full speed
+  const std::vector<Eigen::Vector3d> drift = offsets(0.2, n);  // above full_offset_speed
   Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-  for (const Eigen::Vector3d& v : offsets) mean += v / n;
+  for (const Eigen::Vector3d& v : drift) mean += v / n;
   Eigen::Vector3d var = Eigen::Vector3d::Zero();
-  for (const Eigen::Vector3d& v : offsets) var += (v - mean).cwiseAbs2() / n;
+  for (const Eigen::Vector3d& v : drift) var += (v - mean).cwiseAbs2() / n;
   // analytic stationary spread: sd in x and y, half of it in z (relative error ~1 % here)
   EXPECT_NEAR(std::sqrt(var.x()), 0.02, 0.0008);
   EXPECT_NEAR(std::sqrt(var.y()), 0.02, 0.0008);
   EXPECT_NEAR(std::sqrt(var.z()), 0.01, 0.0004);
   EXPECT_LT(mean.cwiseAbs().maxCoeff(), 0.002);
-  // autocorrelation exp(-lag / tau): 0.368 one time constant (20 steps) apart, 0.951 one step
-  for (const auto& [lag, expected] :
-       {std::pair{20, std::exp(-1.0)}, std::pair{1, std::exp(-0.05)}}) {
+  // autocorrelation exp(-lag / tau): 0.368 one time constant (20 steps) apart (the estimate's sd
+  // ~0.01), 0.951 one step apart (~0.001)
+  for (const auto& [lag, expected, tolerance] :
+       {std::tuple{20, std::exp(-1.0), 0.03}, std::tuple{1, std::exp(-0.05), 0.004}}) {
     double c = 0.0;
-    for (int i = lag; i < n; ++i)
-      c += (offsets[i].x() - mean.x()) * (offsets[i - lag].x() - mean.x());
-    EXPECT_NEAR(c / (n - lag) / var.x(), expected, 0.03) << "lag " << lag;
+    for (int i = lag; i < n; ++i) c += (drift[i].x() - mean.x()) * (drift[i - lag].x() - mean.x());
+    EXPECT_NEAR(c / (n - lag) / var.x(), expected, tolerance) << "lag " << lag;
   }
 }
 
@@ -81,23 +79,30 @@ TEST(ExecutionNoise, OffsetFadesWithTheCommandsSpeedAndVanishesWhereItStandsStil
   EXPECT_GT(full[399].norm(), 0.0);
 }
 
-// the executed gripper through a release at t = 1 s: commanded closed before, open after
-std::vector<double> executed_gripper(double probability, double fingers, double hand_distance) {
+// the executed gripper around a hand-over at t = 1 s (the command opens then), whose event comes
+// with the next observation; `command_at` is the commanded gripper over time
+std::vector<double> executed_gripper(double probability, EventKind kind,
+                                     const std::function<double(double)>& command_at) {
   ExecutionNoise noise({.reclose_probability = probability}, 11);
   std::vector<double> g;
   for (int i = 0; i < 100; ++i) {
     const double t = i * kDt;
-    const StateVector e = noise.perturb(command(t < 1.0 - 1e-9 ? 0.0 : 1.0),
-                                        observation_at(t, fingers, hand_distance));
+    std::vector<Event> events(i == 21 ? 1 : 0);
+    for (Event& e : events) {
+      e.time = 1.0;
+      e.kind = kind;
+    }
+    const StateVector e = noise.perturb(command(command_at(t)), observation_at(t), events);
     EXPECT_EQ(e.head<3>(), command(0.0).head<3>());  // no position noise configured
     g.push_back(e[kGripper]);
   }
   return g;
 }
 
-TEST(ExecutionNoise, ClosesAgainOnlyAfterReleasingAnItemIntoAHand) {
-  // holding an item (fingers stopped at 0.22), a hand 5.4 cm away as at a hand-over
-  const std::vector<double> g = executed_gripper(1.0, 0.22, 0.054);
+double opens_at_one_second(double t) { return t < 1.0 - 1e-9 ? 0.0 : 1.0; }
+
+TEST(ExecutionNoise, ClosesAgainAfterAHandOverWhileTheCommandStaysOpen) {
+  const std::vector<double> g = executed_gripper(1.0, EventKind::kHandover, opens_at_one_second);
   int first = -1;
   int last = -1;
   for (int i = 20; i < 100; ++i) {
@@ -110,22 +115,30 @@ TEST(ExecutionNoise, ClosesAgainOnlyAfterReleasingAnItemIntoAHand) {
   for (int i = first; i <= last; ++i) EXPECT_EQ(g[i], 0.0) << "one closed stretch, t " << i * kDt;
   for (int i = 0; i < 20; ++i) EXPECT_EQ(g[i], 0.0);      // commanded closed: unchanged
   for (int i = 20; i < first; ++i) EXPECT_EQ(g[i], 1.0);  // the release itself happens
-  // open 0.2-0.5 s after the release, then closed 0.3-1.0 s (one 50 ms step of rounding)
+  // open 0.2-0.5 s after the hand-over, then closed 0.3-1.0 s (one 50 ms step of rounding)
   EXPECT_GE(first * kDt - 1.0, 0.2 - kDt);
   EXPECT_LE(first * kDt - 1.0, 0.5 + kDt);
   EXPECT_GE((last - first + 1) * kDt, 0.3 - kDt);
   EXPECT_LE((last - first + 1) * kDt, 1.0 + kDt);
   EXPECT_EQ(g.back(), 1.0);
 
-  const auto never_closes_after_release = [](const std::vector<double>& gripper) {
-    for (int i = 20; i < 100; ++i) {
-      if (gripper[i] != 1.0) return false;
+  const auto as_commanded = [](const std::vector<double>& gripper,
+                               const std::function<double(double)>& command_at) {
+    for (int i = 0; i < 100; ++i) {
+      if (gripper[i] != command_at(i * kDt)) return false;
     }
     return true;
   };
-  EXPECT_TRUE(never_closes_after_release(executed_gripper(1.0, 0.22, 0.50)));   // no hand near
-  EXPECT_TRUE(never_closes_after_release(executed_gripper(1.0, 0.01, 0.054)));  // empty: a retry
-  EXPECT_TRUE(never_closes_after_release(executed_gripper(0.0, 0.22, 0.054)));  // chance 0
+  // another event, chance 0, or a new grasp before the window opens: the command itself
+  EXPECT_TRUE(as_commanded(executed_gripper(1.0, EventKind::kStepDone, opens_at_one_second),
+                           opens_at_one_second));
+  EXPECT_TRUE(as_commanded(executed_gripper(0.0, EventKind::kHandover, opens_at_one_second),
+                           opens_at_one_second));
+  const auto closes_again_at_once = [](double t) {
+    return t >= 1.0 - 1e-9 && (t < 1.1 - 1e-9 || t >= 1.15 - 1e-9) ? 1.0 : 0.0;
+  };
+  EXPECT_TRUE(as_commanded(executed_gripper(1.0, EventKind::kHandover, closes_again_at_once),
+                           closes_again_at_once));
 }
 
 TEST(ExecutionNoise, RefusesBadSettings) {
@@ -163,13 +176,14 @@ TEST(ExecutionNoise, PerturbedDemosRecordTheTeleoperatorsCommandsAndStillComplet
     ASSERT_EQ(r.info.count("executed_action"), 1U);
     const FrameMatrix& executed = r.info.at("executed_action");
     ASSERT_EQ(executed.rows(), r.actions.rows());
-    // the recorded actions are the teleoperator's: the executed ones differ by the offset
+    // the recorded actions are the teleoperator's: the executed ones differ by the offset (in
+    // transit only: ~0.55 sd over a whole episode, docs/simulator.md), half of it in z
     const Eigen::MatrixXf offset = executed.leftCols(3) - r.actions.leftCols(3);
     const Eigen::RowVectorXf rms = offset.cwiseAbs2().colwise().mean().cwiseSqrt();
-    EXPECT_GT(rms.x(), 0.5 * config.position_sd) << "seed " << seed;
-    EXPECT_LT(rms.x(), 1.6 * config.position_sd) << "seed " << seed;
-    EXPECT_LT(rms.z(), 0.8 * config.position_sd) << "seed " << seed;
-    // every release into the person's hand is followed by one closing the dataset never shows
+    EXPECT_GT(rms.x(), 0.3 * config.position_sd) << "seed " << seed;
+    EXPECT_LT(rms.x(), 1.0 * config.position_sd) << "seed " << seed;
+    EXPECT_NEAR(rms.z() / rms.x(), 0.5, 0.15) << "seed " << seed;
+    // every hand-over is followed by one closing the dataset never shows
     int reclosings = 0;
     for (Eigen::Index i = 1; i < executed.rows(); ++i) {
       const bool closed_now = executed(i, kGripper) < 0.5 && r.actions(i, kGripper) >= 0.5;
@@ -179,9 +193,7 @@ TEST(ExecutionNoise, PerturbedDemosRecordTheTeleoperatorsCommandsAndStillComplet
     }
     int handovers = 0;
     for (const nlohmann::json& e : nlohmann::json::parse(r.events_json)) {
-      if (e["kind"] == "handover" && e["detail"].get<std::string>().rfind("robot to", 0) == 0) {
-        ++handovers;
-      }
+      handovers += e["kind"] == "handover" ? 1 : 0;
     }
     EXPECT_GE(handovers, 4) << "seed " << seed;
     EXPECT_EQ(reclosings, handovers) << "seed " << seed;

@@ -91,9 +91,11 @@ TEST(Record, BadOptionsFailClearlyAndLeaveNoFile) {
       {"--episodes 1 --takeback-misses -0.1",
        "tandem: error: --takeback-misses must be a probability in [0, 1], got -0.1\n"},
       {"--episodes 1 --perturb-reclose 2",
-       "tandem: error: --perturb-reclose must be a probability in [0, 1], got 2\n"},
+       "tandem: error: --perturb-position / --perturb-reclose: execution noise: "
+       "reclose_probability must be a probability in [0, 1], got 2\n"},
       {"--episodes 1 --perturb-position 0.5",
-       "tandem: error: --perturb-position must be 0 to 0.2 m, got 0.5\n"},
+       "tandem: error: --perturb-position / --perturb-reclose: execution noise: position_sd "
+       "must be in [0, 0.2] m, got 0.5\n"},
   };
   for (const Case& c : cases) {
     const test::CliResult r = test::run_cli("record " + c.args + " --out " + dir + "/d.h5");

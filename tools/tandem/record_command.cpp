@@ -60,17 +60,16 @@ void run_record(const RecordOptions& o) {
   if (o.people > 0 && !population) throw ConfigError("--people needs --population");
   for (const auto& [option, chance] :
        {std::pair{"--unnoticed-misses", o.teleoperator.unnoticed_miss_probability},
-        std::pair{"--takeback-misses", o.teleoperator.takeback_miss_probability},
-        std::pair{"--perturb-reclose", o.execution.reclose_probability}}) {
+        std::pair{"--takeback-misses", o.teleoperator.takeback_miss_probability}}) {
     if (!(chance >= 0.0 && chance <= 1.0)) {
       throw ConfigError(fmt::format("{} must be a probability in [0, 1], got {}", option, chance));
     }
   }
-  if (!(o.execution.position_sd >= 0.0 && o.execution.position_sd <= 0.2)) {
-    throw ConfigError(
-        fmt::format("--perturb-position must be 0 to 0.2 m, got {}", o.execution.position_sd));
+  try {
+    o.execution.validate();
+  } catch (const ConfigError& e) {
+    throw ConfigError(fmt::format("--perturb-position / --perturb-reclose: {}", e.what()));
   }
-  o.execution.validate();
   const std::vector<std::string> cameras = split_list(o.cameras);
   for (const std::string& c : cameras) {
     if (c != "scene" && c != "wrist") {

@@ -106,16 +106,19 @@ class Dataset {
 
 /// How merge_datasets() writes.
 struct MergeOptions {
-  bool overwrite = false;        ///< replace an existing output file
-  bool successful_only = false;  ///< leave out the demos whose episode did not complete
+  bool overwrite = false;  ///< replace an existing output file
+  /// Leave out the demos whose episode did not complete (every idle trial among them); a merge
+  /// that keeps none throws DataError.
+  bool successful_only = false;
   std::function<void(int done, int total)> on_demo = {};  ///< progress, once per input demo
 };
 
-/// Copies every demo of `inputs`, in order, into a new dataset `out` (demo_0, demo_1, ...), each
-/// keeping the train / valid mask it had and all its arrays and attributes: several recordings
-/// made in parallel become one training set. Throws DataError naming the files and the field when
-/// the inputs differ in task, rate, simulator settings, phase codes or cameras and image sizes,
-/// and refuses an existing `out` unless options.overwrite. Returns the number of demos written.
+/// Copies every demo of `inputs` (every completed one with options.successful_only), in order, into
+/// a new dataset `out` (demo_0, demo_1, ...), each keeping the train / valid mask it had and all
+/// its arrays and attributes: several recordings made in parallel become one training set. Throws
+/// DataError naming the files and the field when the inputs differ in task, rate, simulator
+/// settings, phase codes or cameras and image sizes, and refuses an existing `out` unless
+/// options.overwrite. Returns the number of demos written.
 int merge_datasets(const std::vector<std::filesystem::path>& inputs,
                    const std::filesystem::path& out, const MergeOptions& options = {});
 

@@ -4,10 +4,12 @@
 // expert's corrections from states its clean commands never reach (docs/simulator.md).
 
 #include <cstdint>
+#include <vector>
 
 #include "tandem/core/random.hpp"
 #include "tandem/core/robot_state.hpp"
 #include "tandem/sim/env.hpp"
+#include "tandem/sim/events.hpp"
 #include "tandem/sim/profile.hpp"
 
 namespace tandem::sim {
@@ -21,8 +23,9 @@ struct ExecutionNoiseConfig {
   /// The offset applies in full while the teleoperator's command moves at least this fast and in
   /// proportion below it, so that it vanishes where the command stands still (m/s).
   double full_offset_speed = 0.1;
-  /// Chance, each time the gripper lets go of an item in the person's hand, that it closes again
-  /// (on nothing, or on the item) before the teleoperator's open command takes over again.
+  /// Chance, at each hand-over (the simulator's event: an item left the gripper for the person's
+  /// hand), that the gripper closes again, on nothing or on the item, while the teleoperator's
+  /// command stays open.
   double reclose_probability = 0.0;
   Range reclose_after{0.2, 0.5};  ///< open this long after the release first (s)
   Range reclose_for{0.3, 1.0};    ///< then closed this long (s)
@@ -41,8 +44,10 @@ class ExecutionNoise {
   ExecutionNoise(const ExecutionNoiseConfig& config, std::uint64_t seed);
 
   /// What the robot executes for `commanded`, the teleoperator's target taken from `observed`;
-  /// called once per control step, in time order. Draws nothing for a part whose setting is 0.
-  [[nodiscard]] StateVector perturb(const StateVector& commanded, const Observation& observed);
+  /// `events` are those of the step that led to `observed`. Called once per control step, in
+  /// time order; draws nothing for a part whose setting is 0.
+  [[nodiscard]] StateVector perturb(const StateVector& commanded, const Observation& observed,
+                                    const std::vector<Event>& events);
 
  private:
   ExecutionNoiseConfig config_;
@@ -50,7 +55,6 @@ class ExecutionNoise {
   Eigen::Vector3d offset_ = Eigen::Vector3d::Zero();
   Eigen::Vector3d last_command_ = Eigen::Vector3d::Zero();
   double last_time_ = -1.0;
-  bool was_open_ = true;  ///< the teleoperator's gripper command at the last step
   double reclose_from_ = -1.0;
   double reclose_until_ = -1.0;
 };
