@@ -394,7 +394,9 @@ TEST(MergeDatasets, SuccessfulOnlyLeavesOutTheEpisodesThatDidNotComplete) {
   EXPECT_EQ(merge_datasets({dir + "/a.h5"}, dir + "/all.h5"), 4);
   {
     DatasetWriter none(dir + "/none.h5", info());
-    none.append(episode(10, 0.0f));  // not completed
+    EpisodeRecord unfinished = episode(10, 0.0f);
+    unfinished.success = false;
+    none.append(unfinished);
     none.close();
   }
   try {
