@@ -1,7 +1,8 @@
 # DiT noise-prediction policy from pixels (docs/policies.md "Policies from pixels"): two RGB cameras
 # and proprioception, as the paper's robot sees. Record its data with
 #   tandem record --cameras scene,wrist --image-size 64 --perturb-position 0.015 --perturb-reclose 0.5 ...
-# (perturbed demos: 19 of 20 Mini-Chair episodes against 0-2 of 10 on plain ones, docs/results.md)
+# (perturbed demos: 19 of 20 Mini-Chair episodes with a training profile, against 0-2 of 10 on
+# plain demos; docs/results.md)
 # The camera encoder follows Diffusion Policy's image recipe (ResNet trunk with GroupNorm,
 # spatial-softmax keypoints, random 58 x 58 crops of the 64 x 64 frames in training, the centre
 # crop at inference; robomimic crops 76 of 84, the same 0.9) at a quarter of ResNet-18's width.
