@@ -70,7 +70,7 @@ Collaborator::Collaborator(CollaboratorProfile profile, std::vector<ScriptStep> 
 }
 
 double Collaborator::draw(const Range& range, std::vector<double>& log) {
-  const double v = range.low + (range.high - range.low) * rng_.uniform();
+  const double v = draw_uniform(range, rng_);
   log.push_back(v);
   return v;
 }

@@ -19,8 +19,6 @@ void require_range(const Range& r, const char* field) {
   }
 }
 
-double draw(Rng& rng, const Range& r) { return r.low + (r.high - r.low) * rng.uniform(); }
-
 }  // namespace
 
 void ExecutionNoiseConfig::validate() const {
@@ -74,8 +72,8 @@ StateVector ExecutionNoise::perturb(const StateVector& commanded, const Observat
   for (const Event& e : events) {
     if (e.kind == EventKind::kHandover && config_.reclose_probability > 0.0 &&
         rng_.uniform() < config_.reclose_probability) {
-      reclose_from_ = e.time + draw(rng_, config_.reclose_after);
-      reclose_until_ = reclose_from_ + draw(rng_, config_.reclose_for);
+      reclose_from_ = e.time + draw_uniform(config_.reclose_after, rng_);
+      reclose_until_ = reclose_from_ + draw_uniform(config_.reclose_for, rng_);
     }
   }
   const bool open = commanded[kGripper] >= 0.5;

@@ -11,6 +11,10 @@
 
 namespace tandem::sim {
 
+double draw_uniform(const Range& range, Rng& rng) {
+  return range.low + (range.high - range.low) * rng.uniform();
+}
+
 namespace {
 CollaboratorProfile make(std::string name, double height, double reach, double speed, Range work,
                          Range pause) {

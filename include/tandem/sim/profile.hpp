@@ -6,6 +6,10 @@
 #include <utility>
 #include <vector>
 
+namespace tandem {
+class Rng;
+}  // namespace tandem
+
 namespace tandem::sim {
 
 /// A closed interval [low, high] a per-episode value is drawn from uniformly.
@@ -13,6 +17,9 @@ struct Range {
   double low = 0.0;
   double high = 0.0;
 };
+
+/// A value drawn uniformly from `range` (one draw from `rng`).
+[[nodiscard]] double draw_uniform(const Range& range, Rng& rng);
 
 /// One simulated person. Every timing is drawn per episode from its range, so the moment a person
 /// signals cannot be predicted from what the robot sees: that is what creates action leakage.
