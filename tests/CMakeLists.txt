@@ -49,8 +49,9 @@ if(TARGET tandem::sim)
     sim/teleoperator_test.cpp
     sim/video_test.cpp
   )
-  # the videos are decoded again with libavformat / libavcodec
-  target_link_libraries(tandem_sim_tests PRIVATE PkgConfig::LIBAV)
+  # the videos are decoded again with libavformat / libavcodec; OSMesa says which context is
+  # current
+  target_link_libraries(tandem_sim_tests PRIVATE PkgConfig::LIBAV ${OSMESA_LIBRARY})
 endif()
 
 if(TARGET tandem::policy)

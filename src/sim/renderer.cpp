@@ -6,6 +6,7 @@
 #include <png.h>
 
 #include <algorithm>
+#include <mutex>
 
 #include "tandem/core/atomic_file.hpp"
 #include "tandem/core/error.hpp"
@@ -73,6 +74,36 @@ Image contact_sheet(const std::vector<Image>& frames, int columns) {
   return sheet;
 }
 
+namespace {
+
+// OSMesa binds a context to the calling thread, and MuJoCo reloads its process-wide table of GL
+// functions in every mjr_makeContext: renderers in different threads (the studies run trials side
+// by side) are not independent. Every use of GL takes this lock and leaves no context current
+// behind, so a context is never current in two threads, nor still bound in a thread after another
+// thread destroyed it (a crash inside libOSMesa, now and then, before).
+std::mutex& gl_mutex() {
+  static std::mutex mutex;
+  return mutex;
+}
+
+// `context` current in this thread, alone in the process, for the guard's lifetime.
+class CurrentContext {
+ public:
+  CurrentContext(OSMesaContext context, std::vector<unsigned char>& buffer, int width, int height)
+      : lock_(gl_mutex()) {
+    if (!OSMesaMakeCurrent(context, buffer.data(), GL_UNSIGNED_BYTE, width, height))
+      throw ConfigError("renderer: OSMesaMakeCurrent failed");
+  }
+  ~CurrentContext() { OSMesaMakeCurrent(nullptr, nullptr, GL_UNSIGNED_BYTE, 0, 0); }
+  CurrentContext(const CurrentContext&) = delete;
+  CurrentContext& operator=(const CurrentContext&) = delete;
+
+ private:
+  std::lock_guard<std::mutex> lock_;
+};
+
+}  // namespace
+
 struct Renderer::Impl {
   OSMesaContext context = nullptr;
   std::vector<unsigned char> buffer;
@@ -86,27 +117,34 @@ struct Renderer::Impl {
 Renderer::Renderer(const Scene& scene) : impl_(std::make_unique<Impl>()) {
   impl_->width = scene.spec().image_width;
   impl_->height = scene.spec().image_height;
-  impl_->context = OSMesaCreateContextExt(OSMESA_RGBA, 24, 8, 0, nullptr);
-  if (!impl_->context) throw ConfigError("renderer: OSMesaCreateContextExt failed");
   impl_->buffer.resize(static_cast<std::size_t>(impl_->width) * impl_->height * 4);
-  if (!OSMesaMakeCurrent(impl_->context, impl_->buffer.data(), GL_UNSIGNED_BYTE, impl_->width,
-                         impl_->height)) {
+  {
+    std::lock_guard lock(gl_mutex());
+    impl_->context = OSMesaCreateContextExt(OSMESA_RGBA, 24, 8, 0, nullptr);
+  }
+  if (!impl_->context) throw ConfigError("renderer: OSMesaCreateContextExt failed");
+  try {
+    CurrentContext current(impl_->context, impl_->buffer, impl_->width, impl_->height);
+    mjr_defaultContext(&impl_->gl);
+    mjr_makeContext(scene.model(), &impl_->gl, mjFONTSCALE_100);
+    mjr_setBuffer(mjFB_OFFSCREEN, &impl_->gl);
+  } catch (...) {
+    std::lock_guard lock(gl_mutex());
     OSMesaDestroyContext(impl_->context);
-    throw ConfigError("renderer: OSMesaMakeCurrent failed");
+    throw;
   }
   mjv_defaultScene(&impl_->scene);
   mjv_makeScene(scene.model(), &impl_->scene, 2000);
-  mjr_defaultContext(&impl_->gl);
-  mjr_makeContext(scene.model(), &impl_->gl, mjFONTSCALE_100);
-  mjr_setBuffer(mjFB_OFFSCREEN, &impl_->gl);
   mjv_defaultOption(&impl_->option);
 }
 
 Renderer::~Renderer() {
-  OSMesaMakeCurrent(impl_->context, impl_->buffer.data(), GL_UNSIGNED_BYTE, impl_->width,
-                    impl_->height);
-  mjr_freeContext(&impl_->gl);
   mjv_freeScene(&impl_->scene);
+  {
+    CurrentContext current(impl_->context, impl_->buffer, impl_->width, impl_->height);
+    mjr_freeContext(&impl_->gl);
+  }
+  std::lock_guard lock(gl_mutex());
   OSMesaDestroyContext(impl_->context);
 }
 
@@ -153,8 +191,6 @@ Image Renderer::draw(const Scene& scene, mjData* data, const View& view) {
     throw ConfigError(fmt::format("renderer: a view of {} x {} pixels; at most {} x {}", width,
                                   height, m->vis.global.offwidth, m->vis.global.offheight));
   }
-  OSMesaMakeCurrent(impl_->context, impl_->buffer.data(), GL_UNSIGNED_BYTE, impl_->width,
-                    impl_->height);
   mjvCamera cam;
   mjv_defaultCamera(&cam);
   if (view.free) {
@@ -174,14 +210,19 @@ Image Renderer::draw(const Scene& scene, mjData* data, const View& view) {
   }
   for (const Marker& marker : view.markers) add_marker(impl_->scene, marker);
   const mjrRect viewport = {0, 0, width, height};
-  mjr_render(viewport, &impl_->scene, &impl_->gl);
-  if (!view.caption.empty())
-    mjr_overlay(mjFONT_NORMAL, mjGRID_TOPLEFT, viewport, view.caption.c_str(), nullptr, &impl_->gl);
   Image image;
   image.width = width;
   image.height = height;
   std::vector<unsigned char> flipped(static_cast<std::size_t>(image.width) * image.height * 3);
-  mjr_readPixels(flipped.data(), nullptr, viewport, &impl_->gl);
+  {
+    CurrentContext current(impl_->context, impl_->buffer, impl_->width, impl_->height);
+    mjr_render(viewport, &impl_->scene, &impl_->gl);
+    if (!view.caption.empty()) {
+      mjr_overlay(mjFONT_NORMAL, mjGRID_TOPLEFT, viewport, view.caption.c_str(), nullptr,
+                  &impl_->gl);
+    }
+    mjr_readPixels(flipped.data(), nullptr, viewport, &impl_->gl);
+  }
   // OpenGL reads bottom-up
   image.pixels.resize(flipped.size());
   const std::size_t row = static_cast<std::size_t>(image.width) * 3;

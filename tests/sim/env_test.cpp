@@ -2,7 +2,12 @@
 
 #include "tandem/sim/env.hpp"
 
+#include <GL/osmesa.h>
 #include <gtest/gtest.h>
+
+#include <array>
+#include <barrier>
+#include <thread>
 
 #include "tandem/core/error.hpp"
 #include "tandem/sim/abstract_assembly.hpp"
@@ -104,6 +109,52 @@ TEST(Env, RendersAPoseSnapshotLaterWithThePixelsOfItsInstant) {
     EXPECT_NE(std::string(e.what()).find("qpos has"), std::string::npos) << e.what();
   }
   EXPECT_THROW((void)env.render("ceiling", then), ConfigError);
+}
+
+// Envs rendering in two threads at once (the studies run trials side by side) crashed inside
+// libOSMesa now and then: a context stayed current in its thread after each draw. Each thread
+// here builds, renders and drops Envs while the other does the same; every picture must equal
+// the one rendered alone, and no context may be left current in a thread.
+TEST(Env, RendersTheSamePixelsInTwoThreadsAtOnce) {
+  EnvOptions options;
+  options.image_width = 64;
+  options.image_height = 64;
+  // three pictures of an Env whose arm moved `seed` x 5 cm; counts the renders after which a
+  // context was still current in this thread
+  const auto pictures = [&](std::uint64_t seed, int& left_current) {
+    Env env(options);
+    StateVector target = env.reset(0).robot.vector();
+    target(0) += 0.05 * static_cast<double>(seed);
+    for (int i = 0; i < 20; ++i) (void)env.step(target);
+    std::vector<Image> out;
+    for (const char* camera : {"scene", "wrist", "scene"}) {
+      out.push_back(env.render(camera));
+      left_current += OSMesaGetCurrentContext() != nullptr ? 1 : 0;
+    }
+    return out;
+  };
+  std::array<int, 3> left_current{0, 0, 0};  // per thread; [2] the test's own
+  const std::vector<std::vector<Image>> alone = {pictures(0, left_current[2]),
+                                                 pictures(1, left_current[2])};
+  constexpr int kRounds = 12;
+  std::array<int, 2> mismatches{0, 0};
+  std::barrier sync(2);
+  std::vector<std::thread> threads;
+  for (int t = 0; t < 2; ++t) {
+    threads.emplace_back([&, t] {
+      for (int round = 0; round < kRounds; ++round) {
+        sync.arrive_and_wait();
+        const std::vector<Image> now = pictures(static_cast<std::uint64_t>(t), left_current[t]);
+        for (std::size_t i = 0; i < now.size(); ++i)
+          mismatches[t] += now[i].pixels != alone[t][i].pixels ? 1 : 0;
+      }
+    });
+  }
+  for (std::thread& thread : threads) thread.join();
+  EXPECT_EQ(mismatches[0], 0);
+  EXPECT_EQ(mismatches[1], 0);
+  EXPECT_EQ(left_current, (std::array<int, 3>{0, 0, 0}));
+  EXPECT_NE(alone[0][0].pixels, alone[1][0].pixels);  // the two threads draw different scenes
 }
 
 TEST(Env, RejectsBadOptions) {

@@ -55,6 +55,8 @@ struct View {
 };
 
 /// Renders an Env's cameras ("scene", "wrist"), at the scene's image size unless a View says.
+/// Renderers in different threads take turns on one process-wide GL lock and leave no context
+/// current; one Renderer draws in one thread at a time.
 class Renderer {
  public:
   /// Creates the OSMesa context; throws ConfigError when it cannot be created.
