@@ -27,6 +27,8 @@ double Rng::normal() {
   return u * scale;
 }
 
+bool Rng::chance(double p) { return p > 0.0 && uniform() < p; }
+
 std::uint64_t Rng::below(std::uint64_t n) {
   if (n == 0) throw ConfigError("Rng::below(n) needs n >= 1");
   // rejection keeps the draw unbiased for any n

@@ -70,8 +70,7 @@ StateVector ExecutionNoise::perturb(const StateVector& commanded, const Observat
 
   // the simulator's own word for a release into the person's hand: its hand-over event
   for (const Event& e : events) {
-    if (e.kind == EventKind::kHandover && config_.reclose_probability > 0.0 &&
-        rng_.uniform() < config_.reclose_probability) {
+    if (e.kind == EventKind::kHandover && rng_.chance(config_.reclose_probability)) {
       reclose_from_ = e.time + draw_uniform(config_.reclose_after, rng_);
       reclose_until_ = reclose_from_ + draw_uniform(config_.reclose_for, rng_);
     }

@@ -50,7 +50,7 @@ std::vector<Teleoperator::Waypoint> HandoverTeleoperator::receive_waypoints(
 }
 
 Eigen::Vector3d HandoverTeleoperator::takeback_aim() {
-  if (!optional_chance(config_.takeback_miss_probability)) return Eigen::Vector3d::Zero();
+  if (!rng_.chance(config_.takeback_miss_probability)) return Eigen::Vector3d::Zero();
   // the fingertips end 3 cm above the tool's centre (2 cm above its top) and up to 1.5 cm to
   // one side, where a vision policy's take-back misses land (docs/results.md)
   constexpr double kAbove = 0.035;

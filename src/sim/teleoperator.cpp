@@ -110,7 +110,7 @@ std::vector<Teleoperator::Waypoint> Teleoperator::fetch_waypoints(int object,
   Eigen::Vector3d grasp(home.x(), home.y(), z);
   bool miss = miss_next_grasp_;
   miss_next_grasp_ = false;
-  if (!miss && may_go_unnoticed && optional_chance(config_.unnoticed_miss_probability)) {
+  if (!miss && may_go_unnoticed && rng_.chance(config_.unnoticed_miss_probability)) {
     miss = true;
     miss_unnoticed_ = true;
   }
@@ -139,8 +139,6 @@ std::vector<Teleoperator::Waypoint> Teleoperator::place_waypoints(
           {release, 1.0, 0.3, false},
           {above, 1.0, 0.0, true}};
 }
-
-bool Teleoperator::optional_chance(double p) { return p > 0.0 && rng_.uniform() < p; }
 
 bool Teleoperator::react(bool seen, double now) {
   if (!seen) {

@@ -170,5 +170,22 @@ TEST(Rng, SameSeedSameNumbersAndSaneMoments) {
   EXPECT_THROW((void)c.below(0), ConfigError);
 }
 
+TEST(Rng, AChanceOfZeroDrawsNothingAndOthersHitAtTheirRate) {
+  Rng a(7);
+  Rng b(7);
+  for (int i = 0; i < 100; ++i) {
+    ASSERT_FALSE(a.chance(0.0));
+    ASSERT_FALSE(a.chance(-0.5));
+  }
+  EXPECT_EQ(a.uniform(), b.uniform());  // the sequence did not move
+  int hits = 0;
+  for (int i = 0; i < 40000; ++i) hits += a.chance(0.25) ? 1 : 0;
+  EXPECT_NEAR(hits, 10000, 350);  // 4 standard errors (sqrt(40000 * 0.25 * 0.75) = 87)
+  Rng c(3);
+  Rng d(3);
+  for (int i = 0; i < 1000; ++i) ASSERT_EQ(c.chance(0.6), d.uniform() < 0.6);  // one draw each
+  for (int i = 0; i < 100; ++i) ASSERT_TRUE(c.chance(1.0));
+}
+
 }  // namespace
 }  // namespace tandem

@@ -18,6 +18,9 @@ class Rng {
   double normal();
   /// Uniform integer in [0, n); throws ConfigError for n = 0.
   std::uint64_t below(std::uint64_t n);
+  /// True with chance `p`. Draws nothing when p <= 0, so that an optional chance left at 0 does
+  /// not move the numbers drawn after it (recordings made before the option keep their sequence).
+  bool chance(double p);
 
  private:
   std::mt19937_64 engine_;

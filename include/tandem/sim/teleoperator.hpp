@@ -83,9 +83,6 @@ class Teleoperator {
   [[nodiscard]] std::vector<Waypoint> regrasp_waypoints(int object);
   /// Putting the held item down to rest at `rest` (its centre), then lifting.
   [[nodiscard]] std::vector<Waypoint> place_waypoints(const Eigen::Vector3d& rest) const;
-  /// True with chance `p`, drawn only when p > 0, so that recordings made without an optional
-  /// chance keep their random sequence.
-  bool optional_chance(double p);
   /// True once `seen` has held for a human-like reaction time (false while waiting).
   bool react(bool seen, double now);
   /// True when `object` is between the fingers.
