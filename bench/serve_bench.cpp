@@ -7,6 +7,10 @@
 //   batching [requests]   requests/s of 1 and 4 concurrent clients (4 as threads of one process
 //                         and as 4 processes) one at a time, in batches and on two inference
 //                         threads, side by side, unsteered and steered (M = 16 + pull)
+//   batching-in-process [requests]
+//                         the same requests without server or clients: time per request one
+//                         at a time and in ForwardBatches of 2 and 4 (fused and exact rows), on
+//                         one thread (the ceiling of what batching can give a served request)
 //   hostile               a 50 MB list frame and a 64 MiB array against a state policy: time to
 //                         refusal and the server's peak memory, at the policy's frame size and
 //                         with the frame limit raised to 128 MiB (the decoder's own bounds)
@@ -26,8 +30,10 @@
 
 #include "tandem/core/error.hpp"
 #include "tandem/core/statistics.hpp"
+#include "tandem/policy/forward_batch.hpp"
 #include "tandem/policy/threads.hpp"
 #include "tandem/policy/trainer.hpp"
+#include "tandem/runtime/local_policy.hpp"
 #include "tandem/runtime/openpi_client.hpp"
 #include "tandem/runtime/remote_policy.hpp"
 #include "tandem/serve/policy_server.hpp"
@@ -196,6 +202,55 @@ nlohmann::json cpp_throughput(unsigned short port, int clients, int requests) {
           {"policy_ms_median", median(all)}};
 }
 
+double seconds_since(std::chrono::steady_clock::time_point start) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+// batching's ceiling: requests sampled in process, one at a time and in ForwardBatches
+int batching_in_process(int requests) {
+  set_compute_threads(1);
+  const Policy policy = bench_policy(false);
+  SteeringConfig steer;
+  steer.base_outside_basin = false;
+  const FkSteering steering(Basins(0.05, {Basin{Eigen::Vector3d(0.3, 0.0, 0.4), 0.5, 50}}), steer);
+  PolicyObservation obs;
+  obs.states = rest_state();
+  obs.reference = RobotState::from_vector(rest_state().transpose().cast<double>());
+  fmt::print(
+      "| steering | batch | rows | ms per request | one at a time / batched |\n"
+      "|---|---|---|---|---|\n");
+  for (const bool steered : {false, true}) {
+    const FkSteering* s = steered ? &steering : nullptr;
+    const int n = steered ? requests / 4 : requests;
+    Rng rng(1);
+    for (int i = 0; i < 10; ++i) (void)sample_decision(*policy.bind(obs), s, obs.reference, rng);
+    const auto start = std::chrono::steady_clock::now();
+    for (int i = 0; i < n; ++i) (void)sample_decision(*policy.bind(obs), s, obs.reference, rng);
+    const double alone = seconds_since(start) / n;
+    fmt::print("| {} | 1 | - | {:.3f} | 1.00 |\n", steered ? "M = 16 + pull" : "none", alone * 1e3);
+    for (const int batch : {2, 4}) {
+      for (const BatchRows rows : {BatchRows::kFused, BatchRows::kExact}) {
+        std::vector<Rng> rngs;
+        for (int k = 0; k < batch; ++k) rngs.emplace_back(static_cast<std::uint64_t>(k));
+        std::vector<ForwardBatch::Job> jobs;
+        for (int k = 0; k < batch; ++k) {
+          jobs.emplace_back([&, k](ForwardBatch::Seat seat) {
+            (void)sample_decision(*seat.bind(policy, obs), s, obs.reference,
+                                  rngs[static_cast<std::size_t>(k)]);
+          });
+        }
+        const auto begin = std::chrono::steady_clock::now();
+        for (int i = 0; i < n / batch; ++i) ForwardBatch(policy, rows).run(jobs);
+        const double each = seconds_since(begin) / (n / batch * batch);
+        fmt::print("| {} | {} | {} | {:.3f} | {:.2f} |\n", steered ? "M = 16 + pull" : "none",
+                   batch, rows == BatchRows::kFused ? "fused" : "exact", each * 1e3, alone / each);
+        std::fflush(stdout);
+      }
+    }
+  }
+  return 0;
+}
+
 int batching(int requests) {
   set_compute_threads(1);
   const Policy policy = bench_policy(false);
@@ -205,10 +260,12 @@ int batching(int requests) {
   struct Setting {
     int threads, max_batch;
     double window_ms;
+    bool exact = false;
   };
-  // one at a time first (the ratios' base); batches on one inference thread; two threads
-  const std::vector<Setting> settings = {{1, 1, 0.0}, {1, 4, 0.0}, {1, 4, 3.0},
-                                         {2, 1, 0.0}, {2, 2, 0.0}, {2, 4, 0.0}};
+  // one at a time first (the ratios' base); batches on one inference thread; two threads; the
+  // best of those with exact rows
+  const std::vector<Setting> settings = {{1, 1, 0.0}, {1, 4, 0.0}, {1, 4, 3.0}, {2, 1, 0.0},
+                                         {2, 2, 0.0}, {2, 2, 1.0}, {2, 4, 0.0}, {2, 2, 1.0, true}};
   fmt::print(
       "| steering | clients | --inference-threads | --max-batch | --batch-window-ms | requests/s "
       "| / one at a time | policy time per request, median (ms) |\n"
@@ -228,6 +285,7 @@ int batching(int requests) {
         config.inference_threads = setting.threads;
         config.max_batch = setting.max_batch;
         config.batch_window_ms = setting.window_ms;
+        config.exact_batches = setting.exact;
         const Serving serving(served, config);
         const int n = steered ? requests / 4 : requests;
         const nlohmann::json r =
@@ -236,10 +294,10 @@ int batching(int requests) {
                 : client(fmt::format("throughput {} {} {}{}", serving.port(), clients, n, how));
         const double rate = r["requests_per_s"].get<double>();
         if (base == 0.0) base = rate;
-        fmt::print("| {} | {}{} | {} | {} | {:g} | {:.1f} | {:.2f} | {:.1f} |\n",
+        fmt::print("| {} | {}{} | {} | {}{} | {:g} | {:.1f} | {:.2f} | {:.1f} |\n",
                    steered ? "M = 16 + pull" : "none", clients, how, setting.threads,
-                   setting.max_batch, setting.window_ms, rate, rate / base,
-                   r["policy_ms_median"].get<double>());
+                   setting.max_batch, setting.exact ? " exact" : "", setting.window_ms, rate,
+                   rate / base, r["policy_ms_median"].get<double>());
         std::fflush(stdout);
       }
     }
@@ -372,12 +430,15 @@ int main(int argc, char** argv) {
   try {
     if (mode == "roundtrip") return tandem::roundtrip(n > 0 ? static_cast<int>(n) : 200);
     if (mode == "batching") return tandem::batching(n > 0 ? static_cast<int>(n) : 200);
+    if (mode == "batching-in-process")
+      return tandem::batching_in_process(n > 0 ? static_cast<int>(n) : 800);
     if (mode == "hostile") return tandem::hostile();
     if (mode == "fuzz") return tandem::fuzz(n > 0 ? n : 600.0);
   } catch (const std::exception& e) {
     fmt::print(stderr, "tandem_serve_bench: {}\n", e.what());
     return 1;
   }
-  fmt::print(stderr, "usage: tandem_serve_bench roundtrip|batching|hostile|fuzz [N]\n");
+  fmt::print(stderr,
+             "usage: tandem_serve_bench roundtrip|batching|batching-in-process|hostile|fuzz [N]\n");
   return 2;
 }

@@ -1,143 +1,256 @@
 #include "tandem/policy/forward_batch.hpp"
 
 #include <fmt/format.h>
+#include <sys/mman.h>
 #include <torch/torch.h>
+#include <ucontext.h>
+#include <unistd.h>
+
+#include <cstdint>
+#include <cstring>
 
 #include "tandem/core/error.hpp"
 
+#if defined(__SANITIZE_ADDRESS__)
+#include <sanitizer/common_interface_defs.h>
+#endif
+
 namespace tandem {
 
-struct ForwardBatch::Request {
-  torch::Tensor x, t, memory, out;
-  std::exception_ptr error;
-  bool waiting = false;
+namespace {
+
+constexpr std::size_t kStackBytes = std::size_t{8} << 20;
+
+// The stack a fiber runs on: mapped, not allocated (pages cost memory once touched), with an
+// inaccessible page below it so that an overflow faults instead of writing over other memory.
+class FiberStack {
+ public:
+  FiberStack() : guard_(static_cast<std::size_t>(sysconf(_SC_PAGESIZE))) {
+    base_ = mmap(nullptr, guard_ + kStackBytes, PROT_READ | PROT_WRITE,
+                 MAP_PRIVATE | MAP_ANONYMOUS | MAP_NORESERVE | MAP_STACK, -1, 0);
+    if (base_ == MAP_FAILED) {
+      throw Error(fmt::format("forward batch: cannot map a {} MiB stack for a job: {}",
+                              kStackBytes >> 20, std::strerror(errno)));
+    }
+    if (mprotect(base_, guard_, PROT_NONE) != 0) {
+      munmap(base_, guard_ + kStackBytes);
+      throw Error(
+          fmt::format("forward batch: cannot protect a job's stack: {}", std::strerror(errno)));
+    }
+  }
+  ~FiberStack() { munmap(base_, guard_ + kStackBytes); }
+  FiberStack(const FiberStack&) = delete;
+  FiberStack& operator=(const FiberStack&) = delete;
+
+  [[nodiscard]] void* bottom() const { return static_cast<char*>(base_) + guard_; }
+
+ private:
+  std::size_t guard_;
+  void* base_ = nullptr;
 };
 
-ForwardBatch::Seat::Seat(Seat&& other) noexcept : batch_(other.batch_), index_(other.index_) {
-  other.batch_ = nullptr;
+// AddressSanitizer follows the switches between stacks (the fiber annotations of its interface)
+void before_switch([[maybe_unused]] void** fake_stack, [[maybe_unused]] const void* bottom,
+                   [[maybe_unused]] std::size_t size) {
+#if defined(__SANITIZE_ADDRESS__)
+  __sanitizer_start_switch_fiber(fake_stack, bottom, size);
+#endif
 }
 
-ForwardBatch::Seat& ForwardBatch::Seat::operator=(Seat&& other) noexcept {
-  if (this != &other) {
-    if (batch_) batch_->leave();
-    batch_ = other.batch_;
-    index_ = other.index_;
-    other.batch_ = nullptr;
+void after_switch([[maybe_unused]] void* fake_stack, [[maybe_unused]] const void** from_bottom,
+                  [[maybe_unused]] std::size_t* from_size) {
+#if defined(__SANITIZE_ADDRESS__)
+  __sanitizer_finish_switch_fiber(fake_stack, from_bottom, from_size);
+#endif
+}
+
+// Stacks of finished jobs, kept for the next batch on this thread: a fresh mapping would fault
+// in its pages again on every run.
+class StackPool {
+ public:
+  std::unique_ptr<FiberStack> take() {
+    if (spare_.empty()) return std::make_unique<FiberStack>();
+    std::unique_ptr<FiberStack> stack = std::move(spare_.back());
+    spare_.pop_back();
+    return stack;
   }
-  return *this;
-}
+  void give_back(std::unique_ptr<FiberStack> stack) { spare_.push_back(std::move(stack)); }
 
-ForwardBatch::Seat::~Seat() {
-  if (batch_) batch_->leave();
-}
+ private:
+  std::vector<std::unique_ptr<FiberStack>> spare_;
+};
+
+thread_local StackPool stack_pool;
+
+}  // namespace
+
+struct ForwardBatch::Scheduler {
+  ucontext_t context{};
+  const void* stack_bottom = nullptr;  // the calling thread's stack, for AddressSanitizer
+  std::size_t stack_size = 0;
+};
+
+struct ForwardBatch::Fiber {
+  enum class State { kRunnable, kWaiting, kDone };
+  ForwardBatch* batch = nullptr;
+  Job* job = nullptr;
+  int index = 0;
+  std::unique_ptr<FiberStack> stack = stack_pool.take();
+  ucontext_t context{};
+  State state = State::kRunnable;
+  at::Tensor x, t, memory, out;  // the network call waiting, then its rows of the output
+  std::exception_ptr error;      // the forward pass's, thrown in the waiting call
+  std::exception_ptr escaped;    // what left the job
+};
+
+thread_local ForwardBatch::Fiber* ForwardBatch::current_fiber_ = nullptr;
 
 std::unique_ptr<Sampler> ForwardBatch::Seat::bind(const Policy& policy,
-                                                  const PolicyObservation& observation) {
+                                                  const PolicyObservation& observation) const {
   if (!batch_) return policy.bind(observation);
   if (&policy != &batch_->policy_)
     throw ConfigError("forward batch: a seat binds the batch's own policy only");
-  // the sampler's network calls hold the seat: when the sampler goes, the seat leaves
-  struct Member {
-    Member(ForwardBatch* b, int i) : batch(b), index(i) {}
-    Member(const Member&) = delete;
-    Member& operator=(const Member&) = delete;
-    ~Member() { batch->leave(); }
-    ForwardBatch* batch;
-    int index;
-  };
-  auto member = std::make_shared<Member>(batch_, index_);
-  batch_ = nullptr;
-  // should bind throw, `member` leaves the batch as it goes out of scope
-  return policy.bind(observation, [member](const torch::Tensor& x, const torch::Tensor& t,
-                                           const torch::Tensor& memory) {
-    return member->batch->forward(member->index, x, t, memory);
-  });
+  return policy.bind(
+      observation, [batch = batch_, index = index_](const torch::Tensor& x, const torch::Tensor& t,
+                                                    const torch::Tensor& memory) {
+        return batch->forward(index, x, t, memory);
+      });
 }
 
-ForwardBatch::ForwardBatch(const Policy& policy, int seats)
-    : policy_(policy),
-      requests_(static_cast<std::size_t>(std::max(seats, 0))),
-      handed_out_(requests_.size(), false),
-      active_(seats) {
-  if (seats < 1) throw ConfigError(fmt::format("forward batch: seats must be >= 1, got {}", seats));
-}
-
-ForwardBatch::Seat ForwardBatch::seat(int index) {
-  std::lock_guard lock(mutex_);
-  if (index < 0 || index >= static_cast<int>(requests_.size()) || handed_out_[index]) {
-    throw ConfigError(
-        fmt::format("forward batch: seat {} of {} is not free", index, requests_.size()));
-  }
-  handed_out_[index] = true;
-  return {this, index};
-}
-
-int ForwardBatch::calls() const {
-  std::lock_guard lock(mutex_);
-  return calls_;
-}
+ForwardBatch::ForwardBatch(const Policy& policy, BatchRows rows)
+    : policy_(policy), rows_(rows), scheduler_(std::make_unique<Scheduler>()) {}
 
 ForwardBatch::~ForwardBatch() = default;
 
+void ForwardBatch::start(unsigned high, unsigned low) {
+  auto* fiber = reinterpret_cast<Fiber*>((static_cast<std::uintptr_t>(high) << 32U) |
+                                         static_cast<std::uintptr_t>(low));
+  Scheduler& scheduler = *fiber->batch->scheduler_;
+  after_switch(nullptr, &scheduler.stack_bottom, &scheduler.stack_size);
+  try {
+    (*fiber->job)(Seat(fiber->batch, fiber->index));
+  } catch (...) {
+    fiber->escaped = std::current_exception();
+  }
+  fiber->state = Fiber::State::kDone;
+  before_switch(nullptr, scheduler.stack_bottom, scheduler.stack_size);  // this stack ends
+  // returning resumes the scheduler (uc_link)
+}
+
+void ForwardBatch::resume(Fiber& fiber) {
+  current_fiber_ = &fiber;
+  void* fake_stack = nullptr;
+  before_switch(&fake_stack, fiber.stack->bottom(), kStackBytes);
+  swapcontext(&scheduler_->context, &fiber.context);
+  after_switch(fake_stack, nullptr, nullptr);
+  current_fiber_ = nullptr;
+}
+
+void ForwardBatch::suspend(Fiber& fiber) {
+  const Scheduler& scheduler = *fiber.batch->scheduler_;
+  void* fake_stack = nullptr;
+  before_switch(&fake_stack, scheduler.stack_bottom, scheduler.stack_size);
+  swapcontext(&fiber.context, &fiber.batch->scheduler_->context);
+  after_switch(fake_stack, nullptr, nullptr);
+}
+
+void ForwardBatch::run(std::vector<Job>& jobs) {
+  if (current_fiber_) throw ConfigError("forward batch: a job cannot run a batch of its own");
+  // the jobs share this thread's LibTorch state: their own inference guards nest in this one
+  const torch::InferenceMode guard;
+  fibers_.clear();
+  for (std::size_t i = 0; i < jobs.size(); ++i) {
+    auto fiber = std::make_unique<Fiber>();
+    fiber->batch = this;
+    fiber->job = &jobs[i];
+    fiber->index = static_cast<int>(i);
+    if (getcontext(&fiber->context) != 0)
+      throw Error(fmt::format("forward batch: getcontext failed: {}", std::strerror(errno)));
+    fiber->context.uc_stack.ss_sp = fiber->stack->bottom();
+    fiber->context.uc_stack.ss_size = kStackBytes;
+    fiber->context.uc_link = &scheduler_->context;
+    const auto address = reinterpret_cast<std::uintptr_t>(fiber.get());
+    makecontext(&fiber->context, reinterpret_cast<void (*)()>(&ForwardBatch::start), 2,
+                static_cast<unsigned>(address >> 32U),
+                static_cast<unsigned>(address & 0xffffffffU));
+    fibers_.push_back(std::move(fiber));
+  }
+  for (;;) {
+    // every runnable job runs until it waits for the network or returns
+    for (const auto& fiber : fibers_) {
+      if (fiber->state == Fiber::State::kRunnable) resume(*fiber);
+    }
+    std::vector<Fiber*> waiting;
+    for (const auto& fiber : fibers_) {
+      if (fiber->state == Fiber::State::kWaiting) waiting.push_back(fiber.get());
+    }
+    if (waiting.empty()) break;
+    forward_waiting(waiting);
+  }
+  std::exception_ptr escaped;
+  for (const auto& fiber : fibers_) {
+    if (!escaped) escaped = fiber->escaped;
+    stack_pool.give_back(std::move(fiber->stack));
+  }
+  fibers_.clear();
+  if (escaped) std::rethrow_exception(escaped);
+}
+
 torch::Tensor ForwardBatch::forward(int index, const torch::Tensor& x, const torch::Tensor& t,
                                     const torch::Tensor& memory) {
-  std::unique_lock lock(mutex_);
-  Request& r = requests_[static_cast<std::size_t>(index)];
-  r.x = x;
-  r.t = t;
-  r.memory = memory;
-  r.error = nullptr;
-  r.waiting = true;
-  ++waiting_;
-  if (waiting_ == active_) {
-    run_locked();
-  } else {
-    done_.wait(lock, [&r] { return !r.waiting; });
+  Fiber* fiber = current_fiber_;
+  if (!fiber || fiber->batch != this || fiber->index != index) {
+    throw ConfigError(
+        "forward batch: a seat's sampler samples inside its own job only (ForwardBatch::run)");
   }
-  if (r.error) std::rethrow_exception(r.error);
-  return std::move(r.out);
+  fiber->x = x;
+  fiber->t = t;
+  fiber->memory = memory;
+  fiber->error = nullptr;
+  fiber->state = Fiber::State::kWaiting;
+  suspend(*fiber);
+  if (fiber->error) std::rethrow_exception(fiber->error);
+  return std::move(fiber->out);
 }
 
-void ForwardBatch::leave() {
-  std::lock_guard lock(mutex_);
-  --active_;
-  // the others may have been waiting for this one only
-  if (waiting_ > 0 && waiting_ == active_) run_locked();
-}
-
-void ForwardBatch::run_locked() {
-  std::vector<Request*> batch;
+void ForwardBatch::forward_waiting(const std::vector<Fiber*>& waiting) {
   std::vector<torch::Tensor> xs, ts, memories;
-  for (Request& r : requests_) {
-    if (!r.waiting) continue;
-    batch.push_back(&r);
-    xs.push_back(r.x);
-    ts.push_back(r.t);
-    // each row conditioned on its own observation, as Policy::forward expands one memory
-    memories.push_back(r.memory.size(0) == r.x.size(0) ? r.memory
-                                                       : r.memory.expand({r.x.size(0), -1, -1}));
+  std::vector<std::int64_t> groups;
+  bool one_observation_each = true;
+  for (const Fiber* f : waiting) {
+    xs.push_back(f->x);
+    ts.push_back(f->t);
+    groups.push_back(f->x.size(0));
+    one_observation_each = one_observation_each && f->memory.size(0) == 1;
+  }
+  // exact: one memory row per job, broadcast by the network over the job's rows as for the job
+  // alone; otherwise one per row
+  const bool per_group = rows_ == BatchRows::kExact && one_observation_each;
+  for (const Fiber* f : waiting) {
+    memories.push_back(per_group || f->memory.size(0) == f->x.size(0)
+                           ? f->memory
+                           : f->memory.expand({f->x.size(0), -1, -1}));
   }
   try {
-    const torch::InferenceMode guard;
     const torch::Tensor out =
-        batch.size() == 1 ? policy_.forward(xs[0], ts[0], batch[0]->memory)
-                          : policy_.forward(torch::cat(xs), torch::cat(ts), torch::cat(memories));
+        waiting.size() == 1
+            ? policy_.forward(xs[0], ts[0], waiting[0]->memory)
+            : policy_.forward(torch::cat(xs), torch::cat(ts), torch::cat(memories),
+                              rows_ == BatchRows::kExact ? RowGroups(groups) : RowGroups());
     std::int64_t row = 0;
-    for (Request* r : batch) {
-      const std::int64_t m = r->x.size(0);
-      r->out = out.narrow(0, row, m);
+    for (Fiber* f : waiting) {
+      const std::int64_t m = f->x.size(0);
+      f->out = out.narrow(0, row, m);
       row += m;
     }
   } catch (...) {
-    for (Request* r : batch) r->error = std::current_exception();
+    for (Fiber* f : waiting) f->error = std::current_exception();
   }
   ++calls_;
-  for (Request* r : batch) {
-    r->waiting = false;
-    r->x = r->t = r->memory = torch::Tensor();
+  for (Fiber* f : waiting) {
+    f->x = f->t = f->memory = torch::Tensor();
+    f->state = Fiber::State::kRunnable;
   }
-  waiting_ = 0;
-  done_.notify_all();
 }
 
 }  // namespace tandem

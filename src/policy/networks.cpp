@@ -32,6 +32,28 @@ nn::Linear zero_linear(int in, int out) {
   return l;
 }
 
+// x's rows in `groups`, in order
+std::vector<torch::Tensor> split_rows(const torch::Tensor& x, RowGroups groups) {
+  std::vector<torch::Tensor> parts;
+  parts.reserve(groups.size());
+  std::int64_t row = 0;
+  for (const std::int64_t rows : groups) {
+    parts.push_back(x.narrow(0, row, rows));
+    row += rows;
+  }
+  return parts;
+}
+
+// module(x) for each group's rows of x on its own, concatenated in order; module(x) without
+// groups
+template <class Module>
+torch::Tensor per_group(const torch::Tensor& x, RowGroups groups, Module& module) {
+  if (groups.size() < 2) return module->forward(x);
+  std::vector<torch::Tensor> out;
+  for (const torch::Tensor& part : split_rows(x, groups)) out.push_back(module->forward(part));
+  return torch::cat(out);
+}
+
 // x * (1 + scale) + shift with [B, E] modulation broadcast over tokens
 torch::Tensor modulate(const torch::Tensor& x, const torch::Tensor& shift,
                        const torch::Tensor& scale) {
@@ -59,16 +81,30 @@ AttentionImpl::AttentionImpl(int hidden, int heads) : heads_(heads) {
 }
 
 torch::Tensor AttentionImpl::forward(const torch::Tensor& x, const torch::Tensor& memory) {
-  const torch::Tensor q = q_(x);
-  const torch::Tensor k = k_(memory);
-  const torch::Tensor v = v_(memory);
-  if (!torch::GradMode::is_enabled() && q.device().is_cpu() && q.scalar_type() == torch::kFloat32) {
-    return out_(attend_cpu(q.contiguous(), k.contiguous(), v.contiguous(), heads_));
+  return out_(attend(q_(x), k_(memory), v_(memory)));
+}
+
+torch::Tensor AttentionImpl::forward_grouped(const torch::Tensor& x,
+                                             const std::vector<torch::Tensor>& memory_parts,
+                                             RowGroups groups) {
+  std::vector<torch::Tensor> ks;
+  std::vector<torch::Tensor> vs;
+  for (const torch::Tensor& part : memory_parts) {
+    ks.push_back(k_(part));
+    vs.push_back(v_(part));
   }
-  const auto b = x.size(0);
-  const auto l = x.size(1);
-  const auto s = memory.size(1);
-  const auto e = x.size(2);
+  const torch::Tensor y = attend(per_group(x, groups, q_), torch::cat(ks), torch::cat(vs));
+  return per_group(y, groups, out_);
+}
+
+torch::Tensor AttentionImpl::attend(const torch::Tensor& q, const torch::Tensor& k,
+                                    const torch::Tensor& v) {
+  if (!torch::GradMode::is_enabled() && q.device().is_cpu() && q.scalar_type() == torch::kFloat32)
+    return attend_cpu(q.contiguous(), k.contiguous(), v.contiguous(), heads_);
+  const auto b = q.size(0);
+  const auto l = q.size(1);
+  const auto s = k.size(1);
+  const auto e = q.size(2);
   const auto d = e / heads_;
   const auto split = [&](const torch::Tensor& t, int64_t len) {
     return t.view({t.size(0), len, heads_, d}).transpose(1, 2);
@@ -76,8 +112,7 @@ torch::Tensor AttentionImpl::forward(const torch::Tensor& x, const torch::Tensor
   const torch::Tensor weights = torch::softmax(
       torch::matmul(split(q, l), split(k, s).transpose(-2, -1)) / std::sqrt(static_cast<double>(d)),
       -1);
-  const torch::Tensor y = torch::matmul(weights, split(v, s)).transpose(1, 2).reshape({b, l, e});
-  return out_(y);
+  return torch::matmul(weights, split(v, s)).transpose(1, 2).reshape({b, l, e});
 }
 
 torch::Tensor attend_cpu(const torch::Tensor& q, const torch::Tensor& k, const torch::Tensor& v,
@@ -300,33 +335,57 @@ torch::Tensor PolicyNetworkImpl::time_embedding(const torch::Tensor& time) const
 }
 
 torch::Tensor PolicyNetworkImpl::forward(const torch::Tensor& x, const torch::Tensor& time,
-                                         const torch::Tensor& memory) {
+                                         const torch::Tensor& memory, RowGroups groups) {
   const auto b = x.size(0);
-  const torch::Tensor mem = memory.size(0) == b ? memory : memory.expand({b, -1, -1});
-  torch::Tensor tokens = action_in_(x);
+  // each group's memory as forward() of the group alone sees it: broadcast from one row, or its
+  // own rows
+  std::vector<torch::Tensor> mem_parts;
+  if (groups.size() < 2) {
+    mem_parts.push_back(memory.size(0) == b ? memory : memory.expand({b, -1, -1}));
+  } else if (memory.size(0) == b) {
+    mem_parts = split_rows(memory, groups);
+  } else if (memory.size(0) == static_cast<std::int64_t>(groups.size())) {
+    for (std::size_t g = 0; g < groups.size(); ++g) {
+      mem_parts.push_back(
+          memory.narrow(0, static_cast<std::int64_t>(g), 1).expand({groups[g], -1, -1}));
+    }
+  } else {
+    throw ConfigError(fmt::format("policy forward: {} memory rows for {} row groups of {} rows",
+                                  memory.size(0), groups.size(), b));
+  }
+  // keys and values from `kv`, or from the memory when it is undefined
+  const auto attention = [&](Attention& a, const torch::Tensor& q, const torch::Tensor& kv) {
+    if (groups.size() < 2) return a(q, kv.defined() ? kv : mem_parts[0]);
+    return a->forward_grouped(q, kv.defined() ? split_rows(kv, groups) : mem_parts, groups);
+  };
+  const torch::Tensor over_memory;  // undefined: attend to the memory
+  torch::Tensor tokens = per_group(x, groups, action_in_);
   const torch::Tensor t_emb = time_embedding(time);
   if (config_.model.type == PolicyType::kFlow) {
     const torch::Tensor t_tokens = t_emb.unsqueeze(1).expand({b, tokens.size(1), -1});
-    tokens = time_mlp_->forward(torch::cat({tokens, t_tokens}, 2)) + action_position_;
+    tokens = per_group(torch::cat({tokens, t_tokens}, 2), groups, time_mlp_) + action_position_;
     for (Block& block : blocks_) {
       const torch::Tensor n = block.norm1(tokens);
-      tokens = tokens + block.self_attention(n, n);
-      tokens = tokens + block.cross_attention(block.norm3(tokens), mem);
-      tokens = tokens + block.mlp->forward(block.norm2(tokens));
+      tokens = tokens + attention(block.self_attention, n, n);
+      tokens = tokens + attention(block.cross_attention, block.norm3(tokens), over_memory);
+      tokens = tokens + per_group(block.norm2(tokens), groups, block.mlp);
     }
-    return action_out_(final_norm_(tokens));
+    return per_group(final_norm_(tokens), groups, action_out_);
   }
-  const torch::Tensor c = torch::silu(mem.mean(1) + time_mlp_->forward(t_emb));
+  std::vector<torch::Tensor> means;
+  for (const torch::Tensor& part : mem_parts) means.push_back(part.mean(1));
+  const torch::Tensor mean = means.size() == 1 ? means[0] : torch::cat(means);
+  const torch::Tensor c = torch::silu(mean + per_group(t_emb, groups, time_mlp_));
   tokens = tokens + action_position_;
   for (Block& block : blocks_) {
-    const std::vector<torch::Tensor> m = block.modulation(c).chunk(6, 1);
+    const std::vector<torch::Tensor> m = per_group(c, groups, block.modulation).chunk(6, 1);
     const torch::Tensor n = modulate(block.norm1(tokens), m[0], m[1]);
-    tokens = tokens + m[2].unsqueeze(1) * block.self_attention(n, n);
-    tokens =
-        tokens + m[5].unsqueeze(1) * block.mlp->forward(modulate(block.norm2(tokens), m[3], m[4]));
+    tokens = tokens + m[2].unsqueeze(1) * attention(block.self_attention, n, n);
+    tokens = tokens + m[5].unsqueeze(1) *
+                          per_group(modulate(block.norm2(tokens), m[3], m[4]), groups, block.mlp);
   }
-  const std::vector<torch::Tensor> f = final_modulation_(c).chunk(2, 1);
-  return action_out_(modulate(final_norm_(tokens), f[0], f[1]));
+  const std::vector<torch::Tensor> f = per_group(c, groups, final_modulation_).chunk(2, 1);
+  return per_group(modulate(final_norm_(tokens), f[0], f[1]), groups, action_out_);
 }
 
 }  // namespace tandem

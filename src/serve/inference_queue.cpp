@@ -70,8 +70,11 @@ void InferenceQueue::loop() {
       if (jobs_.empty()) return;
       if (max > 1 && batching_.window_ms > 0.0 && !stopping_) {
         gathering_ = true;
-        ready_.wait_for(lock, std::chrono::duration<double, std::milli>(batching_.window_ms),
-                        [&] { return stopping_ || jobs_.size() >= max; });
+        // no point waiting once every client that could send has its job queued or running
+        ready_.wait_for(lock, std::chrono::duration<double, std::milli>(batching_.window_ms), [&] {
+          return stopping_ || jobs_.size() >= max ||
+                 (batching_.senders && jobs_.size() + running_ >= batching_.senders());
+        });
         gathering_ = false;
       }
       while (!jobs_.empty() && jobs.size() < max) {
@@ -79,30 +82,24 @@ void InferenceQueue::loop() {
         jobs_.pop_front();
       }
       if (jobs.size() > 1) batched_ += jobs.size();
+      running_ += jobs.size();
     }
     ready_.notify_all();  // what is left, or the end of the window, is another worker's
     run(jobs);
+    std::lock_guard lock(mutex_);
+    running_ -= jobs.size();
   }
 }
 
 void InferenceQueue::run(std::vector<Job>& jobs) {
-  const auto guarded = [](Job& job, ForwardBatch::Seat seat) {
-    try {
-      job(std::move(seat));
-    } catch (...) {  // jobs report their own errors; nothing may end the worker
+  try {
+    if (jobs.size() == 1) {
+      jobs[0](ForwardBatch::Seat());
+    } else {
+      ForwardBatch(*policy_, batching_.rows).run(jobs);
     }
-  };
-  if (jobs.size() == 1) {
-    guarded(jobs[0], ForwardBatch::Seat());
-    return;
+  } catch (...) {  // jobs report their own errors; nothing may end the worker
   }
-  ForwardBatch batch(*policy_, static_cast<int>(jobs.size()));
-  std::vector<std::thread> threads;
-  for (std::size_t i = 1; i < jobs.size(); ++i) {
-    threads.emplace_back(guarded, std::ref(jobs[i]), batch.seat(static_cast<int>(i)));
-  }
-  guarded(jobs[0], batch.seat(0));
-  for (std::thread& t : threads) t.join();
 }
 
 }  // namespace tandem::serve

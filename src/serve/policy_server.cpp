@@ -98,8 +98,11 @@ struct Shared {
         config(std::move(c)),
         limits(endpoint->decode_limits()),
         inference(static_cast<std::size_t>(config.max_queue), endpoint->batch_policy(),
-                  {endpoint->batch_policy() ? config.max_batch : 1, config.batch_window_ms,
-                   config.inference_threads}) {
+                  {.max_batch = endpoint->batch_policy() ? config.max_batch : 1,
+                   .window_ms = config.batch_window_ms,
+                   .senders = [this] { return static_cast<std::size_t>(std::max(open.load(), 0)); },
+                   .workers = config.inference_threads,
+                   .rows = config.exact_batches ? BatchRows::kExact : BatchRows::kFused}) {
     if (config.max_frame_bytes == 0) config.max_frame_bytes = endpoint->frame_bytes();
     // the observation time is read too, when the staleness check is on
     if (config.max_staleness_ms > 0.0) {

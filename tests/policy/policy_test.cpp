@@ -10,6 +10,7 @@
 #include "oracle.hpp"
 #include "policy/synthetic_data.hpp"
 #include "tandem/core/error.hpp"
+#include "tandem/policy/forward_batch.hpp"
 #include "tandem/policy/networks.hpp"
 #include "tandem/policy/threads.hpp"
 #include "tandem/policy/trainer.hpp"
@@ -294,6 +295,54 @@ TEST(Attention, TheCpuKernelEqualsLibTorchsOpsForSelfAndCrossAttention) {
     const torch::Tensor fast = attention->forward(x, memory);
     EXPECT_LT((fast - reference).abs().max().item<float>(), 1e-5F) << keys;
     EXPECT_GT(reference.abs().max().item<float>(), 0.1F);
+  }
+}
+
+// requests of 1, 3 and 2 particles sampled together: with exact rows each gets the bits it gets
+// alone (both families: DiT reads the memory's mean, flow attends to it); fused rows agree to
+// float rounding
+TEST(ForwardBatch, ExactRowsGiveEveryRequestItsBitsAloneForBothFamilies) {
+  const fs::path dir = test::temp_dir();
+  const fs::path file = write_dataset(dir, 3, 30);
+  for (const PolicyType type : {PolicyType::kDit, PolicyType::kFlow}) {
+    RunConfig config = tiny_config(type);
+    config.train.steps = 30;
+    TrainingData data = load_training_data(file, config.policy);
+    const fs::path run = dir / (type == PolicyType::kDit ? "dit" : "flow");
+    Trainer(config, data.train, data.valid, data.dataset).run(run);
+    const Policy policy = Policy::load(run);
+    const WindowSet windows = data.train;
+    const std::vector<int> particles = {1, 3, 2};
+    std::vector<PolicyObservation> observations;
+    std::vector<std::vector<ActionChunk>> alone;
+    for (std::size_t r = 0; r < particles.size(); ++r) {
+      observations.push_back(window_observation(windows, static_cast<int>(5 + 9 * r), {}));
+      Rng rng(r);
+      alone.push_back(sample_batch(*policy.bind(observations.back()), particles[r], rng));
+    }
+    for (const BatchRows rows : {BatchRows::kExact, BatchRows::kFused}) {
+      std::vector<std::vector<ActionChunk>> together(particles.size());
+      std::vector<ForwardBatch::Job> jobs;
+      for (std::size_t r = 0; r < particles.size(); ++r) {
+        jobs.emplace_back([&, r](ForwardBatch::Seat seat) {
+          Rng rng(r);
+          together[r] = sample_batch(*seat.bind(policy, observations[r]), particles[r], rng);
+        });
+      }
+      ForwardBatch batch(policy, rows);
+      batch.run(jobs);
+      EXPECT_EQ(batch.calls(), policy.config().diffusion.inference_steps);
+      for (std::size_t r = 0; r < particles.size(); ++r) {
+        ASSERT_EQ(together[r].size(), alone[r].size());
+        for (std::size_t k = 0; k < alone[r].size(); ++k) {
+          if (rows == BatchRows::kExact) {
+            EXPECT_EQ(together[r][k], alone[r][k]) << "request " << r << ", particle " << k;
+          } else {
+            EXPECT_LT((together[r][k] - alone[r][k]).cwiseAbs().maxCoeff(), 1e-5);
+          }
+        }
+      }
+    }
   }
 }
 

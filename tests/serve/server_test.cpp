@@ -594,6 +594,22 @@ TEST(InferenceQueue, TwoWorkersRunTwoJobsAtTheSameTime) {
 
 // four clients' steered requests sampled together: one network call per denoising step for all
 // of them, and every reply what serving them one at a time gives, to float rounding
+// the batch window ends once every client that could send has its job in: two senders, two
+// jobs, one batch of both (the window itself would end after a second)
+TEST(InferenceQueue, TheWindowEndsOnceEverySenderHasAJobIn) {
+  const Policy policy = Policy::load(trained().run);
+  std::atomic<int> consulted{0};
+  std::atomic<int> done{0};
+  InferenceQueue queue(4, &policy, {.max_batch = 4, .window_ms = 1000.0, .senders = [&] {
+                                      ++consulted;
+                                      return std::size_t{2};
+                                    }});
+  for (int i = 0; i < 2; ++i) ASSERT_TRUE(queue.post([&](ForwardBatch::Seat) { ++done; }));
+  while (done < 2) std::this_thread::yield();
+  EXPECT_EQ(queue.batched(), 2U);
+  EXPECT_GT(consulted, 0);
+}
+
 TEST(ForwardBatch, FourSteeredRequestsInOneBatchEqualOneAtATime) {
   const Trained& t = trained();
   SteeringConfig sc;
@@ -605,47 +621,68 @@ TEST(ForwardBatch, FourSteeredRequestsInOneBatchEqualOneAtATime) {
   const Policy& policy = served_policy.policy();
   std::vector<wire::Message> messages;
   for (int c = 0; c < 4; ++c) messages.push_back(message(window(policy, t.file, 2 + 7 * c), 2, 7));
-  std::deque<Session> alone, together;
-  for (int c = 0; c < 4; ++c) {
-    alone.emplace_back(served_policy);
-    together.emplace_back(served_policy);
-  }
-  for (int round = 0; round < 2; ++round) {  // the second round continues each session
-    std::vector<SessionReply> expected, got(4);
-    for (int c = 0; c < 4; ++c) expected.push_back(alone[c].infer(messages[c]));
-    ForwardBatch batch(policy, 4);
-    std::vector<std::thread> threads;
+  for (const BatchRows rows : {BatchRows::kExact, BatchRows::kFused}) {
+    const bool exact = rows == BatchRows::kExact;
+    std::deque<Session> alone, together;
     for (int c = 0; c < 4; ++c) {
-      threads.emplace_back(
-          [&, c](ForwardBatch::Seat seat) {
-            got[c] = together[c].infer(messages[c], std::move(seat));
-          },
-          batch.seat(c));
+      alone.emplace_back(served_policy);
+      together.emplace_back(served_policy);
     }
-    for (std::thread& th : threads) th.join();
-    EXPECT_EQ(batch.calls(), policy.config().diffusion.inference_steps);
-    for (int c = 0; c < 4; ++c) {
-      ASSERT_EQ(got[c].actions.rows(), expected[c].actions.rows());
-      // not bit for bit: LibTorch's float32 kernels round differently when a batch has more
-      // rows (measured up to 1.1e-7 m); a different particle chosen would differ by far more
-      EXPECT_LT((got[c].actions - expected[c].actions).cwiseAbs().maxCoeff(), 1e-6)
-          << "client " << c << ", round " << round;
-      EXPECT_NEAR(got[c].reward, expected[c].reward, 1e-6);
-      EXPECT_GE(got[c].reward, 0.0);  // steered
+    double fused_difference = 0.0;
+    for (int round = 0; round < 2; ++round) {  // the second round continues each session
+      std::vector<SessionReply> expected, got(4);
+      for (int c = 0; c < 4; ++c) expected.push_back(alone[c].infer(messages[c]));
+      ForwardBatch batch(policy, rows);
+      std::vector<ForwardBatch::Job> jobs;
+      for (int c = 0; c < 4; ++c) {
+        jobs.emplace_back([&, c](ForwardBatch::Seat seat) {
+          got[c] = together[c].infer(messages[c], std::move(seat));
+        });
+      }
+      batch.run(jobs);
+      EXPECT_EQ(batch.calls(), policy.config().diffusion.inference_steps);
+      for (int c = 0; c < 4; ++c) {
+        ASSERT_EQ(got[c].actions.rows(), expected[c].actions.rows());
+        EXPECT_GE(got[c].reward, 0.0);  // steered
+        if (exact) {  // bit for bit: each request's rows multiplied by the weights on their own
+          EXPECT_EQ(got[c].actions, expected[c].actions) << "client " << c << ", round " << round;
+          EXPECT_EQ(got[c].reward, expected[c].reward);
+        } else {
+          // fused products round differently for more rows (measured ~1e-7 m); another
+          // particle chosen, another RNG stream or steering mixed up would differ by far more
+          const double d = (got[c].actions - expected[c].actions).cwiseAbs().maxCoeff();
+          EXPECT_LT(d, 1e-6) << "client " << c << ", round " << round;
+          EXPECT_NEAR(got[c].reward, expected[c].reward, 1e-6);
+          fused_difference = std::max(fused_difference, d);
+        }
+      }
     }
+    if (!exact) RecordProperty("fused_max_difference_m", std::to_string(fused_difference));
   }
-  // a request that fails before sampling leaves its seat: the others are not kept waiting
-  ForwardBatch batch(policy, 2);
+
+  // a request that fails before sampling returns at once: the other is not kept waiting, and the
+  // batch reports the failure after both ran
+  ForwardBatch batch(policy);
   wire::Message broken = messages[0];
   broken.erase("observation/state");
-  std::thread failing(
-      [&](ForwardBatch::Seat seat) {
-        EXPECT_THROW((void)together[0].infer(broken, std::move(seat)), ProtocolError);
-      },
-      batch.seat(0));
-  const SessionReply ok = together[1].infer(messages[1], batch.seat(1));
-  failing.join();
+  Session failing_session(served_policy), ok_session(served_policy);
+  SessionReply ok;
+  std::vector<ForwardBatch::Job> jobs = {
+      [&](ForwardBatch::Seat seat) { (void)failing_session.infer(broken, std::move(seat)); },
+      [&](ForwardBatch::Seat seat) { ok = ok_session.infer(messages[1], std::move(seat)); }};
+  EXPECT_THROW(batch.run(jobs), ProtocolError);
   EXPECT_EQ(ok.actions.rows(), 8);
+
+  // a seat's sampler samples inside its job only, and a job cannot start a batch of its own
+  std::unique_ptr<Sampler> escaped;
+  std::vector<ForwardBatch::Job> nested = {[&](ForwardBatch::Seat seat) {
+    escaped = seat.bind(policy, window(policy, t.file, 3));
+    std::vector<ForwardBatch::Job> inner = {[](ForwardBatch::Seat) {}};
+    EXPECT_THROW(ForwardBatch(policy).run(inner), ConfigError);
+  }};
+  batch.run(nested);
+  Rng rng(1);
+  EXPECT_THROW((void)sample_base(*escaped, rng), ConfigError);
 }
 
 std::string url_of(RunningServer& server) {

@@ -41,6 +41,7 @@ struct ServeOptionsCli {
   ServerFlags server;
   int max_batch = 4;
   double batch_window_ms = 0.0;
+  bool exact_batches = false;
   std::uint64_t seed = 0;
   int threads = 1;
   SafetyOptions safety;
@@ -134,10 +135,11 @@ serve::ServerConfig server_config(const ServerFlags& o, const std::string& frame
 void run_server(serve::PolicyServer& server, const serve::ServerConfig& config) {
   server.stop_on_signals();
   log_line(fmt::format(
-      "limits: frames up to {} bytes, {} connections, {} queued requests, batches of up to {} "
+      "limits: frames up to {} bytes, {} connections, {} queued requests, batches of up to {}{} "
       "on {} inference thread(s), idle {} s{}{}",
       server.max_frame_bytes(), config.max_connections, config.max_queue, config.max_batch,
-      config.inference_threads, config.idle_timeout_s,
+      config.exact_batches && config.max_batch > 1 ? " (exact)" : "", config.inference_threads,
+      config.idle_timeout_s,
       config.max_staleness_ms > 0
           ? fmt::format(", observations at most {} ms old", config.max_staleness_ms)
           : std::string(),
@@ -168,6 +170,7 @@ void serve(const ServeOptionsCli& o) {
   serve::ServerConfig config = server_config(o.server, "the policy's observation size");
   config.max_batch = o.max_batch;
   config.batch_window_ms = o.batch_window_ms;
+  config.exact_batches = o.exact_batches;
   serve::PolicyServer server(served, config);
   const nlohmann::json m = served->metadata();
   log_line(fmt::format("serving {} ({} policy, step {}): {} actions x {} per reply, {}{}", o.policy,
@@ -225,6 +228,9 @@ void add_serve_command(CLI::App& app) {
   cmd->add_option("--batch-window-ms", o->batch_window_ms,
                   "wait this long after a request for others to batch with (0: no wait)")
       ->capture_default_str();
+  cmd->add_flag("--exact-batches", o->exact_batches,
+                "batched replies bit for bit as one at a time (each request's rows in products of "
+                "their own; slower)");
   cmd->add_option("--seed", o->seed, "every connection samples from this seed")
       ->capture_default_str();
   cmd->add_option("--threads", o->threads, "torch intra-op threads")->capture_default_str();

@@ -1,41 +1,46 @@
 #pragma once
-// Several samplers of one policy, each stepping on its own thread (one per served request),
-// evaluate their particles in one network call per denoising step: the call waits until every
-// sampler still running has asked, then runs the rows of all of them as one batch. Each sampler
-// keeps its own observation, particles, RNG and steering; only the forward pass is shared.
+// Several samplers of one policy (one per served request) evaluate their particles in one network
+// call per denoising step. Each job runs on a fiber of its own, a stack switched on the calling
+// thread: when every unfinished job waits for the network, the rows of all of them go through it
+// as one batch and each job resumes with its own rows. Each keeps its own observation, particles,
+// RNG and steering; only the forward pass is shared, and no thread is made or woken for it.
 
-#include <condition_variable>
 #include <exception>
+#include <functional>
 #include <memory>
-#include <mutex>
 #include <vector>
 
 #include "tandem/policy/policy.hpp"
 
 namespace tandem {
 
-/// A batch of `seats` samplers:
+/// How a batch evaluates its rows.
+enum class BatchRows {
+  kFused,  ///< one product per weight for all rows: fastest; a reply may differ from the one
+           ///< the request would get alone in the last float bits (BLAS rounds by row count)
+  kExact,  ///< each job's rows in products of their own (RowGroups): bit for bit as alone
+};
+
+/// Jobs of one policy sampled together:
 ///
-///   ForwardBatch batch(policy, 2);
-///   // on thread i: auto sampler = batch.seat(i).bind(observation_i); sample(*sampler, rng_i);
+///   ForwardBatch batch(policy);
+///   std::vector<ForwardBatch::Job> jobs = {
+///       [&](ForwardBatch::Seat seat) { chunk_a = sample_base(*seat.bind(policy, obs_a), rng_a); },
+///       [&](ForwardBatch::Seat seat) { chunk_b = sample_base(*seat.bind(policy, obs_b), rng_b);
+///       }};
+///   batch.run(jobs);
 class ForwardBatch {
  public:
-  /// One place in a batch, handed to the thread that samples it.
+  /// A job's place in the batch.
   class Seat {
    public:
     /// No batch: bind() is Policy::bind.
     Seat() = default;
-    Seat(Seat&& other) noexcept;
-    Seat& operator=(Seat&& other) noexcept;
-    Seat(const Seat&) = delete;
-    Seat& operator=(const Seat&) = delete;
-    /// An unused seat leaves the batch, so that the others stop waiting for it.
-    ~Seat();
-    /// A sampler for `observation` whose network calls join the batch; the seat goes with it
-    /// (destroying the sampler leaves the batch). Without a batch: policy.bind(observation).
+    /// A sampler for `observation` whose network calls join the batch; it works inside its job
+    /// only (elsewhere its calls throw ConfigError). Without a batch: policy.bind(observation).
     /// Throws what Policy::bind throws, and ConfigError for a policy other than the batch's.
     [[nodiscard]] std::unique_ptr<Sampler> bind(const Policy& policy,
-                                                const PolicyObservation& observation);
+                                                const PolicyObservation& observation) const;
 
    private:
     friend class ForwardBatch;
@@ -43,31 +48,36 @@ class ForwardBatch {
     ForwardBatch* batch_ = nullptr;
     int index_ = -1;
   };
+  /// One job: samples through its seat; runs on a fiber of 8 MiB of stack (a thread's default).
+  using Job = std::function<void(Seat)>;
 
-  /// A batch of `seats` (>= 1) samplers of `policy`, which must outlive it.
-  ForwardBatch(const Policy& policy, int seats);
+  /// A batch of `policy`'s samplers (the policy must outlive it).
+  explicit ForwardBatch(const Policy& policy, BatchRows rows = BatchRows::kFused);
   ~ForwardBatch();
   ForwardBatch(const ForwardBatch&) = delete;
   ForwardBatch& operator=(const ForwardBatch&) = delete;
 
-  /// Seat `index` (0 <= index < seats), each handed out once.
-  [[nodiscard]] Seat seat(int index);
-  /// Network calls made so far (one per round in which any sampler asked).
-  [[nodiscard]] int calls() const;
+  /// Runs `jobs` together on this thread until every one has returned; then rethrows the first
+  /// exception that left a job, if any. Throws ConfigError when called from inside a job, Error
+  /// when a fiber's stack cannot be mapped.
+  void run(std::vector<Job>& jobs);
+  /// Network calls made so far (one per round in which any job asked).
+  [[nodiscard]] int calls() const { return calls_; }
 
  private:
-  struct Request;  // a seat's call: its tensors and error (LibTorch's types, in the source)
+  struct Fiber;
+  static thread_local Fiber* current_fiber_;  ///< the job running on this thread (none: nullptr)
+  static void start(unsigned high, unsigned low);
+  void resume(Fiber& fiber);
+  static void suspend(Fiber& fiber);
   at::Tensor forward(int index, const at::Tensor& x, const at::Tensor& t, const at::Tensor& memory);
-  void leave();
-  void run_locked();
+  void forward_waiting(const std::vector<Fiber*>& waiting);
 
   const Policy& policy_;
-  mutable std::mutex mutex_;
-  std::condition_variable done_;
-  std::vector<Request> requests_;
-  std::vector<bool> handed_out_;
-  int active_;
-  int waiting_ = 0;
+  BatchRows rows_;
+  std::vector<std::unique_ptr<Fiber>> fibers_;  ///< the jobs of the run in progress
+  struct Scheduler;                             ///< the calling thread's context while jobs run
+  std::unique_ptr<Scheduler> scheduler_;
   int calls_ = 0;
 };
 

@@ -1,9 +1,9 @@
 #pragma once
 // The server's inference threads: jobs run in arrival order; up to `max_batch` of those waiting
-// run together, each on its own thread, with their network calls joined into one forward pass
-// per denoising step (ForwardBatch). With several workers, batches run side by side (one core
-// each). A bounded number wait, and a job beyond the bound is refused at once (the server answers
-// "busy") instead of growing the queue.
+// run together on the worker's thread, each on a fiber of its own, with their network calls
+// joined into one forward pass per denoising step (ForwardBatch). With several workers, batches
+// run side by side (one core each). A bounded number wait, and a job beyond the bound is refused at
+// once (the server answers "busy") instead of growing the queue.
 
 #include <condition_variable>
 #include <cstddef>
@@ -21,7 +21,12 @@ namespace tandem::serve {
 struct BatchOptions {
   int max_batch = 1;       ///< jobs sampled together (1: one at a time)
   double window_ms = 0.0;  ///< after the first job, wait this long for more (0: take the waiting)
-  int workers = 1;         ///< batches that run at the same time, each on its own thread
+  /// How many clients may send a job now, each with at most one queued or running (the server's
+  /// open connections): the window ends once every one of them has its job in. None: the window
+  /// always runs out.
+  std::function<std::size_t()> senders = nullptr;
+  int workers = 1;  ///< batches that run at the same time, each on its own thread
+  BatchRows rows = BatchRows::kFused;  ///< exact: batched replies bit for bit as alone
 };
 
 /// Worker threads with one bounded queue:
@@ -33,7 +38,7 @@ class InferenceQueue {
  public:
   /// A job: binds its sampler through the seat (an empty seat when it runs alone). Jobs catch
   /// their own errors.
-  using Job = std::function<void(ForwardBatch::Seat)>;
+  using Job = ForwardBatch::Job;
 
   /// Starts the workers; at most `capacity` (>= 1) jobs wait besides those running. Batches
   /// share `policy`'s network calls (it must outlive the queue; none: max_batch must be 1).
@@ -63,7 +68,8 @@ class InferenceQueue {
   const BatchOptions batching_;
   std::uint64_t batched_ = 0;
   bool stopping_ = false;
-  bool gathering_ = false;  // a worker waits out the batch window; the others wait for it
+  bool gathering_ = false;   // a worker waits out the batch window; the others wait for it
+  std::size_t running_ = 0;  // jobs the workers took and have not finished
   std::vector<std::thread> workers_;
 };
 

@@ -40,11 +40,14 @@ struct ServerConfig {
   int inference_threads = 1;
   /// Up to this many waiting requests are sampled together, one forward pass per denoising step
   /// for all of them (each keeps its RNG, steering and pull; replies equal one-at-a-time
-  /// serving to float32 rounding, not bit for bit: docs/serve.md). 1: one at a time. Endpoints
-  /// without a policy of their own (a proxy) always serve one at a time.
+  /// serving to float32 rounding, or bit for bit with exact_batches: docs/serve.md). 1: one at a
+  /// time. Endpoints without a policy of their own (a proxy) always serve one at a time.
   int max_batch = 4;
+  /// Batched requests multiply their rows by the weights on their own (BatchRows::kExact):
+  /// replies bit for bit as one at a time, without most of batching's speed-up.
+  bool exact_batches = false;
   /// After the first request of a batch, wait this long for more (0: take those already waiting,
-  /// which adds no latency).
+  /// which adds no latency), or until every open connection has a request queued or running.
   double batch_window_ms = 0.0;
   /// > 0: an observation whose kObservationTimeKey is older than this when inference starts (or
   /// further than this in the future: unsynchronised clocks) is refused. Observations without
