@@ -221,7 +221,7 @@ int batching_in_process(int requests) {
       "|---|---|---|---|---|\n");
   for (const bool steered : {false, true}) {
     const FkSteering* s = steered ? &steering : nullptr;
-    const int n = steered ? requests / 4 : requests;
+    const int n = std::max(steered ? requests / 4 : requests, 4);  // at least one batch of 4
     Rng rng(1);
     for (int i = 0; i < 10; ++i) (void)sample_decision(*policy.bind(obs), s, obs.reference, rng);
     const auto start = std::chrono::steady_clock::now();

@@ -20,6 +20,8 @@ namespace tandem {
 namespace {
 
 constexpr std::size_t kStackBytes = std::size_t{8} << 20;
+// makecontext passes a fiber's address as two 32-bit halves
+static_assert(sizeof(std::uintptr_t) == 8, "ForwardBatch's fibers assume 64-bit pointers");
 
 // The stack a fiber runs on: mapped, not allocated (pages cost memory once touched), with an
 // inaccessible page below it so that an overflow faults instead of writing over other memory.
@@ -93,7 +95,7 @@ struct ForwardBatch::Scheduler {
 struct ForwardBatch::Fiber {
   enum class State { kRunnable, kWaiting, kDone };
   ForwardBatch* batch = nullptr;
-  Job* job = nullptr;
+  const Job* job = nullptr;
   int index = 0;
   std::unique_ptr<FiberStack> stack = stack_pool.take();
   ucontext_t context{};
@@ -154,10 +156,47 @@ void ForwardBatch::suspend(Fiber& fiber) {
   after_switch(fake_stack, nullptr, nullptr);
 }
 
-void ForwardBatch::run(std::vector<Job>& jobs) {
+void ForwardBatch::run(const std::vector<Job>& jobs) {
   if (current_fiber_) throw ConfigError("forward batch: a job cannot run a batch of its own");
   // the jobs share this thread's LibTorch state: their own inference guards nest in this one
   const torch::InferenceMode guard;
+  std::exception_ptr escaped;
+  try {
+    make_fibers(jobs);
+  } catch (...) {
+    // no fiber (a stack that could not be mapped): the jobs still run, one at a time
+    fibers_.clear();
+    for (const Job& job : jobs) {
+      try {
+        job(Seat());
+      } catch (...) {
+        if (!escaped) escaped = std::current_exception();
+      }
+    }
+    if (escaped) std::rethrow_exception(escaped);
+    return;
+  }
+  for (;;) {
+    // every runnable job runs until it waits for the network or returns
+    for (const auto& fiber : fibers_) {
+      if (fiber->state == Fiber::State::kRunnable) resume(*fiber);
+    }
+    std::vector<Fiber*> waiting;
+    for (const auto& fiber : fibers_) {
+      if (fiber->state == Fiber::State::kWaiting) waiting.push_back(fiber.get());
+    }
+    if (waiting.empty()) break;
+    forward_waiting(waiting);
+  }
+  for (const auto& fiber : fibers_) {
+    if (!escaped) escaped = fiber->escaped;
+    stack_pool.give_back(std::move(fiber->stack));
+  }
+  fibers_.clear();
+  if (escaped) std::rethrow_exception(escaped);
+}
+
+void ForwardBatch::make_fibers(const std::vector<Job>& jobs) {
   fibers_.clear();
   for (std::size_t i = 0; i < jobs.size(); ++i) {
     auto fiber = std::make_unique<Fiber>();
@@ -175,25 +214,6 @@ void ForwardBatch::run(std::vector<Job>& jobs) {
                 static_cast<unsigned>(address & 0xffffffffU));
     fibers_.push_back(std::move(fiber));
   }
-  for (;;) {
-    // every runnable job runs until it waits for the network or returns
-    for (const auto& fiber : fibers_) {
-      if (fiber->state == Fiber::State::kRunnable) resume(*fiber);
-    }
-    std::vector<Fiber*> waiting;
-    for (const auto& fiber : fibers_) {
-      if (fiber->state == Fiber::State::kWaiting) waiting.push_back(fiber.get());
-    }
-    if (waiting.empty()) break;
-    forward_waiting(waiting);
-  }
-  std::exception_ptr escaped;
-  for (const auto& fiber : fibers_) {
-    if (!escaped) escaped = fiber->escaped;
-    stack_pool.give_back(std::move(fiber->stack));
-  }
-  fibers_.clear();
-  if (escaped) std::rethrow_exception(escaped);
 }
 
 torch::Tensor ForwardBatch::forward(int index, const torch::Tensor& x, const torch::Tensor& t,
@@ -214,24 +234,26 @@ torch::Tensor ForwardBatch::forward(int index, const torch::Tensor& x, const tor
 }
 
 void ForwardBatch::forward_waiting(const std::vector<Fiber*>& waiting) {
-  std::vector<torch::Tensor> xs, ts, memories;
-  std::vector<std::int64_t> groups;
-  bool one_observation_each = true;
-  for (const Fiber* f : waiting) {
-    xs.push_back(f->x);
-    ts.push_back(f->t);
-    groups.push_back(f->x.size(0));
-    one_observation_each = one_observation_each && f->memory.size(0) == 1;
-  }
-  // exact: one memory row per job, broadcast by the network over the job's rows as for the job
-  // alone; otherwise one per row
-  const bool per_group = rows_ == BatchRows::kExact && one_observation_each;
-  for (const Fiber* f : waiting) {
-    memories.push_back(per_group || f->memory.size(0) == f->x.size(0)
-                           ? f->memory
-                           : f->memory.expand({f->x.size(0), -1, -1}));
-  }
+  // whatever fails here is every waiting job's error: nothing may leave the scheduler while jobs
+  // are suspended
   try {
+    std::vector<torch::Tensor> xs, ts, memories;
+    std::vector<std::int64_t> groups;
+    bool one_observation_each = true;
+    for (const Fiber* f : waiting) {
+      xs.push_back(f->x);
+      ts.push_back(f->t);
+      groups.push_back(f->x.size(0));
+      one_observation_each = one_observation_each && f->memory.size(0) == 1;
+    }
+    // exact: one memory row per job, broadcast by the network over the job's rows as for the job
+    // alone; otherwise one per row
+    const bool per_group = rows_ == BatchRows::kExact && one_observation_each;
+    for (const Fiber* f : waiting) {
+      memories.push_back(per_group || f->memory.size(0) == f->x.size(0)
+                             ? f->memory
+                             : f->memory.expand({f->x.size(0), -1, -1}));
+    }
     const torch::Tensor out =
         waiting.size() == 1
             ? policy_.forward(xs[0], ts[0], waiting[0]->memory)

@@ -360,8 +360,14 @@ torch::Tensor PolicyNetworkImpl::forward(const torch::Tensor& x, const torch::Te
   };
   const torch::Tensor over_memory;  // undefined: attend to the memory
   torch::Tensor tokens = per_group(x, groups, action_in_);
-  const torch::Tensor t_emb = time_embedding(time);
+  // the transcendental element-wise functions run per group too: LibTorch computes a tensor's
+  // last elements without its vector kernel, so their bits depend on the tensor's size
+  const std::vector<torch::Tensor> times =
+      groups.size() < 2 ? std::vector<torch::Tensor>{time} : split_rows(time, groups);
+  std::vector<torch::Tensor> t_embs;
+  for (const torch::Tensor& t : times) t_embs.push_back(time_embedding(t));
   if (config_.model.type == PolicyType::kFlow) {
+    const torch::Tensor t_emb = t_embs.size() == 1 ? t_embs[0] : torch::cat(t_embs);
     const torch::Tensor t_tokens = t_emb.unsqueeze(1).expand({b, tokens.size(1), -1});
     tokens = per_group(torch::cat({tokens, t_tokens}, 2), groups, time_mlp_) + action_position_;
     for (Block& block : blocks_) {
@@ -372,10 +378,10 @@ torch::Tensor PolicyNetworkImpl::forward(const torch::Tensor& x, const torch::Te
     }
     return per_group(final_norm_(tokens), groups, action_out_);
   }
-  std::vector<torch::Tensor> means;
-  for (const torch::Tensor& part : mem_parts) means.push_back(part.mean(1));
-  const torch::Tensor mean = means.size() == 1 ? means[0] : torch::cat(means);
-  const torch::Tensor c = torch::silu(mean + per_group(t_emb, groups, time_mlp_));
+  std::vector<torch::Tensor> conditions;
+  for (std::size_t g = 0; g < mem_parts.size(); ++g)
+    conditions.push_back(torch::silu(mem_parts[g].mean(1) + time_mlp_->forward(t_embs[g])));
+  const torch::Tensor c = conditions.size() == 1 ? conditions[0] : torch::cat(conditions);
   tokens = tokens + action_position_;
   for (Block& block : blocks_) {
     const std::vector<torch::Tensor> m = per_group(c, groups, block.modulation).chunk(6, 1);

@@ -78,7 +78,7 @@ void InferenceQueue::loop() {
         gathering_ = false;
       }
       while (!jobs_.empty() && jobs.size() < max) {
-        jobs.push_back(std::move(jobs_.front()));
+        jobs.push_back(counted(std::move(jobs_.front())));
         jobs_.pop_front();
       }
       if (jobs.size() > 1) batched_ += jobs.size();
@@ -86,12 +86,25 @@ void InferenceQueue::loop() {
     }
     ready_.notify_all();  // what is left, or the end of the window, is another worker's
     run(jobs);
-    std::lock_guard lock(mutex_);
-    running_ -= jobs.size();
   }
 }
 
-void InferenceQueue::run(std::vector<Job>& jobs) {
+InferenceQueue::Job InferenceQueue::counted(Job job) {
+  // a job stops counting as running once it returns (it has sent its reply): its client may send
+  // again before the rest of the batch is done
+  return [this, job = std::move(job)](ForwardBatch::Seat seat) {
+    struct Finished {
+      InferenceQueue& queue;
+      ~Finished() {
+        std::lock_guard lock(queue.mutex_);
+        --queue.running_;
+      }
+    } finished{*this};
+    job(std::move(seat));
+  };
+}
+
+void InferenceQueue::run(const std::vector<Job>& jobs) {
   try {
     if (jobs.size() == 1) {
       jobs[0](ForwardBatch::Seat());

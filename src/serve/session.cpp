@@ -93,7 +93,7 @@ SessionReply Session::infer(const wire::Message& observation, ForwardBatch::Seat
   } else {
     d = sample_decision(*sampler, served_.steering(), obs.reference, rng_);
   }
-  sampler.reset();  // leaves the batch: the others need not wait for this reply's filtering
+  sampler.reset();
   SessionReply reply;
   reply.policy_ms =
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();

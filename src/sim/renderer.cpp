@@ -91,8 +91,10 @@ class CurrentContext {
  public:
   CurrentContext(OSMesaContext context, std::vector<unsigned char>& buffer, int width, int height)
       : lock_(gl_mutex()) {
-    if (!OSMesaMakeCurrent(context, buffer.data(), GL_UNSIGNED_BYTE, width, height))
-      throw ConfigError("renderer: OSMesaMakeCurrent failed");
+    if (!OSMesaMakeCurrent(context, buffer.data(), GL_UNSIGNED_BYTE, width, height)) {
+      throw ConfigError(fmt::format(
+          "renderer: OSMesa cannot bind its {} x {} context (out of memory?)", width, height));
+    }
   }
   ~CurrentContext() { OSMesaMakeCurrent(nullptr, nullptr, GL_UNSIGNED_BYTE, 0, 0); }
   CurrentContext(const CurrentContext&) = delete;
@@ -140,11 +142,14 @@ Renderer::Renderer(const Scene& scene) : impl_(std::make_unique<Impl>()) {
 
 Renderer::~Renderer() {
   mjv_freeScene(&impl_->scene);
-  {
-    CurrentContext current(impl_->context, impl_->buffer, impl_->width, impl_->height);
-    mjr_freeContext(&impl_->gl);
-  }
   std::lock_guard lock(gl_mutex());
+  // MuJoCo frees its GL objects in the current context; should it not bind, the context's
+  // destruction frees them anyway
+  if (OSMesaMakeCurrent(impl_->context, impl_->buffer.data(), GL_UNSIGNED_BYTE, impl_->width,
+                        impl_->height)) {
+    mjr_freeContext(&impl_->gl);
+    OSMesaMakeCurrent(nullptr, nullptr, GL_UNSIGNED_BYTE, 0, 0);
+  }
   OSMesaDestroyContext(impl_->context);
 }
 

@@ -592,8 +592,6 @@ TEST(InferenceQueue, TwoWorkersRunTwoJobsAtTheSameTime) {
   }
 }
 
-// four clients' steered requests sampled together: one network call per denoising step for all
-// of them, and every reply what serving them one at a time gives, to float rounding
 // the batch window ends once every client that could send has its job in: two senders, two
 // jobs, one batch of both (the window itself would end after a second)
 TEST(InferenceQueue, TheWindowEndsOnceEverySenderHasAJobIn) {
@@ -610,6 +608,9 @@ TEST(InferenceQueue, TheWindowEndsOnceEverySenderHasAJobIn) {
   EXPECT_GT(consulted, 0);
 }
 
+// four clients' steered requests sampled together: one network call per denoising step for all
+// of them, and every reply what serving them one at a time gives: bit for bit with exact rows, to
+// float rounding with fused ones
 TEST(ForwardBatch, FourSteeredRequestsInOneBatchEqualOneAtATime) {
   const Trained& t = trained();
   SteeringConfig sc;

@@ -58,9 +58,14 @@ class ForwardBatch {
   ForwardBatch& operator=(const ForwardBatch&) = delete;
 
   /// Runs `jobs` together on this thread until every one has returned; then rethrows the first
-  /// exception that left a job, if any. Throws ConfigError when called from inside a job, Error
-  /// when a fiber's stack cannot be mapped.
-  void run(std::vector<Job>& jobs);
+  /// exception that left a job, if any. When a fiber cannot be made (its stack not mapped), the
+  /// jobs run one at a time instead. Throws ConfigError when called from inside a job.
+  ///
+  /// Jobs share the thread: while a job calls its sampler (where it may be suspended) it must
+  /// not hold a lock another job may take, nor be handling an exception (in a catch block, or a
+  /// destructor during unwinding: the thread keeps one record of those); every job runs under
+  /// c10::InferenceMode (no autograd).
+  void run(const std::vector<Job>& jobs);
   /// Network calls made so far (one per round in which any job asked).
   [[nodiscard]] int calls() const { return calls_; }
 
@@ -68,6 +73,7 @@ class ForwardBatch {
   struct Fiber;
   static thread_local Fiber* current_fiber_;  ///< the job running on this thread (none: nullptr)
   static void start(unsigned high, unsigned low);
+  void make_fibers(const std::vector<Job>& jobs);
   void resume(Fiber& fiber);
   static void suspend(Fiber& fiber);
   at::Tensor forward(int index, const at::Tensor& x, const at::Tensor& t, const at::Tensor& memory);

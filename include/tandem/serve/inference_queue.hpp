@@ -58,7 +58,8 @@ class InferenceQueue {
 
  private:
   void loop();
-  void run(std::vector<Job>& jobs);
+  void run(const std::vector<Job>& jobs);
+  Job counted(Job job);
 
   mutable std::mutex mutex_;
   std::condition_variable ready_;
