@@ -168,6 +168,10 @@ std::string rest_observation(const nlohmann::json& metadata) {
   return w.bytes();
 }
 
+double seconds_since(std::chrono::steady_clock::time_point start) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
 // what serve_hardening.py's throughput measures, with tandem's own C++ client (what
 // `tandem run --remote` uses) on `clients` threads: requests/s and the median policy time
 nlohmann::json cpp_throughput(unsigned short port, int clients, int requests) {
@@ -194,16 +198,11 @@ nlohmann::json cpp_throughput(unsigned short port, int clients, int requests) {
     });
   }
   for (std::thread& t : threads) t.join();
-  const double elapsed =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const double elapsed = seconds_since(start);
   std::vector<double> all;
   for (const auto& p : policy_ms) all.insert(all.end(), p.begin(), p.end());
   return {{"requests_per_s", static_cast<double>(all.size()) / elapsed},
           {"policy_ms_median", median(all)}};
-}
-
-double seconds_since(std::chrono::steady_clock::time_point start) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 }
 
 // batching's ceiling: requests sampled in process, one at a time and in ForwardBatches
@@ -285,7 +284,7 @@ int batching(int requests) {
         config.inference_threads = setting.threads;
         config.max_batch = setting.max_batch;
         config.batch_window_ms = setting.window_ms;
-        config.exact_batches = setting.exact;
+        config.batch_rows = setting.exact ? BatchRows::kExact : BatchRows::kFused;
         const Serving serving(served, config);
         const int n = steered ? requests / 4 : requests;
         const nlohmann::json r =

@@ -161,11 +161,11 @@ void ForwardBatch::run(const std::vector<Job>& jobs) {
   // the jobs share this thread's LibTorch state: their own inference guards nest in this one
   const torch::InferenceMode guard;
   std::exception_ptr escaped;
+  std::vector<std::unique_ptr<Fiber>> fibers;
   try {
-    make_fibers(jobs);
+    fibers = make_fibers(jobs);
   } catch (...) {
     // no fiber (a stack that could not be mapped): the jobs still run, one at a time
-    fibers_.clear();
     for (const Job& job : jobs) {
       try {
         job(Seat());
@@ -178,26 +178,26 @@ void ForwardBatch::run(const std::vector<Job>& jobs) {
   }
   for (;;) {
     // every runnable job runs until it waits for the network or returns
-    for (const auto& fiber : fibers_) {
+    for (const auto& fiber : fibers) {
       if (fiber->state == Fiber::State::kRunnable) resume(*fiber);
     }
     std::vector<Fiber*> waiting;
-    for (const auto& fiber : fibers_) {
+    for (const auto& fiber : fibers) {
       if (fiber->state == Fiber::State::kWaiting) waiting.push_back(fiber.get());
     }
     if (waiting.empty()) break;
     forward_waiting(waiting);
   }
-  for (const auto& fiber : fibers_) {
+  for (const auto& fiber : fibers) {
     if (!escaped) escaped = fiber->escaped;
     stack_pool.give_back(std::move(fiber->stack));
   }
-  fibers_.clear();
   if (escaped) std::rethrow_exception(escaped);
 }
 
-void ForwardBatch::make_fibers(const std::vector<Job>& jobs) {
-  fibers_.clear();
+std::vector<std::unique_ptr<ForwardBatch::Fiber>> ForwardBatch::make_fibers(
+    const std::vector<Job>& jobs) {
+  std::vector<std::unique_ptr<Fiber>> fibers;
   for (std::size_t i = 0; i < jobs.size(); ++i) {
     auto fiber = std::make_unique<Fiber>();
     fiber->batch = this;
@@ -212,8 +212,9 @@ void ForwardBatch::make_fibers(const std::vector<Job>& jobs) {
     makecontext(&fiber->context, reinterpret_cast<void (*)()>(&ForwardBatch::start), 2,
                 static_cast<unsigned>(address >> 32U),
                 static_cast<unsigned>(address & 0xffffffffU));
-    fibers_.push_back(std::move(fiber));
+    fibers.push_back(std::move(fiber));
   }
+  return fibers;
 }
 
 torch::Tensor ForwardBatch::forward(int index, const torch::Tensor& x, const torch::Tensor& t,

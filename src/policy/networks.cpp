@@ -44,6 +44,11 @@ std::vector<torch::Tensor> split_rows(const torch::Tensor& x, RowGroups groups) 
   return parts;
 }
 
+// the parts as one tensor along the rows: a single part as it is (no copy on the ungrouped path)
+torch::Tensor joined(const std::vector<torch::Tensor>& parts) {
+  return parts.size() == 1 ? parts[0] : torch::cat(parts);
+}
+
 // module(x) for each group's rows of x on its own, concatenated in order; module(x) without
 // groups
 template <class Module>
@@ -367,7 +372,7 @@ torch::Tensor PolicyNetworkImpl::forward(const torch::Tensor& x, const torch::Te
   std::vector<torch::Tensor> t_embs;
   for (const torch::Tensor& t : times) t_embs.push_back(time_embedding(t));
   if (config_.model.type == PolicyType::kFlow) {
-    const torch::Tensor t_emb = t_embs.size() == 1 ? t_embs[0] : torch::cat(t_embs);
+    const torch::Tensor t_emb = joined(t_embs);
     const torch::Tensor t_tokens = t_emb.unsqueeze(1).expand({b, tokens.size(1), -1});
     tokens = per_group(torch::cat({tokens, t_tokens}, 2), groups, time_mlp_) + action_position_;
     for (Block& block : blocks_) {
@@ -381,7 +386,7 @@ torch::Tensor PolicyNetworkImpl::forward(const torch::Tensor& x, const torch::Te
   std::vector<torch::Tensor> conditions;
   for (std::size_t g = 0; g < mem_parts.size(); ++g)
     conditions.push_back(torch::silu(mem_parts[g].mean(1) + time_mlp_->forward(t_embs[g])));
-  const torch::Tensor c = conditions.size() == 1 ? conditions[0] : torch::cat(conditions);
+  const torch::Tensor c = joined(conditions);
   tokens = tokens + action_position_;
   for (Block& block : blocks_) {
     const std::vector<torch::Tensor> m = per_group(c, groups, block.modulation).chunk(6, 1);

@@ -93,7 +93,6 @@ SessionReply Session::infer(const wire::Message& observation, ForwardBatch::Seat
   } else {
     d = sample_decision(*sampler, served_.steering(), obs.reference, rng_);
   }
-  sampler.reset();
   SessionReply reply;
   reply.policy_ms =
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();

@@ -86,22 +86,35 @@ std::mutex& gl_mutex() {
   return mutex;
 }
 
-// `context` current in this thread, alone in the process, for the guard's lifetime.
+// `context` current in this thread, alone in the process, for the guard's lifetime (when it
+// could be bound: see bound() and require()).
 class CurrentContext {
  public:
   CurrentContext(OSMesaContext context, std::vector<unsigned char>& buffer, int width, int height)
-      : lock_(gl_mutex()) {
-    if (!OSMesaMakeCurrent(context, buffer.data(), GL_UNSIGNED_BYTE, width, height)) {
-      throw ConfigError(fmt::format(
-          "renderer: OSMesa cannot bind its {} x {} context (out of memory?)", width, height));
-    }
+      : lock_(gl_mutex()),
+        bound_(OSMesaMakeCurrent(context, buffer.data(), GL_UNSIGNED_BYTE, width, height)),
+        width_(width),
+        height_(height) {}
+  ~CurrentContext() {
+    if (bound_) OSMesaMakeCurrent(nullptr, nullptr, GL_UNSIGNED_BYTE, 0, 0);
   }
-  ~CurrentContext() { OSMesaMakeCurrent(nullptr, nullptr, GL_UNSIGNED_BYTE, 0, 0); }
   CurrentContext(const CurrentContext&) = delete;
   CurrentContext& operator=(const CurrentContext&) = delete;
 
+  [[nodiscard]] bool bound() const { return bound_; }
+  /// Throws ConfigError unless the context is bound.
+  void require() const {
+    if (!bound_) {
+      throw ConfigError(fmt::format(
+          "renderer: OSMesa cannot bind its {} x {} context (out of memory?)", width_, height_));
+    }
+  }
+
  private:
   std::lock_guard<std::mutex> lock_;
+  bool bound_;
+  int width_;
+  int height_;
 };
 
 }  // namespace
@@ -126,7 +139,8 @@ Renderer::Renderer(const Scene& scene) : impl_(std::make_unique<Impl>()) {
   }
   if (!impl_->context) throw ConfigError("renderer: OSMesaCreateContextExt failed");
   try {
-    CurrentContext current(impl_->context, impl_->buffer, impl_->width, impl_->height);
+    const CurrentContext current(impl_->context, impl_->buffer, impl_->width, impl_->height);
+    current.require();
     mjr_defaultContext(&impl_->gl);
     mjr_makeContext(scene.model(), &impl_->gl, mjFONTSCALE_100);
     mjr_setBuffer(mjFB_OFFSCREEN, &impl_->gl);
@@ -142,14 +156,13 @@ Renderer::Renderer(const Scene& scene) : impl_(std::make_unique<Impl>()) {
 
 Renderer::~Renderer() {
   mjv_freeScene(&impl_->scene);
-  std::lock_guard lock(gl_mutex());
-  // MuJoCo frees its GL objects in the current context; should it not bind, the context's
-  // destruction frees them anyway
-  if (OSMesaMakeCurrent(impl_->context, impl_->buffer.data(), GL_UNSIGNED_BYTE, impl_->width,
-                        impl_->height)) {
-    mjr_freeContext(&impl_->gl);
-    OSMesaMakeCurrent(nullptr, nullptr, GL_UNSIGNED_BYTE, 0, 0);
+  {
+    // MuJoCo frees its GL objects in the current context; should it not bind, the context's
+    // destruction frees them anyway
+    const CurrentContext current(impl_->context, impl_->buffer, impl_->width, impl_->height);
+    if (current.bound()) mjr_freeContext(&impl_->gl);
   }
+  std::lock_guard lock(gl_mutex());
   OSMesaDestroyContext(impl_->context);
 }
 
@@ -220,7 +233,8 @@ Image Renderer::draw(const Scene& scene, mjData* data, const View& view) {
   image.height = height;
   std::vector<unsigned char> flipped(static_cast<std::size_t>(image.width) * image.height * 3);
   {
-    CurrentContext current(impl_->context, impl_->buffer, impl_->width, impl_->height);
+    const CurrentContext current(impl_->context, impl_->buffer, impl_->width, impl_->height);
+    current.require();
     mjr_render(viewport, &impl_->scene, &impl_->gl);
     if (!view.caption.empty()) {
       mjr_overlay(mjFONT_NORMAL, mjGRID_TOPLEFT, viewport, view.caption.c_str(), nullptr,

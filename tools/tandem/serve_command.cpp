@@ -138,8 +138,8 @@ void run_server(serve::PolicyServer& server, const serve::ServerConfig& config) 
       "limits: frames up to {} bytes, {} connections, {} queued requests, batches of up to {}{} "
       "on {} inference thread(s), idle {} s{}{}",
       server.max_frame_bytes(), config.max_connections, config.max_queue, config.max_batch,
-      config.exact_batches && config.max_batch > 1 ? " (exact)" : "", config.inference_threads,
-      config.idle_timeout_s,
+      config.batch_rows == BatchRows::kExact && config.max_batch > 1 ? " (exact)" : "",
+      config.inference_threads, config.idle_timeout_s,
       config.max_staleness_ms > 0
           ? fmt::format(", observations at most {} ms old", config.max_staleness_ms)
           : std::string(),
@@ -170,7 +170,7 @@ void serve(const ServeOptionsCli& o) {
   serve::ServerConfig config = server_config(o.server, "the policy's observation size");
   config.max_batch = o.max_batch;
   config.batch_window_ms = o.batch_window_ms;
-  config.exact_batches = o.exact_batches;
+  config.batch_rows = o.exact_batches ? BatchRows::kExact : BatchRows::kFused;
   serve::PolicyServer server(served, config);
   const nlohmann::json m = served->metadata();
   log_line(fmt::format("serving {} ({} policy, step {}): {} actions x {} per reply, {}{}", o.policy,

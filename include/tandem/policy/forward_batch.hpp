@@ -73,7 +73,7 @@ class ForwardBatch {
   struct Fiber;
   static thread_local Fiber* current_fiber_;  ///< the job running on this thread (none: nullptr)
   static void start(unsigned high, unsigned low);
-  void make_fibers(const std::vector<Job>& jobs);
+  [[nodiscard]] std::vector<std::unique_ptr<Fiber>> make_fibers(const std::vector<Job>& jobs);
   void resume(Fiber& fiber);
   static void suspend(Fiber& fiber);
   at::Tensor forward(int index, const at::Tensor& x, const at::Tensor& t, const at::Tensor& memory);
@@ -81,8 +81,7 @@ class ForwardBatch {
 
   const Policy& policy_;
   BatchRows rows_;
-  std::vector<std::unique_ptr<Fiber>> fibers_;  ///< the jobs of the run in progress
-  struct Scheduler;                             ///< the calling thread's context while jobs run
+  struct Scheduler;  ///< the calling thread's context while jobs run
   std::unique_ptr<Scheduler> scheduler_;
   int calls_ = 0;
 };
