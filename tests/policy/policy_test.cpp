@@ -312,33 +312,37 @@ TEST(ForwardBatch, ExactRowsGiveEveryRequestItsBitsAloneForBothFamilies) {
     Trainer(config, data.train, data.valid, data.dataset).run(run);
     const Policy policy = Policy::load(run);
     const WindowSet windows = data.train;
-    const std::vector<int> particles = {1, 3, 2};
-    std::vector<PolicyObservation> observations;
-    std::vector<std::vector<ActionChunk>> alone;
-    for (std::size_t r = 0; r < particles.size(); ++r) {
-      observations.push_back(window_observation(windows, static_cast<int>(5 + 9 * r), {}));
-      Rng rng(r);
-      alone.push_back(sample_batch(*policy.bind(observations.back()), particles[r], rng));
-    }
-    for (const BatchRows rows : {BatchRows::kExact, BatchRows::kFused}) {
-      std::vector<std::vector<ActionChunk>> together(particles.size());
-      std::vector<ForwardBatch::Job> jobs;
+    // requests of unequal sizes (a product per request each) and of one size (one batched
+    // product for all)
+    for (const std::vector<int>& particles : {std::vector<int>{1, 3, 2}, {2, 2, 2}, {1, 1, 1, 1}}) {
+      std::vector<PolicyObservation> observations;
+      std::vector<std::vector<ActionChunk>> alone;
       for (std::size_t r = 0; r < particles.size(); ++r) {
-        jobs.emplace_back([&, r](ForwardBatch::Seat seat) {
-          Rng rng(r);
-          together[r] = sample_batch(*seat.bind(policy, observations[r]), particles[r], rng);
-        });
+        observations.push_back(window_observation(windows, static_cast<int>(5 + 7 * r), {}));
+        Rng rng(r);
+        alone.push_back(sample_batch(*policy.bind(observations.back()), particles[r], rng));
       }
-      ForwardBatch batch(policy, rows);
-      batch.run(jobs);
-      EXPECT_EQ(batch.calls(), policy.config().diffusion.inference_steps);
-      for (std::size_t r = 0; r < particles.size(); ++r) {
-        ASSERT_EQ(together[r].size(), alone[r].size());
-        for (std::size_t k = 0; k < alone[r].size(); ++k) {
-          if (rows == BatchRows::kExact) {
-            EXPECT_EQ(together[r][k], alone[r][k]) << "request " << r << ", particle " << k;
-          } else {
-            EXPECT_LT((together[r][k] - alone[r][k]).cwiseAbs().maxCoeff(), 1e-5);
+      for (const BatchRows rows : {BatchRows::kExact, BatchRows::kFused}) {
+        std::vector<std::vector<ActionChunk>> together(particles.size());
+        std::vector<ForwardBatch::Job> jobs;
+        for (std::size_t r = 0; r < particles.size(); ++r) {
+          jobs.emplace_back([&, r](ForwardBatch::Seat seat) {
+            Rng rng(r);
+            together[r] = sample_batch(*seat.bind(policy, observations[r]), particles[r], rng);
+          });
+        }
+        ForwardBatch batch(policy, rows);
+        batch.run(jobs);
+        EXPECT_EQ(batch.calls(), policy.config().diffusion.inference_steps);
+        for (std::size_t r = 0; r < particles.size(); ++r) {
+          ASSERT_EQ(together[r].size(), alone[r].size());
+          for (std::size_t k = 0; k < alone[r].size(); ++k) {
+            if (rows == BatchRows::kExact) {
+              EXPECT_EQ(together[r][k], alone[r][k])
+                  << particles.size() << " requests, request " << r << ", particle " << k;
+            } else {
+              EXPECT_LT((together[r][k] - alone[r][k]).cwiseAbs().maxCoeff(), 1e-5);
+            }
           }
         }
       }
