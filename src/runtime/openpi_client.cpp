@@ -8,6 +8,7 @@
 #include <regex>
 
 #include "tandem/core/error.hpp"
+#include "tandem/wire/msgpack_numpy.hpp"
 
 namespace tandem {
 
@@ -116,6 +117,13 @@ OpenpiClient::OpenpiClient(const std::string& url, double timeout_s, const std::
   c.ws.write_buffer_bytes(256 * 1024);
   bool text = false;
   const std::string frame = c.read(text, "reading the metadata");
+  try {
+    // bounded first: nlohmann's reader recurses once per nesting level, without a limit
+    wire::check_limits(std::span(reinterpret_cast<const std::uint8_t*>(frame.data()), frame.size()),
+                       {});
+  } catch (const ProtocolError& e) {
+    throw ProtocolError(fmt::format("policy server {}: the metadata frame: {}", url, e.what()));
+  }
   try {
     metadata_ = nlohmann::json::from_msgpack(frame);
   } catch (const nlohmann::json::exception& e) {

@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <optional>
@@ -129,18 +130,22 @@ class ProxyHandler final : public RequestHandler {
           wire::decode_message(bytes_of(replies.back()), actions_only()), o, horizon);
       values.push_back(a.to_doubles("actions"));
       shapes.push_back(a.shape);
+      // every column, not only the positions: the reply goes to a robot as it came
+      if (!std::all_of(values.back().begin(), values.back().end(),
+                       [](double v) { return std::isfinite(v); }))
+        throw ProtocolError(fmt::format("proxy: the upstream {} sent NaN/Inf actions", o.upstream));
       ActionChunk chunk = ActionChunk::Zero(horizon, kStateDim);
       for (int h = 0; h < horizon; ++h) {
         for (int k = 0; k < 3; ++k) chunk(h, k) = values.back()[position(a.shape[1], h, k)];
       }
-      if (!chunk.allFinite())
-        throw ProtocolError(fmt::format("proxy: the upstream {} sent NaN/Inf actions", o.upstream));
       candidates.push_back(std::move(chunk));
     }
     const double upstream_ms =
         std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
 
     const SteeringResult r = proxy_.steering().best_of(candidates, ActionMask(), current);
+    if (!r.chunk.allFinite())
+      throw ProtocolError("proxy: the pull toward the basin gave NaN/Inf positions");
     const auto chosen = static_cast<std::size_t>(r.chosen_particle);
     // the chosen reply as it came, its actions' positions replaced by the pulled ones
     std::vector<double>& picked = values[chosen];
@@ -221,6 +226,9 @@ nlohmann::json BestOfNProxy::metadata() const {
 
 wire::DecodeLimits BestOfNProxy::decode_limits() const {
   wire::DecodeLimits limits;
+  // as tandem serve's: an openpi observation is a few numpy arrays and a prompt
+  limits.max_values = 4096;
+  limits.max_list_items = 1024;
   limits.keep_key = [key = options_.position_key](const std::string& k) { return k == key; };
   limits.check_array = [o = options_](const std::string& key, const wire::NdArray& header) {
     if (key == o.position_key) check_position_array(key, header, o);

@@ -29,19 +29,32 @@ InferenceQueue::InferenceQueue(std::size_t capacity, const Policy* policy, Batch
   for (int i = 0; i < batching.workers; ++i) workers_.emplace_back([this] { loop(); });
 }
 
-InferenceQueue::~InferenceQueue() {
+InferenceQueue::~InferenceQueue() { stop_workers(); }
+
+void InferenceQueue::shut_down() {
+  std::deque<Job> dropped;  // destroyed outside the lock: a job may own its connection
+  {
+    std::lock_guard lock(mutex_);
+    dropped.swap(jobs_);
+  }
+  stop_workers();
+}
+
+void InferenceQueue::stop_workers() {
   {
     std::lock_guard lock(mutex_);
     stopping_ = true;
   }
   ready_.notify_all();
-  for (std::thread& worker : workers_) worker.join();
+  for (std::thread& worker : workers_) {
+    if (worker.joinable()) worker.join();
+  }
 }
 
 bool InferenceQueue::post(Job job) {
   {
     std::lock_guard lock(mutex_);
-    if (jobs_.size() >= capacity_) return false;
+    if (stopping_ || jobs_.size() >= capacity_) return false;
     jobs_.push_back(std::move(job));
   }
   // all: the one that can take the job may not be the first to wake (a worker gathering a

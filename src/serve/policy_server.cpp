@@ -479,21 +479,39 @@ std::string pack_metadata(const nlohmann::json& metadata) {
 }  // namespace
 
 struct PolicyServer::Impl {
-  net::io_context io;
+  // declared before the io context, so destroyed after it: the handlers it still holds at the
+  // end own connections, which count themselves out of `shared` when they go
   Shared shared;
+  net::io_context io;
   tcp::acceptor acceptor{io};
   net::signal_set signals{io};
   net::steady_timer drain{io};
+  net::steady_timer accept_retry{io};
   std::mutex connections_mutex;
   std::list<std::weak_ptr<Connection>> connections;
   std::atomic<bool> running{false};
 
   Impl(std::shared_ptr<const Endpoint> endpoint, ServerConfig config)
       : shared(std::move(endpoint), std::move(config)) {}
+  // the inference workers post replies to the io context: they end before it does, and jobs
+  // still waiting for a worker are dropped instead of run for clients that are gone
+  ~Impl() { shared.inference.shut_down(); }
+  Impl(const Impl&) = delete;
+  Impl& operator=(const Impl&) = delete;
 
   void accept() {
     acceptor.async_accept(net::make_strand(io), [this](beast::error_code ec, tcp::socket socket) {
-      if (ec) return;  // closed by stop()
+      if (ec == net::error::operation_aborted || shared.stopping) return;  // closed by stop()
+      if (ec) {
+        // e.g. out of file descriptors: the connections open now still run, and new ones are
+        // accepted again once some close
+        shared.log(fmt::format("accept failed: {}; accepting again in 100 ms", ec.message()));
+        accept_retry.expires_after(std::chrono::milliseconds(100));
+        accept_retry.async_wait([this](beast::error_code wait) {
+          if (!wait && !shared.stopping) accept();
+        });
+        return;
+      }
       auto c = std::make_shared<Connection>(std::move(socket), shared);
       {
         std::lock_guard lock(connections_mutex);
@@ -510,6 +528,7 @@ struct PolicyServer::Impl {
     net::post(io, [this] {
       beast::error_code ignored;
       acceptor.close(ignored);
+      accept_retry.cancel();
       signals.cancel(ignored);
       {
         std::lock_guard lock(connections_mutex);

@@ -202,6 +202,26 @@ class ValueCounter : public msgpack::null_visitor {
   bool end_array() { return close(); }
   bool start_map(std::uint32_t entries) { return open(1 + 2 * std::size_t{entries}); }
   bool end_map() { return close(); }
+  bool start_map_key() {
+    in_key_ = true;
+    return true;
+  }
+  bool end_map_key() {
+    in_key_ = false;
+    return true;
+  }
+  // a key's flattened length: the keys of the maps around it and its own, joined with "/"
+  // (decoding refuses keys of other types)
+  bool visit_str(const char* /*text*/, std::uint32_t size) {
+    if (!in_key_ || depth_ == 0) return true;
+    key_ends_.resize(depth_);
+    key_ends_[depth_ - 1] = (depth_ > 1 ? key_ends_[depth_ - 2] + 1 : 0) + std::size_t{size};
+    if (key_ends_[depth_ - 1] > limits_.max_key_bytes) {
+      return refuse(fmt::format("a key of {} bytes with the maps' keys around it (at most {})",
+                                key_ends_[depth_ - 1], limits_.max_key_bytes));
+    }
+    return true;
+  }
 
   // set when the scan stopped on a limit (a parse error leaves it empty: unpacking reports it)
   [[nodiscard]] const std::string& refusal() const { return refusal_; }
@@ -228,16 +248,10 @@ class ValueCounter : public msgpack::null_visitor {
   const DecodeLimits& limits_;
   std::size_t values_ = 0;
   std::size_t depth_ = 0;
+  bool in_key_ = false;
+  std::vector<std::size_t> key_ends_;  // per open container: its flattened current key's length
   std::string refusal_;
 };
-
-void count_values(std::span<const std::uint8_t> frame, const DecodeLimits& limits) {
-  ValueCounter counter(limits);
-  std::size_t offset = 0;
-  (void)msgpack::parse(reinterpret_cast<const char*>(frame.data()), frame.size(), offset, counter);
-  if (!counter.refusal().empty())
-    throw ProtocolError(fmt::format("frame refused before decoding: {}", counter.refusal()));
-}
 
 template <typename T>
 NdArray array_of(const char* dtype, std::span<const T> values, std::vector<std::int64_t> shape) {
@@ -324,9 +338,17 @@ std::size_t dtype_size(std::string_view dtype, std::string_view key) {
   throw bad("has an item size numpy does not have");
 }
 
+void check_limits(std::span<const std::uint8_t> frame, const DecodeLimits& limits) {
+  ValueCounter counter(limits);
+  std::size_t offset = 0;
+  (void)msgpack::parse(reinterpret_cast<const char*>(frame.data()), frame.size(), offset, counter);
+  if (!counter.refusal().empty())
+    throw ProtocolError(fmt::format("frame refused before decoding: {}", counter.refusal()));
+}
+
 Message decode_message(std::span<const std::uint8_t> frame, const DecodeLimits& limits) {
   const std::size_t n = frame.size();
-  count_values(frame, limits);
+  check_limits(frame, limits);
   // strings and bytes are bounded by the frame; lists and maps by the scan above
   const msgpack::unpack_limit limit(limits.max_list_items, limits.max_values, n, n, n,
                                     limits.max_depth);

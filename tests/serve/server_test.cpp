@@ -558,6 +558,32 @@ TEST(InferenceQueue, RefusesJobsBeyondItsCapacityAndRunsTheRestInOrder) {
     hold.unlock();
   }  // the destructor runs what was queued
   EXPECT_EQ(ran, (std::vector<int>{0, 1, 2}));
+  // a server's shutdown drops what still waits and runs only what is running
+  ran.clear();
+  {
+    std::unique_lock block(gate);
+    started = false;
+    InferenceQueue queue(2, &policy);
+    ASSERT_TRUE(queue.post([&](ForwardBatch::Seat) {
+      started = true;
+      std::lock_guard wait(gate);
+      std::lock_guard lock(ran_mutex);
+      ran.push_back(0);
+    }));
+    while (!started) std::this_thread::yield();
+    for (int i = 1; i <= 2; ++i) {
+      ASSERT_TRUE(queue.post([&, i](ForwardBatch::Seat) {
+        std::lock_guard lock(ran_mutex);
+        ran.push_back(i);
+      }));
+    }
+    std::thread stopping([&] { queue.shut_down(); });
+    while (queue.waiting() > 0) std::this_thread::yield();
+    block.unlock();
+    stopping.join();
+    EXPECT_FALSE(queue.post([&](ForwardBatch::Seat) { ran.push_back(99); }));  // shut down
+  }
+  EXPECT_EQ(ran, (std::vector<int>{0}));
   EXPECT_THROW(InferenceQueue(0, &policy), ConfigError);
   EXPECT_THROW(InferenceQueue(4, &policy, {.max_batch = 0}), ConfigError);
   EXPECT_THROW(InferenceQueue(4, nullptr, {.max_batch = 2}), ConfigError);  // nothing to share
@@ -818,6 +844,57 @@ TEST(Proxy, AnswersWithTheBestOfNUpstreamChunksPulledTowardTheBasin) {
   EXPECT_THROW(BestOfNProxy(FkSteering(basins, steering), nowhere), Error);
   nowhere.samples = 0;
   EXPECT_THROW(BestOfNProxy(FkSteering(basins, steering), nowhere), ConfigError);
+}
+
+// an upstream that answers every observation with the same actions
+class FixedUpstream final : public Endpoint {
+ public:
+  explicit FixedUpstream(ActionChunk actions) : actions_(std::move(actions)) {}
+  nlohmann::json metadata() const override { return {{"action_horizon", actions_.rows()}}; }
+  std::size_t frame_bytes() const override { return 1 << 20; }
+  wire::DecodeLimits decode_limits() const override { return {}; }
+  std::unique_ptr<RequestHandler> open() const override {
+    struct Handler final : RequestHandler {
+      const ActionChunk& actions;
+      explicit Handler(const ActionChunk& a) : actions(a) {}
+      std::string reply(const wire::Message&, std::span<const std::uint8_t>,
+                        ForwardBatch::Seat) override {
+        wire::MessageWriter w;
+        w.map(1);
+        w.key("actions");
+        w.array(wire::NdArray::from_doubles(std::span(actions.data(), actions.size()),
+                                            {actions.rows(), actions.cols()}));
+        return w.bytes();
+      }
+    };
+    return std::make_unique<Handler>(actions_);
+  }
+
+ private:
+  ActionChunk actions_;
+};
+
+TEST(Proxy, RefusesAnUpstreamChunkWithNanInAnyColumn) {
+  ActionChunk actions = ActionChunk::Zero(8, kStateDim);
+  actions.col(kQw).setOnes();
+  actions(2, kQx) = std::numeric_limits<double>::quiet_NaN();  // not a position column
+  RunningServer upstream(std::make_shared<const FixedUpstream>(actions));
+  ProxyOptions po;
+  po.upstream = url_of(upstream);
+  po.samples = 2;
+  const Basins basins(0.05, {Basin{Eigen::Vector3d::Zero(), 0.5, 50}});
+  RunningServer front(std::make_shared<const BestOfNProxy>(FkSteering(basins, {}), po));
+  wire::MessageWriter w;
+  w.map(1);
+  w.key("observation/state");
+  w.array(wire::NdArray::from_doubles(std::vector<double>{0.1, 0.0, 0.3}, {3}));
+  OpenpiClient client(url_of(front));
+  try {
+    (void)client.infer(w.bytes());
+    ADD_FAILURE() << "a chunk with NaN was passed on";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("sent NaN/Inf actions"), std::string::npos) << e.what();
+  }
 }
 
 TEST(Server, TheCliAnswersHealthChecksAndStopsCleanlyOnSigtermAndSigint) {

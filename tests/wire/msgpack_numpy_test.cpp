@@ -97,6 +97,26 @@ TEST(MsgpackNumpy, RejectsMalformedFramesWithAClearMessage) {
   deep.insert(deep.begin(), {0x81, 0xa1, 'a'});
   deep.push_back(0x01);
   EXPECT_NE(error_of(deep).find("nested deeper than 16"), std::string::npos) << error_of(deep);
+  // {P: {c0: nil, c1: nil, ...}} with a 600-byte P and 600-byte children: each key alone is
+  // short, but decoding would store P/c for every child (1201 bytes each, at most 1024)
+  const auto str16 = [](std::vector<std::uint8_t>& out, std::size_t n, std::uint8_t fill) {
+    out.insert(out.end(), {0xda, static_cast<std::uint8_t>(n >> 8), static_cast<std::uint8_t>(n)});
+    out.insert(out.end(), n, fill);
+  };
+  std::vector<std::uint8_t> long_keys{0x81};
+  str16(long_keys, 600, 'p');
+  long_keys.insert(long_keys.end(), {0xde, 0x00, 0x02});
+  for (std::uint8_t child : {'a', 'b'}) {
+    str16(long_keys, 600, child);
+    long_keys.push_back(0xc0);
+  }
+  EXPECT_NE(error_of(long_keys).find("frame refused before decoding: a key of 1201 bytes"),
+            std::string::npos)
+      << error_of(long_keys);
+  long_keys = {0x81};  // the same 600-byte keys one level apart are fine
+  str16(long_keys, 600, 'p');
+  long_keys.push_back(0xc0);
+  EXPECT_EQ(decode_message(long_keys).size(), 1U);
 
   // an array whose bytes do not match its dtype and shape names the key and both sizes
   const auto array_frame = [](const NdArray& a) {

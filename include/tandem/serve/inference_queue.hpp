@@ -44,13 +44,17 @@ class InferenceQueue {
   /// share `policy`'s network calls (it must outlive the queue; none: max_batch must be 1).
   /// Throws ConfigError for a capacity, batch or worker option out of range.
   InferenceQueue(std::size_t capacity, const Policy* policy, BatchOptions batching = {});
-  /// Runs the jobs already queued, then joins the workers.
+  /// Runs the jobs already queued, then joins the workers (unless shut_down() ran).
   ~InferenceQueue();
   InferenceQueue(const InferenceQueue&) = delete;
   InferenceQueue& operator=(const InferenceQueue&) = delete;
 
-  /// Queues `job`; false (and `job` is dropped) when `capacity` jobs are already waiting.
+  /// Queues `job`; false (and `job` is dropped) when `capacity` jobs are already waiting or the
+  /// queue was shut down.
   [[nodiscard]] bool post(Job job);
+  /// Drops the jobs still waiting (their clients are going away), lets the running ones finish
+  /// and joins the workers: a server's shutdown, bounded by the jobs running now.
+  void shut_down();
   /// Jobs waiting now (not counting those running).
   [[nodiscard]] std::size_t waiting() const;
   /// Jobs that ran in a batch of two or more so far.
@@ -58,6 +62,7 @@ class InferenceQueue {
 
  private:
   void loop();
+  void stop_workers();
   void run(const std::vector<Job>& jobs);
   Job counted(Job job);
 

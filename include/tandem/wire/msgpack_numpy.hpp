@@ -53,6 +53,9 @@ struct DecodeLimits {
   std::size_t max_depth = 16;         ///< nesting of maps and lists
   std::size_t max_values = 1u << 16;  ///< msgpack values in the frame (maps, lists, keys, items)
   std::size_t max_list_items = 1u << 14;  ///< items of one plain list (numpy arrays are bytes)
+  /// Bytes of one flattened key ("observation/state"): every key is stored, so without a bound
+  /// a long key repeated over many nested entries would cost far more memory than its frame.
+  std::size_t max_key_bytes = 1024;
   /// Keys whose values are copied out; the others are parsed and checked but kept as nil. None:
   /// every key.
   std::function<bool(const std::string& key)> keep_key;
@@ -60,6 +63,11 @@ struct DecodeLimits {
   /// data is copied; throws ProtocolError to refuse the frame.
   std::function<void(const std::string& key, const NdArray& header)> check_array;
 };
+
+/// Scans a msgpack frame without building anything and throws ProtocolError when it goes beyond
+/// the limits' depth, values, list items or key bytes: the check decode_message() makes first,
+/// for frames another decoder unpacks.
+void check_limits(std::span<const std::uint8_t> frame, const DecodeLimits& limits);
 
 /// Decodes one frame; throws ProtocolError saying what is malformed (truncated or extra bytes,
 /// a top level that is not a map, an array whose data does not match its dtype and shape, more
