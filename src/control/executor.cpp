@@ -102,12 +102,15 @@ void Executor::clear_plan() {
   ensemble_.clear();
 }
 
-void Executor::reset(const RobotState& state, double now) {
-  // forget the old episode first, so that a refused start cannot resume it
+void Executor::stop() {
   clear_plan();
   chunk_count_ = 0;
   step_ = 0;
   last_tick_.reset();
+}
+
+void Executor::reset(const RobotState& state, double now) {
+  stop();  // first, so that a refused start cannot resume the old episode
   require_finite_time(now, "the reset time");
   filter_.reset(state);
   last_tick_ = now;
@@ -262,7 +265,8 @@ ExecutorStep Executor::hold(SafetyEventKind reason, std::string detail,
 }
 
 ExecutorStep Executor::step(const RobotState& observed, double now,
-                            std::span<const Eigen::Vector3d> hands) {
+                            std::span<const Eigen::Vector3d> hands,
+                            std::optional<double> measured_at) {
   if (!filter_.started() || !last_tick_) {
     throw SafetyError("executor: reset() must succeed before step(); there is no safe command");
   }
@@ -296,7 +300,7 @@ ExecutorStep Executor::step(const RobotState& observed, double now,
       queue_.pop_front();
     }
   }
-  const MeasuredScene measured{observed.pose.position, hands, now};
+  const MeasuredScene measured{observed.pose.position, hands, measured_at.value_or(now)};
   if (!due) {
     // held targets are checked too: the arm may have been pushed, or a hand come close
     FilteredCommand held = filter_.filter(filter_.last_command(), measured);

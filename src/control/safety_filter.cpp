@@ -55,6 +55,7 @@ void SeparationLimits::validate() const {
                           "m/s");
   require_finite_at_least(unknown_hand_speed_m_s, 0.0, false,
                           "safety.separation.unknown_hand_speed_m_s", "m/s");
+  require_finite_at_least(speed_window_s, 0.0, false, "safety.separation.speed_window_s", "s");
 }
 
 double SeparationLimits::allowed_speed(double distance_m, double hand_speed_m_s) const {
@@ -101,7 +102,9 @@ nlohmann::json to_json(const SafetyLimits& l, double control_period_s) {
             {"protective_distance_m", s.protective_distance_m},
             {"reaction_time_s", s.reaction_time_s},
             {"max_deceleration_m_s2", s.max_deceleration_m_s2},
-            {"min_hand_speed_m_s", s.min_hand_speed_m_s}}},
+            {"min_hand_speed_m_s", s.min_hand_speed_m_s},
+            {"unknown_hand_speed_m_s", s.unknown_hand_speed_m_s},
+            {"speed_window_s", s.speed_window_s}}},
           {"per_command",
            {{"control_period_s", control_period_s},
             {"max_step_m", l.max_linear_speed_m_s * control_period_s},
@@ -175,7 +178,8 @@ void SafetyFilter::reset(const RobotState& state) {
   v.segment<4>(kQx) = *q;
   v[kGripper] = std::clamp(v[kGripper], 0.0, 1.0);
   last_ = v;
-  previous_hands_.clear();
+  recent_hands_.clear();
+  last_seen_.clear();
   started_ = true;
 }
 
@@ -307,44 +311,93 @@ void SafetyFilter::bound_to_measurement(StateVector& command, const MeasuredScen
   // box and, when both ends are within the tracking bound, within it too
   c = within(c, from, max_step_m());
 
-  // the separation limit shrinks the target's lead over the arm (along the segment to the arm, so
-  // the box and the tracking bound still hold) until its part toward every hand is allowed; it is
-  // strict, so its brake may be a larger step than the speed limit, never one away from the arm
-  if (limits_.separation.enabled && !measured.hands.empty()) {
-    // speeds over the time that really passed (late ticks come in bursts); unknown ones are
-    // assumed fast
-    const double elapsed = measured.time - previous_hands_time_;
-    const bool speeds_known =
-        previous_hands_.size() == measured.hands.size() && std::isfinite(elapsed) && elapsed > 1e-6;
-    double scale = 1.0;
-    for (std::size_t i = 0; i < measured.hands.size(); ++i) {
-      const Eigen::Vector3d& hand = measured.hands[i];
-      if (!hand.allFinite()) continue;  // a lost hand: the other checks still run
-      const double distance = (hand - p).norm();
-      if (distance <= 1e-9) {
-        scale = 0.0;
-        events.push_back({SafetyEventKind::kSeparation, fmt::format("hand {} at the arm", i)});
-        continue;
-      }
-      const Eigen::Vector3d u = (hand - p) / distance;
-      double approach = limits_.separation.unknown_hand_speed_m_s;
-      if (speeds_known && previous_hands_[i].allFinite())
-        approach = -(hand - previous_hands_[i]).dot(u) / elapsed;
-      const double allowed = limits_.separation.allowed_speed(distance, approach) * period_;
-      const double lead = (c - p).dot(u);
-      if (lead > allowed) {
-        scale = std::min(scale, allowed / lead);
-        events.push_back({SafetyEventKind::kSeparation,
-                          fmt::format("hand {} at {:.3f} m approaching at {:.2f} m/s: lead toward "
-                                      "it {:.4f} m -> {:.4f} m",
-                                      i, distance, approach, lead, allowed)});
-      }
-    }
-    c = p + scale * (c - p);
-  }
-  previous_hands_.assign(measured.hands.begin(), measured.hands.end());
-  previous_hands_time_ = measured.time;
+  if (limits_.separation.enabled) limit_separation(c, p, measured, events);
   command.head<3>() = c.cwiseMax(limits_.workspace_min).cwiseMin(limits_.workspace_max);
+}
+
+// The separation limit shrinks the target's lead over the arm (along the segment to the arm, so
+// the box and the tracking bound still hold) until its part toward every hand is allowed; it is
+// strict, so its brake may be a larger step than the speed limit, never one away from the arm.
+void SafetyFilter::limit_separation(Eigen::Vector3d& target, const Eigen::Vector3d& arm,
+                                    const MeasuredScene& measured,
+                                    std::vector<SafetyEvent>& events) {
+  const SeparationLimits& limits = limits_.separation;
+  const std::span<const Eigen::Vector3d> hands = measured.hands;
+  const double now = measured.time;
+  // another number of hands: which is which is unknown, so are their speeds
+  if (!recent_hands_.empty() && recent_hands_.back().hands.size() != hands.size())
+    recent_hands_.clear();
+  // fewer hands than were seen: any of them may be the one gone, so all count as lost
+  const bool fewer = hands.size() < last_seen_.size();
+  double scale = 1.0;
+  // scales the lead toward a hand `distance` away along `u`, approaching at `approach`, to what
+  // the limit allows
+  const auto brake = [&](const Eigen::Vector3d& u, double distance, double approach,
+                         const std::string& hand) {
+    const double allowed = limits.allowed_speed(distance, approach) * period_;
+    const double lead = (target - arm).dot(u);
+    if (lead > allowed) {
+      scale = std::min(scale, allowed / lead);
+      events.push_back({SafetyEventKind::kSeparation,
+                        fmt::format("{} at {:.3f} m approaching at {:.2f} m/s: lead toward it "
+                                    "{:.4f} m -> {:.4f} m",
+                                    hand, distance, approach, lead, allowed)});
+    }
+  };
+  // the direction from the arm to `point`, or none when the arm is there (no motion allowed)
+  const auto toward = [&](const Eigen::Vector3d& point,
+                          const std::string& hand) -> std::optional<Eigen::Vector3d> {
+    const double distance = (point - arm).norm();
+    if (distance > 1e-9) return (point - arm) / distance;
+    scale = 0.0;
+    events.push_back({SafetyEventKind::kSeparation, hand + " at the arm"});
+    return std::nullopt;
+  };
+  for (std::size_t i = 0; i < hands.size(); ++i) {
+    if (!hands[i].allFinite()) continue;  // lost: below
+    const std::string name = fmt::format("hand {}", i);
+    if (const auto u = toward(hands[i], name))
+      brake(*u, (hands[i] - arm).norm(), approach_speed(i, hands[i], *u, now), name);
+  }
+  // a lost hand may be anywhere its fastest approach reaches from where it was last seen
+  for (std::size_t i = 0; i < last_seen_.size(); ++i) {
+    if (!last_seen_[i] || !(fewer || i >= hands.size() || !hands[i].allFinite())) continue;
+    const SeenHand& seen = *last_seen_[i];
+    const double unseen = std::max(0.0, now - seen.time);
+    const std::string name = fmt::format("hand {} (not seen for {:.2f} s)", i, unseen);
+    if (const auto u = toward(seen.position, name)) {
+      const double reach = (seen.position - arm).norm() - limits.unknown_hand_speed_m_s * unseen;
+      brake(*u, std::max(0.0, reach), limits.unknown_hand_speed_m_s, name);
+    }
+  }
+  target = arm + scale * (target - arm);
+
+  if (!fewer) {
+    last_seen_.resize(hands.size());
+    for (std::size_t i = 0; i < hands.size(); ++i) {
+      if (hands[i].allFinite()) last_seen_[i] = SeenHand{hands[i], now};
+    }
+  }
+  recent_hands_.push_back({now, {hands.begin(), hands.end()}});
+  while (recent_hands_.size() > 1 && now - recent_hands_.front().time > limits.speed_window_s)
+    recent_hands_.pop_front();
+}
+
+double SafetyFilter::approach_speed(std::size_t hand, const Eigen::Vector3d& position,
+                                    const Eigen::Vector3d& toward_hand, double time) const {
+  const SeparationLimits& limits = limits_.separation;
+  std::optional<double> fastest;
+  for (std::size_t k = 0; k < recent_hands_.size(); ++k) {
+    const HandSample& sample = recent_hands_[k];
+    const double elapsed = time - sample.time;
+    const bool newest = k + 1 == recent_hands_.size();
+    if (!(elapsed > 1e-6) || (!newest && elapsed > limits.speed_window_s)) continue;
+    const Eigen::Vector3d& before = sample.hands[hand];
+    if (!before.allFinite()) continue;
+    const double approach = -(position - before).dot(toward_hand) / elapsed;
+    fastest = std::max(fastest.value_or(approach), approach);
+  }
+  return fastest.value_or(limits.unknown_hand_speed_m_s);
 }
 
 }  // namespace tandem

@@ -33,6 +33,10 @@ void ControllerConfig::validate() const {
         fmt::format("controller.max_tick_gap_s must be at least one tick period ({} s), got {}",
                     tick_period(), max_tick_gap_s));
   }
+  if (!std::isfinite(max_reply_age_s) || max_reply_age_s <= 0.0) {
+    throw ConfigError(
+        fmt::format("controller.max_reply_age_s must be > 0 s, got {}", max_reply_age_s));
+  }
 }
 
 // One request at a time on a thread of its own; a reply to a request older than the newest
@@ -128,12 +132,28 @@ void Controller::reset() {
   has_pending_ = false;
   chunk_ = -1;
   tick_in_episode_ = 0;
+  emergency_stopped_ = false;
   const double now = robot_.now();
   const ObservationFrame frame = robot_.observe();
-  // the executor refuses a non-finite time or state (SafetyError) before anything is kept
-  executor_.reset(frame.robot, now);
   last_tick_ = now;
   deadline_ = now;
+  const double age = now - frame.time;
+  if (!std::isfinite(frame.time) || !(std::abs(age) <= config_.max_observation_age_s)) {
+    // e.g. an adapter that still returns the pose from before the arm was moved by hand
+    executor_.stop();
+    throw SafetyError(fmt::format(
+        "controller: the measurement to start from is {} s old (at most {} s); the first tick "
+        "with a fresh one starts from it",
+        age, config_.max_observation_age_s));
+  }
+  // the executor refuses a non-finite time or state (SafetyError) before anything is kept
+  executor_.reset(frame.robot, now);
+}
+
+void Controller::emergency_stop(const std::string& reason) {
+  if (emergency_stopped_) return;
+  emergency_stopped_ = true;
+  robot_.emergency_stop(reason);
 }
 
 double ControllerStats::policy_wall_s() const {
@@ -157,7 +177,7 @@ ControlTick Controller::hold_tick(ControlTick t, SafetyEventKind reason, std::st
   }
   std::optional<MeasuredScene> measured;
   if (measurement_sound)
-    measured = MeasuredScene{t.frame.robot.pose.position, t.frame.hands, t.time};
+    measured = MeasuredScene{t.frame.robot.pose.position, t.frame.hands, t.frame.time};
   const ExecutorStep held = executor_.hold(reason, std::move(detail), measured);
   t.command = held.command;
   t.holding = true;
@@ -183,7 +203,7 @@ void Controller::request(const RobotState& reference, double now) {
       executor_.submit(pending_.chunk, policy_.mask(), pending_.reference.value_or(reference),
                        now + config_.executor.latency_s);
     } catch (...) {
-      robot_.emergency_stop("the policy failed");
+      emergency_stop("the policy failed");
       throw;
     }
     const double wall =
@@ -203,22 +223,29 @@ void Controller::request(const RobotState& reference, double now) {
   worker_->wake.notify_one();
 }
 
-void Controller::collect(double now) {
-  if (!worker_ || !worker_->in_flight) return;
+std::optional<SafetyEvent> Controller::collect(double now) {
+  if (!worker_ || !worker_->in_flight) return std::nullopt;
   std::optional<Worker::Reply> reply;
   {
     std::lock_guard lock(worker_->mutex);
     reply.swap(worker_->reply);
   }
-  if (!reply) return;
+  if (!reply) return std::nullopt;
   worker_->in_flight = false;
   stats_.policy_compute_s.push_back(reply->wall_s);
+  // asked before a reset or a hold: not this episode's, not even its failure
+  if (reply->generation != worker_->generation) return std::nullopt;
   if (reply->error) {
-    robot_.emergency_stop("the policy failed");
+    emergency_stop("the policy failed");
     std::rethrow_exception(reply->error);
   }
-  if (reply->generation != worker_->generation) return;  // asked before a reset or a hold
   const double latency = now - reply->requested_at;
+  if (!(latency <= config_.max_reply_age_s)) {
+    return SafetyEvent{SafetyEventKind::kHold,
+                       fmt::format("the policy's reply came {:.3f} s after its observation (at "
+                                   "most {} s): dropped, asking again",
+                                   latency, config_.max_reply_age_s)};
+  }
   // kAsync asks ahead by the slowest of the last 8 replies
   std::vector<double>& latencies = stats_.inference_latency_s;
   latencies.push_back(latency);
@@ -231,14 +258,27 @@ void Controller::collect(double now) {
     executor_.submit(pending_.chunk, policy_.mask(), pending_.reference.value_or(reply->reference),
                      now, reply->requested_step);
   } catch (...) {
-    robot_.emergency_stop("the policy's chunk was refused");
+    emergency_stop("the policy's chunk was refused");
     throw;
   }
   has_pending_ = true;
   ++stats_.chunks;
+  return std::nullopt;
 }
 
 ControlTick Controller::tick() {
+  try {
+    return unguarded_tick();
+  } catch (const std::exception& e) {
+    emergency_stop(fmt::format("the controller stopped: {}", e.what()));
+    throw;
+  } catch (...) {
+    emergency_stop("the controller stopped on an unknown error");
+    throw;
+  }
+}
+
+ControlTick Controller::unguarded_tick() {
   ControlTick t;
   const double now = robot_.now();
   t.time = now;
@@ -298,11 +338,12 @@ ControlTick Controller::tick() {
   history_.push_back(t.frame);
   while (history_.size() > 1 && history_.front().time < now - config_.history_s - 1e-9)
     history_.pop_front();
-  collect(now);  // at every tick: a reply is usable from the tick it arrived at
+  // at every tick: a reply is usable from the tick it arrived at
+  const std::optional<SafetyEvent> dropped = collect(now);
   t.command_tick = tick_in_episode_++ % config_.observations_per_command == 0;
   if (t.command_tick) {
     if (executor_.needs_chunk() && !(worker_ && worker_->in_flight)) request(t.frame.robot, now);
-    const ExecutorStep step = executor_.step(t.frame.robot, now, t.frame.hands);
+    const ExecutorStep step = executor_.step(t.frame.robot, now, t.frame.hands, t.frame.time);
     if (step.aligned_start && has_pending_) {
       current_ = pending_;
       has_pending_ = false;
@@ -316,6 +357,7 @@ ControlTick Controller::tick() {
   } else {
     t.holding = true;
   }
+  if (dropped) t.events.push_back(*dropped);
   t.chunk = chunk_;
   t.decision = current_;
   count(t.events);

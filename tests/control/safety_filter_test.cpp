@@ -333,6 +333,70 @@ TEST(SafetyFilter, MotionTowardAHandSlowsToAStopAtTheProtectiveDistance) {
               l.separation.allowed_speed(0.3, 1.0) * kPeriod, 1e-12);
 }
 
+// a 10 Hz tracker under 15 Hz commands repeats every third sample: the hand approaching at 1 m/s
+// must not read as standing still on those ticks (the speed is the window's largest)
+TEST(SafetyFilter, ARepeatedHandSampleDoesNotReadAsAStillHand) {
+  SafetyLimits l = limits();
+  l.max_linear_speed_m_s = 1.0;
+  const double period = 1.0 / 15.0;
+  SafetyFilter f(l, period);
+  f.reset(start());
+  const Eigen::Vector3d arm = start().pose.position;
+  const Eigen::Vector3d from = arm + Eigen::Vector3d(0.0, 1.0, 0.0);
+  int repeated = 0;
+  for (int i = 0; i < 12; ++i) {
+    const double now = i * period;
+    const double sampled = std::floor(now / 0.1 + 1e-9) * 0.1;  // the tracker's newest sample
+    const std::vector<Eigen::Vector3d> hands{from - Eigen::Vector3d(0.0, sampled, 0.0)};
+    StateVector toward = start().vector();
+    toward.head<3>() = hands[0];
+    const FilteredCommand out = f.filter(toward, MeasuredScene{arm, hands, now});
+    const double distance = (hands[0] - arm).norm();
+    const double lead = (out.command.head<3>() - arm).dot((hands[0] - arm) / distance);
+    // from the first sample that shows the motion on, at least the true speed
+    if (i >= 2) {
+      ASSERT_LE(lead, l.separation.allowed_speed(distance, 1.0 - 1e-9) * period) << i;
+    }
+    if (i >= 2 && std::floor((now - period) / 0.1 + 1e-9) * 0.1 == sampled) ++repeated;
+  }
+  EXPECT_GE(repeated, 3);
+}
+
+TEST(SafetyFilter, ALostHandIsAssumedToApproachFromWhereItWasLastSeen) {
+  SafetyLimits l = limits();
+  l.max_linear_speed_m_s = 1.0;
+  SafetyFilter f(l, kPeriod);
+  f.reset(start());
+  const Eigen::Vector3d arm = start().pose.position;
+  const Eigen::Vector3d hand = arm + Eigen::Vector3d(0.0, 0.9, 0.0);
+  StateVector toward = start().vector();
+  toward.head<3>() = arm + Eigen::Vector3d(0.0, 0.1, 0.0);
+  const std::vector<Eigen::Vector3d> seen{hand};
+  for (int i = 0; i < 3; ++i) (void)f.filter(toward, MeasuredScene{arm, seen, 0.1 * i});
+  // a still hand 0.9 m away allows the whole 0.1 m step
+  EXPECT_NEAR(f.filter(toward, MeasuredScene{arm, seen, 0.3}).command.y(), arm.y() + 0.1, 1e-12);
+  const std::vector<Eigen::Vector3d> lost{Eigen::Vector3d::Constant(std::nan(""))};
+  const std::vector<Eigen::Vector3d> none;
+  for (const auto* hands : {&lost, &none}) {
+    SafetyFilter g = f;
+    for (int i = 1; i <= 3; ++i) {
+      const double unseen = 0.1 * i;
+      const FilteredCommand out = g.filter(toward, MeasuredScene{arm, *hands, 0.3 + unseen});
+      const double reach = std::max(0.0, 0.9 - l.separation.unknown_hand_speed_m_s * unseen);
+      EXPECT_NEAR(out.command.y() - arm.y(),
+                  l.separation.allowed_speed(reach, l.separation.unknown_hand_speed_m_s) * kPeriod,
+                  1e-12)
+          << hands->size() << " hands, " << unseen << " s unseen";
+      ASSERT_FALSE(out.events.empty());
+      EXPECT_NE(out.events.back().detail.find("hand 0 (not seen for"), std::string::npos)
+          << out.events.back().detail;
+    }
+    // seen again, still where it was: its own (zero) speed again once two samples are in
+    (void)g.filter(toward, MeasuredScene{arm, seen, 0.7});
+    EXPECT_NEAR(g.filter(toward, MeasuredScene{arm, seen, 0.8}).command.y(), arm.y() + 0.1, 1e-12);
+  }
+}
+
 TEST(SafetyLimits, EveryFieldIsValidatedByName) {
   // one field changed from the defaults
   const auto message = [](auto change) {
@@ -360,6 +424,8 @@ TEST(SafetyLimits, EveryFieldIsValidatedByName) {
                     "safety.separation.max_deceleration_m_s2"));
   EXPECT_TRUE(names([](SafetyLimits& l) { l.separation.protective_distance_m = -0.1; },
                     "safety.separation.protective_distance_m"));
+  EXPECT_TRUE(names([](SafetyLimits& l) { l.separation.speed_window_s = -0.1; },
+                    "safety.separation.speed_window_s"));
   EXPECT_TRUE(names([](SafetyLimits& l) { l.workspace_min.x() = 2.0; }, "safety.workspace_min"));
 }
 
@@ -370,6 +436,8 @@ TEST(SafetyLimits, AnnouncedInSiUnitsWithTheirPerCommandSteps) {
   EXPECT_DOUBLE_EQ(j["per_command"]["max_rotation_rad"].get<double>(), 1.5 / 15.0);
   EXPECT_DOUBLE_EQ(j["tracking_bound_m"].get<double>(), 0.10);
   EXPECT_TRUE(j["separation"]["enabled"].get<bool>());
+  EXPECT_DOUBLE_EQ(j["separation"]["unknown_hand_speed_m_s"].get<double>(), 1.6);
+  EXPECT_DOUBLE_EQ(j["separation"]["speed_window_s"].get<double>(), 0.3);
 }
 
 }  // namespace

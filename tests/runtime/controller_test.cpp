@@ -26,6 +26,7 @@ class FakeRobot final : public Robot {
   Eigen::Vector3d hand_velocity = Eigen::Vector3d::Zero();
   double report_delay = 0.0;  // how old the observations are
   bool report_nan = false;
+  bool fail_commands = false;  // command() throws, as a driver that lost the arm
   StateVector target = StateVector::Zero();
   std::vector<StateVector> commands;
   std::vector<Eigen::Vector3d> arm_at_command;
@@ -45,6 +46,7 @@ class FakeRobot final : public Robot {
     return f;
   }
   void command(const StateVector& t) override {
+    if (fail_commands) throw Error("the arm's driver lost the connection");
     commands.push_back(t);
     arm_at_command.push_back(arm);
     hands_at_command.push_back(hands);
@@ -140,6 +142,8 @@ TEST(ControllerConfig, ValidatesEveryFieldByName) {
                            "controller.max_observation_age_s"));
   EXPECT_TRUE(fails_naming([](ControllerConfig& c) { c.max_tick_gap_s = 0.01; },
                            "controller.max_tick_gap_s"));
+  EXPECT_TRUE(fails_naming([](ControllerConfig& c) { c.max_reply_age_s = 0.0; },
+                           "controller.max_reply_age_s"));
   EXPECT_TRUE(
       fails_naming([](ControllerConfig& c) { c.history_s = kNaN; }, "controller.history_s"));
   EXPECT_TRUE(fails_naming([](ControllerConfig& c) { c.limits.tracking_bound_m = -0.1; },
@@ -267,6 +271,102 @@ TEST(Controller, NonFiniteStaleOrJumpingInputHoldsTheLastCommandAndSaysWhy) {
   EXPECT_GE(controller.stats().events.at(SafetyEventKind::kHold), 3);
 }
 
+TEST(Controller, AReplyLaterThanMaxReplyAgeIsDroppedAndAskedForAgain) {
+  FakeRobot robot;
+  ScriptedPolicy policy([](int, const ObservationFrame&) { return ramp(); });
+  policy.gate = true;
+  ControllerConfig c = config(4);
+  c.executor.mode = InferenceMode::kAsync;
+  c.inference = InferenceThread::kWorker;
+  c.max_reply_age_s = 0.25;
+  Rng rng(0);
+  Controller controller(c, policy, robot, rng);
+  controller.reset();
+  for (int i = 0; i < 3; ++i) {  // the first reply takes three ticks: 0.3 s
+    (void)controller.tick();
+    (void)robot.wait_until(robot.time + 0.1);
+  }
+  policy.release();
+  while (controller.inference_pending()) std::this_thread::yield();
+  const ControlTick late = controller.tick();  // t = 0.3
+  EXPECT_TRUE(late.holding);
+  EXPECT_EQ(controller.stats().chunks, 0);
+  ASSERT_FALSE(late.events.empty());
+  EXPECT_EQ(late.events.back().kind, SafetyEventKind::kHold);
+  EXPECT_NE(late.events.back().detail.find("came 0.300 s after its observation (at most 0.25 s)"),
+            std::string::npos)
+      << late.events.back().detail;
+  while (controller.inference_pending()) std::this_thread::yield();
+  ASSERT_EQ(policy.request_times.size(), 2U);  // asked again at once
+  EXPECT_NEAR(policy.request_times[1], 0.3, 1e-12);
+  (void)robot.wait_until(robot.time + 0.1);
+  EXPECT_FALSE(controller.tick().holding);  // 0.1 s: in time
+  EXPECT_EQ(controller.stats().chunks, 1);
+}
+
+TEST(Controller, AResetOnAStaleMeasurementCommandsNothingUntilAFreshOne) {
+  FakeRobot robot;
+  ScriptedPolicy policy([](int, const ObservationFrame&) { return ramp(); });
+  Rng rng(0);
+  Controller controller(config(8), policy, robot, rng);
+  robot.time = 10.0;
+  robot.report_delay = 0.5;  // the pose from before the arm was moved by hand
+  try {
+    controller.reset();
+    ADD_FAILURE() << "a reset started from a 0.5 s old measurement";
+  } catch (const SafetyError& e) {
+    EXPECT_NE(std::string(e.what()).find("0.5 s old"), std::string::npos) << e.what();
+  }
+  EXPECT_TRUE(controller.tick().holding);
+  EXPECT_TRUE(robot.commands.empty());
+  robot.report_delay = 0.0;
+  robot.arm = {0.55, 0.1, 0.3};  // where the arm really is
+  (void)robot.wait_until(robot.time + 0.1);
+  (void)controller.tick();
+  ASSERT_EQ(robot.commands.size(), 1U);
+  EXPECT_LT((robot.commands[0].head<3>() - robot.arm).norm(), 0.02);  // from the fresh pose
+}
+
+TEST(Controller, ARobotAdapterFailureStopsTheRobotOnceAndIsRaised) {
+  FakeRobot robot;
+  ScriptedPolicy policy([](int, const ObservationFrame&) { return ramp(); });
+  Rng rng(0);
+  Controller controller(config(8), policy, robot, rng);
+  controller.reset();
+  robot.fail_commands = true;
+  EXPECT_THROW((void)controller.tick(), Error);
+  ASSERT_TRUE(robot.stopped.has_value());
+  EXPECT_EQ(*robot.stopped, "the controller stopped: the arm's driver lost the connection");
+}
+
+TEST(Controller, AFailedReplyFromBeforeAHoldDoesNotStopTheRobot) {
+  FakeRobot robot;
+  ScriptedPolicy policy([](int call, const ObservationFrame&) -> ActionChunk {
+    if (call == 0) throw DataError("the network is down");
+    return ramp();
+  });
+  policy.gate = true;
+  ControllerConfig c = config(8);
+  c.inference = InferenceThread::kWorker;
+  Rng rng(0);
+  Controller controller(c, policy, robot, rng);
+  controller.reset();
+  (void)controller.tick();  // asks
+  (void)robot.wait_until(robot.time + 0.1);
+  robot.report_nan = true;  // a hold: whatever is in flight belongs to before it
+  EXPECT_TRUE(controller.tick().holding);
+  robot.report_nan = false;
+  policy.release();
+  while (controller.inference_pending()) std::this_thread::yield();
+  for (int i = 0; i < 5; ++i) {
+    (void)robot.wait_until(robot.time + 0.1);
+    (void)controller.tick();
+    while (controller.inference_pending()) std::this_thread::yield();
+  }
+  EXPECT_FALSE(robot.stopped.has_value());
+  EXPECT_GE(controller.stats().chunks, 1);
+}
+
 TEST(Controller, APolicyFailureStopsTheRobotAndIsRaised) {
   for (const InferenceThread where : {InferenceThread::kInline, InferenceThread::kWorker}) {
     FakeRobot robot;
@@ -287,7 +387,8 @@ TEST(Controller, APolicyFailureStopsTheRobotAndIsRaised) {
           }
         },
         DataError);
-    EXPECT_TRUE(robot.stopped.has_value());
+    ASSERT_TRUE(robot.stopped.has_value());
+    EXPECT_EQ(*robot.stopped, "the policy failed");  // the first reason, not the tick's
   }
 }
 

@@ -29,6 +29,7 @@ struct RunOptions {
   double speed = 1.0;
   double duration_s = 60.0;
   double max_observation_age_ms = 250.0;
+  double max_reply_age_ms = 1000.0;
   SafetyOptions safety;
   std::uint64_t seed = 1000;
   std::string out;
@@ -67,6 +68,7 @@ void run(const RunOptions& o) {
   config.inference = InferenceThread::kWorker;
   config.observations_per_command = 2;  // the simulator records at twice the command rate
   config.max_observation_age_s = o.max_observation_age_ms / 1000.0;
+  config.max_reply_age_s = o.max_reply_age_ms / 1000.0;
   config.validate();
 
   sim::EnvOptions env_options = with_camera_size({}, policy->cameras());
@@ -151,6 +153,10 @@ void add_run_command(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--max-observation-age-ms", o->max_observation_age_ms,
                   "older measurements are not acted on: the robot holds")
+      ->capture_default_str();
+  cmd->add_option("--max-reply-age-ms", o->max_reply_age_ms,
+                  "a policy reply later than this after its observation is dropped and asked for "
+                  "again (with the inference thread)")
       ->capture_default_str();
   add_safety_options(*cmd, o->safety);
   cmd->add_option("--seed", o->seed, "simulator and sampling seed")->capture_default_str();

@@ -100,6 +100,9 @@ class Executor {
   /// chunk; throws SafetyError if the state is unsafe or `now` is not finite (the executor then
   /// refuses to step until a reset works).
   void reset(const RobotState& state, double now);
+  /// Forgets the episode: step() and hold() refuse until a reset() succeeds (e.g. when the
+  /// measurement to start from was stale).
+  void stop();
   /// True when the caller should run the policy on the newest observation and submit the chunk.
   [[nodiscard]] bool needs_chunk() const;
   /// What a request made now should know of the chunks in force.
@@ -114,11 +117,13 @@ class Executor {
   void submit(const ActionChunk& chunk, const ActionMask& mask, const RobotState& reference,
               double ready_at, std::optional<long> requested_at_step = std::nullopt);
   /// One control tick at time `now` with the newest measured state and, where a tracker reports
-  /// them, the person's hands (for the separation limit). Every command, held ones included,
+  /// them, the person's hands (for the separation limit), measured at `measured_at` (default:
+  /// now; the hands' speeds come from its differences). Every command, held ones included,
   /// passes the safety filter against this measurement. Throws SafetyError unless reset()
   /// succeeded, or when `now` is not finite or earlier than the previous tick's.
   ExecutorStep step(const RobotState& observed, double now,
-                    std::span<const Eigen::Vector3d> hands = {});
+                    std::span<const Eigen::Vector3d> hands = {},
+                    std::optional<double> measured_at = std::nullopt);
   /// Holds the last safe command for `reason` and drops every queued or pending chunk (one
   /// predicted before a fault may no longer fit the robot); with a sound `measured` scene the
   /// held target also passes the tracking bound and the separation limit. Throws SafetyError

@@ -3,7 +3,9 @@
 // per control tick, a tracking bound to the measured pose, speed and separation monitoring of the
 // person's hands (ISO/TS 15066), and a non-finite guard.
 
+#include <deque>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <span>
 #include <string>
 #include <vector>
@@ -23,8 +25,14 @@ struct SeparationLimits {
   double max_deceleration_m_s2 = 2.0;   ///< a: the arm's braking deceleration (m/s^2)
   double min_hand_speed_m_s = 0.0;      ///< floor under a hand's measured approach speed (m/s)
   /// Assumed approach speed while a hand's speed is unknown (the first measurement after a
-  /// reset, or when the number of hands changed): ISO 13855's 1.6 m/s walking speed.
+  /// reset, or when the number of hands changed) and of a hand the tracker lost: ISO 13855's
+  /// 1.6 m/s walking speed.
   double unknown_hand_speed_m_s = 1.6;
+  /// A hand's approach speed is the largest over its samples of this last window (s), each
+  /// against the newest, and at least over the one before: a tracker slower than the control
+  /// rate repeats samples, which must not read as a hand standing still, nor one noisy sample
+  /// as a hand moving away.
+  double speed_window_s = 0.3;
 
   /// Throws ConfigError naming the field unless every value is finite and in range.
   void validate() const;
@@ -134,12 +142,26 @@ class SafetyFilter {
   void bound_to_measurement(StateVector& command, const MeasuredScene& measured,
                             std::vector<SafetyEvent>& events);
 
+  void limit_separation(Eigen::Vector3d& target, const Eigen::Vector3d& arm,
+                        const MeasuredScene& measured, std::vector<SafetyEvent>& events);
+  [[nodiscard]] double approach_speed(std::size_t hand, const Eigen::Vector3d& position,
+                                      const Eigen::Vector3d& toward_hand, double time) const;
+
   SafetyLimits limits_;
   double period_;
   StateVector last_ = StateVector::Zero();
   bool started_ = false;
-  std::vector<Eigen::Vector3d> previous_hands_;  ///< for the hands' approach speed
-  double previous_hands_time_ = 0.0;
+  struct HandSample {
+    double time;
+    std::vector<Eigen::Vector3d> hands;
+  };
+  std::deque<HandSample> recent_hands_;  ///< the last speed_window_s, one number of hands
+  struct SeenHand {
+    Eigen::Vector3d position;
+    double time;
+  };
+  /// each hand's newest finite sample, for a hand lost since (NaN, or no longer reported)
+  std::vector<std::optional<SeenHand>> last_seen_;
 };
 
 }  // namespace tandem

@@ -30,6 +30,9 @@ struct ControllerConfig {
   double history_s = 1.0;               ///< observation history kept for the policy (s)
   double max_observation_age_s = 0.25;  ///< older measurements are not acted on: the robot holds
   double max_tick_gap_s = 0.5;  ///< a later tick than this after the last: hold and re-anchor
+  /// kWorker: a reply that arrives later than this after its request is dropped and asked for
+  /// again (it was predicted for a scene that has moved on)
+  double max_reply_age_s = 1.0;
 
   /// Throws ConfigError naming the field when a value is out of range.
   void validate() const;
@@ -84,9 +87,12 @@ class Controller {
   Controller& operator=(const Controller&) = delete;
 
   /// Starts over from the robot's current measurement (drops any chunk, pending or in flight).
-  /// Throws SafetyError when the robot is not somewhere it can be commanded from.
+  /// Throws SafetyError when the robot is not somewhere it can be commanded from, or the
+  /// measurement is not finite or older than max_observation_age_s: then nothing is commanded
+  /// until a tick with a sound measurement starts from it.
   void reset();
-  /// One observation tick at robot.now().
+  /// One observation tick at robot.now(). Whatever it throws (the policy, the robot adapter)
+  /// calls robot.emergency_stop() first, once per episode.
   ControlTick tick();
   /// tick(), `on_tick`, wait for the next deadline; until `on_tick` returns false or the robot
   /// reports kFinished. A kRestarted robot is reset() and the deadlines restart.
@@ -101,8 +107,11 @@ class Controller {
 
  private:
   struct Worker;
+  ControlTick unguarded_tick();
   void request(const RobotState& reference, double now);
-  void collect(double now);
+  /// Takes the worker's reply; a hold event when it came too late to use
+  std::optional<SafetyEvent> collect(double now);
+  void emergency_stop(const std::string& reason);
   /// Holds the last command; with `measurement_sound` it still passes the checks against t.frame.
   ControlTick hold_tick(ControlTick t, SafetyEventKind reason, std::string detail,
                         bool measurement_sound);
@@ -122,6 +131,7 @@ class Controller {
   ChunkDecision current_;
   ChunkDecision pending_;
   bool has_pending_ = false;
+  bool emergency_stopped_ = false;  // in this episode
   ControllerStats stats_;
 };
 
