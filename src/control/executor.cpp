@@ -284,8 +284,12 @@ ExecutorStep Executor::step(const RobotState& observed, double now,
                 fmt::format("observed state [{}] has NaN/Inf", fmt::join(observed.vector(), ", ")));
   }
   ExecutorStep out;
+  // roll-forward's chunk starts from the state its predecessor's last action commands: it waits
+  // until that action has run (VLASH switches when the chunk index wraps to 0)
+  const bool predecessor_done =
+      config_.transition != Transition::kRollForward || queue_.empty() || queue_.back().step < step;
   // a chunk due exactly on a tick must not miss it by a rounding error in the caller's clock
-  if (pending_ && now + 1e-9 >= pending_->ready_at) {
+  if (pending_ && predecessor_done && now + 1e-9 >= pending_->ready_at) {
     const Pending arrived = std::move(*pending_);
     pending_.reset();
     install(arrived, step, out);

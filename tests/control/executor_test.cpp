@@ -390,6 +390,23 @@ TEST(Executor, RollForwardNamesTheStateTheNextChunkStartsFrom) {
   EXPECT_NEAR(context.planned(0, kX), 0.43, 1e-12);
 }
 
+// a roll-forward chunk that arrives early waits for the last action it was asked from
+TEST(Executor, RollForwardStartsAnEarlyChunkAfterThePreviousOnesLastAction) {
+  Executor ex(transition_config(Transition::kRollForward, 16, 4), SafetyLimits{});
+  ex.reset(at(0.4), 0.0);
+  ex.submit(ramp(16, 0.01), ActionMask::delta_position(), at(0.4), 0.0);
+  std::vector<double> xs;
+  xs.push_back(ex.step(at(0.4), 0.0).command[kX]);
+  const ChunkContext context = ex.context();  // three actions left: 0.42, 0.43, 0.44
+  ASSERT_TRUE(context.execution_state.has_value());
+  RobotState from = at(0.4);
+  from.pose.position.x() = (*context.execution_state)[kX];
+  ex.submit(ramp(16, 0.01), ActionMask::delta_position(), from, 0.05);  // ready after one step
+  for (int i = 1; i < 7; ++i) xs.push_back(ex.step(at(xs.back()), 0.1 * i).command[kX]);
+  const std::vector<double> expected{0.41, 0.42, 0.43, 0.44, 0.45, 0.46, 0.47};
+  for (std::size_t i = 0; i < xs.size(); ++i) EXPECT_NEAR(xs[i], expected[i], 1e-12) << i;
+}
+
 TEST(Executor, AHoldDropsThePlan) {
   Executor ex(transition_config(Transition::kRtc, 8, 4), SafetyLimits{});
   ex.reset(at(0.4), 0.0);
