@@ -148,7 +148,7 @@ std::string OpenpiClient::infer(const std::string& frame) {
   connection_->write(frame);
   bool text = false;
   std::string reply = connection_->read(text, "waiting for the reply");
-  if (text) throw Error(fmt::format("policy server {}: server error: {}", connection_->url, reply));
+  if (text) throw ServerError(connection_->url, std::move(reply));
   return reply;
 }
 

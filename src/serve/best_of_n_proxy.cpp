@@ -95,6 +95,16 @@ wire::NdArray upstream_actions(const wire::Message& reply, const ProxyOptions& o
   return *a;
 }
 
+// the last non-empty line of an upstream's error, at most 300 bytes: openpi's Python server sends
+// its whole traceback, whose last line is the exception; the rest is not the client's business
+std::string last_line(const std::string& text) {
+  const auto end = text.find_last_not_of(" \t\r\n");
+  if (end == std::string::npos) return "(no message)";
+  const auto newline = text.find_last_of('\n', end);
+  const std::size_t begin = newline == std::string::npos ? 0 : newline + 1;
+  return text.substr(begin, std::min<std::size_t>(end + 1 - begin, 300));
+}
+
 // an upstream reply's fields other than the actions are passed on as they came, unread
 wire::DecodeLimits actions_only() {
   wire::DecodeLimits limits;
@@ -125,7 +135,12 @@ class ProxyHandler final : public RequestHandler {
       return static_cast<std::size_t>(h * width + o.action_position_index + k);
     };
     for (int i = 0; i < o.samples; ++i) {
-      replies.push_back(upstream_->infer(request));
+      try {
+        replies.push_back(upstream_->infer(request));
+      } catch (const ServerError& e) {
+        throw Error(fmt::format("proxy: the upstream {} answered with an error: {}", o.upstream,
+                                last_line(e.text())));
+      }
       const wire::NdArray a = upstream_actions(
           wire::decode_message(bytes_of(replies.back()), actions_only()), o, horizon);
       values.push_back(a.to_doubles("actions"));

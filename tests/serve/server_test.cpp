@@ -846,19 +846,22 @@ TEST(Proxy, AnswersWithTheBestOfNUpstreamChunksPulledTowardTheBasin) {
   EXPECT_THROW(BestOfNProxy(FkSteering(basins, steering), nowhere), ConfigError);
 }
 
-// an upstream that answers every observation with the same actions
+// an upstream that answers every observation with the same actions, or with an error
 class FixedUpstream final : public Endpoint {
  public:
-  explicit FixedUpstream(ActionChunk actions) : actions_(std::move(actions)) {}
+  explicit FixedUpstream(ActionChunk actions, std::string failure = {})
+      : actions_(std::move(actions)), failure_(std::move(failure)) {}
   nlohmann::json metadata() const override { return {{"action_horizon", actions_.rows()}}; }
   std::size_t frame_bytes() const override { return 1 << 20; }
   wire::DecodeLimits decode_limits() const override { return {}; }
   std::unique_ptr<RequestHandler> open() const override {
     struct Handler final : RequestHandler {
       const ActionChunk& actions;
-      explicit Handler(const ActionChunk& a) : actions(a) {}
+      const std::string& failure;
+      Handler(const ActionChunk& a, const std::string& f) : actions(a), failure(f) {}
       std::string reply(const wire::Message&, std::span<const std::uint8_t>,
                         ForwardBatch::Seat) override {
+        if (!failure.empty()) throw Error(failure);
         wire::MessageWriter w;
         w.map(1);
         w.key("actions");
@@ -867,14 +870,15 @@ class FixedUpstream final : public Endpoint {
         return w.bytes();
       }
     };
-    return std::make_unique<Handler>(actions_);
+    return std::make_unique<Handler>(actions_, failure_);
   }
 
  private:
   ActionChunk actions_;
+  std::string failure_;
 };
 
-TEST(Proxy, RefusesAnUpstreamChunkWithNanInAnyColumn) {
+TEST(Proxy, RefusesNanInAnyUpstreamColumnAndPassesOnlyAnErrorsLastLine) {
   ActionChunk actions = ActionChunk::Zero(8, kStateDim);
   actions.col(kQw).setOnes();
   actions(2, kQx) = std::numeric_limits<double>::quiet_NaN();  // not a position column
@@ -894,6 +898,22 @@ TEST(Proxy, RefusesAnUpstreamChunkWithNanInAnyColumn) {
     ADD_FAILURE() << "a chunk with NaN was passed on";
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find("sent NaN/Inf actions"), std::string::npos) << e.what();
+  }
+  // an upstream's traceback reaches the client as its last line only
+  RunningServer failing(std::make_shared<const FixedUpstream>(
+      actions,
+      "Traceback (most recent call last):\n  File \"serve.py\", line 9\nValueError: "
+      "no image\n"));
+  po.upstream = url_of(failing);
+  RunningServer front2(std::make_shared<const BestOfNProxy>(FkSteering(basins, {}), po));
+  OpenpiClient client2(url_of(front2));
+  try {
+    (void)client2.infer(w.bytes());
+    ADD_FAILURE() << "an upstream error was not passed on";
+  } catch (const ServerError& e) {
+    EXPECT_NE(e.text().find("answered with an error: ValueError: no image"), std::string::npos)
+        << e.text();
+    EXPECT_EQ(e.text().find("Traceback"), std::string::npos) << e.text();
   }
 }
 

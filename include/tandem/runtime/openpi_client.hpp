@@ -7,7 +7,21 @@
 #include <nlohmann/json.hpp>
 #include <string>
 
+#include "tandem/core/error.hpp"
+
 namespace tandem {
+
+/// An openpi server answered a request with an error (text) frame.
+class ServerError : public Error {
+ public:
+  ServerError(const std::string& url, std::string text)
+      : Error("policy server " + url + ": server error: " + text), text_(std::move(text)) {}
+  /// The server's message as it came (openpi's Python server sends its traceback).
+  [[nodiscard]] const std::string& text() const { return text_; }
+
+ private:
+  std::string text_;
+};
 
 /// One websocket connection to a policy server:
 ///
@@ -26,8 +40,8 @@ class OpenpiClient {
   OpenpiClient(const OpenpiClient&) = delete;
   OpenpiClient& operator=(const OpenpiClient&) = delete;
 
-  /// Sends one observation frame and returns the server's reply frame. Throws Error with the
-  /// server's message when it answers with an error (text) frame, or on a timeout.
+  /// Sends one observation frame and returns the server's reply frame. Throws ServerError with
+  /// the server's message when it answers with an error (text) frame, Error on a timeout.
   [[nodiscard]] std::string infer(const std::string& frame);
   /// The server's metadata frame, decoded.
   [[nodiscard]] const nlohmann::json& metadata() const { return metadata_; }
