@@ -1,11 +1,15 @@
 // tandem serve: sessions, the openpi wire protocol with a Python client, failure behaviour,
 // concurrent load, the CLI's signal handling, and RemotePolicy against LocalPolicy.
 
+#include <arpa/inet.h>
 #include <fmt/format.h>
 #include <gtest/gtest.h>
+#include <netinet/in.h>
 #include <signal.h>
 #include <spawn.h>
+#include <sys/socket.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <atomic>
@@ -484,6 +488,48 @@ TEST(Server, ConnectionsBeyondTheCapGet503AndAFreedSlotIsReused) {
   const nlohmann::json r = run_case(server, "capacity", {{"max_connections", 2}});
   EXPECT_EQ(r["over"], 503);
   EXPECT_EQ(r["after"], nlohmann::json::array({8, 8}));
+  EXPECT_GE(server->stats().refused, 1U);
+}
+
+// a TCP connection to 127.0.0.1:port that waits at most `timeout_s` in recv()
+int open_tcp(unsigned short port, double timeout_s) {
+  const int fd = socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in address{};
+  address.sin_family = AF_INET;
+  address.sin_port = htons(port);
+  address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  if (fd < 0 || connect(fd, reinterpret_cast<const sockaddr*>(&address), sizeof address) != 0)
+    throw Error("test: cannot connect");
+  timeval wait{static_cast<time_t>(timeout_s),
+               static_cast<suseconds_t>(1e6 * (timeout_s - std::floor(timeout_s)))};
+  setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &wait, sizeof wait);
+  return fd;
+}
+
+TEST(Server, IdleSocketsBeyondTheTcpCapAreClosedAtOnceAndTheServerRecovers) {
+  const Trained& t = trained();
+  ServerConfig config;
+  config.max_connections = 1;  // TCP connections: 4 x 1 + 16 = 20
+  RunningServer server(served(t.run), config);
+  std::vector<int> idle;
+  for (int i = 0; i < 20; ++i) idle.push_back(open_tcp(server->port(), 0.2));
+  const int over = open_tcp(server->port(), 5.0);
+  char byte = 0;
+  EXPECT_EQ(recv(over, &byte, 1, 0), 0);  // closed by the server, not timed out
+  close(over);
+  EXPECT_EQ(recv(idle.back(), &byte, 1, 0), -1);  // still waiting for its HTTP request
+  for (const int fd : idle) close(fd);
+  // once the server has seen them go, a client gets in
+  std::optional<OpenpiClient> client;
+  for (int attempt = 0; attempt < 100 && !client; ++attempt) {
+    try {
+      client.emplace(fmt::format("ws://127.0.0.1:{}", server->port()), 2.0);
+    } catch (const Error&) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+  }
+  ASSERT_TRUE(client.has_value());
+  EXPECT_EQ(client->metadata()["action_horizon"], 8);
   EXPECT_GE(server->stats().refused, 1U);
 }
 

@@ -32,7 +32,10 @@ struct ServerConfig {
   /// A connection that sends no observation for this long is closed (1000), even when it
   /// answers pings; a peer that answers nothing at all is dropped as well.
   double idle_timeout_s = 300.0;
-  int max_connections = 8;  ///< further websocket upgrades get HTTP 503
+  /// Further websocket upgrades get HTTP 503. TCP connections of any kind (websockets, ones
+  /// still sending their HTTP request, health checks) are capped at 4 x this + 16: one more is
+  /// closed at once, so idle sockets cannot take the process's file descriptors.
+  int max_connections = 8;
   /// Requests waiting for the inference threads; a request beyond it is refused with "busy" and
   /// close code 1013 (try again later) instead of growing the queue.
   int max_queue = 8;
