@@ -583,8 +583,9 @@ TEST(InferenceQueue, RefusesJobsBeyondItsCapacityAndRunsTheRestInOrder) {
   std::vector<int> ran;
   std::mutex ran_mutex;
   std::atomic<bool> started{false};
-  {
-    InferenceQueue queue(2, &policy);
+  // a job that blocks the worker until the gate opens, then jobs 1 and 2 waiting behind it
+  const auto fill = [&](InferenceQueue& queue) {
+    started = false;
     ASSERT_TRUE(queue.post([&](ForwardBatch::Seat) {
       started = true;
       std::lock_guard wait(gate);
@@ -600,6 +601,10 @@ TEST(InferenceQueue, RefusesJobsBeyondItsCapacityAndRunsTheRestInOrder) {
       }));
     }
     EXPECT_EQ(queue.waiting(), 2U);
+  };
+  {
+    InferenceQueue queue(2, &policy);
+    fill(queue);
     EXPECT_FALSE(queue.post([&](ForwardBatch::Seat) { ran.push_back(99); }));  // full: refused
     hold.unlock();
   }  // the destructor runs what was queued
@@ -608,21 +613,8 @@ TEST(InferenceQueue, RefusesJobsBeyondItsCapacityAndRunsTheRestInOrder) {
   ran.clear();
   {
     std::unique_lock block(gate);
-    started = false;
     InferenceQueue queue(2, &policy);
-    ASSERT_TRUE(queue.post([&](ForwardBatch::Seat) {
-      started = true;
-      std::lock_guard wait(gate);
-      std::lock_guard lock(ran_mutex);
-      ran.push_back(0);
-    }));
-    while (!started) std::this_thread::yield();
-    for (int i = 1; i <= 2; ++i) {
-      ASSERT_TRUE(queue.post([&, i](ForwardBatch::Seat) {
-        std::lock_guard lock(ran_mutex);
-        ran.push_back(i);
-      }));
-    }
+    fill(queue);
     std::thread stopping([&] { queue.shut_down(); });
     while (queue.waiting() > 0) std::this_thread::yield();
     block.unlock();
