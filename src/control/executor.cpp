@@ -248,6 +248,9 @@ std::optional<Executor::Queued> Executor::ensembled(long step) const {
 
 ExecutorStep Executor::hold(SafetyEventKind reason, std::string detail,
                             const std::optional<MeasuredScene>& measured) {
+  if (!started()) {
+    throw SafetyError("executor: reset() must succeed before hold(); there is no safe command");
+  }
   // a chunk predicted before the fault may no longer fit the robot: ask for a fresh one
   clear_plan();
   FilteredCommand held = filter_.hold(reason, std::move(detail));
@@ -271,6 +274,7 @@ ExecutorStep Executor::step(const RobotState& observed, double now,
     throw SafetyError("executor: reset() must succeed before step(); there is no safe command");
   }
   require_finite_time(now, "the tick time");
+  if (measured_at) require_finite_time(*measured_at, "the measurement time");
   // a clock that jumps back would hold a pending chunk (and the robot) until it caught up
   if (now < *last_tick_) {
     throw SafetyError(fmt::format(

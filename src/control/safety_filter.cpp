@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <optional>
 
 #include "tandem/core/error.hpp"
@@ -324,18 +325,19 @@ void SafetyFilter::limit_separation(Eigen::Vector3d& target, const Eigen::Vector
   const SeparationLimits& limits = limits_.separation;
   const std::span<const Eigen::Vector3d> hands = measured.hands;
   const double now = measured.time;
-  // another number of hands: which is which is unknown, so are their speeds
-  if (!recent_hands_.empty() && recent_hands_.back().hands.size() != hands.size())
+  // no time, or another number of hands (which is which is unknown): speeds unknown
+  const bool timed = std::isfinite(now);
+  if (!timed || (!recent_hands_.empty() && recent_hands_.back().hands.size() != hands.size()))
     recent_hands_.clear();
   // fewer hands than were seen: any of them may be the one gone, so all count as lost
   const bool fewer = hands.size() < last_seen_.size();
   double scale = 1.0;
-  // scales the lead toward a hand `distance` away along `u`, approaching at `approach`, to what
-  // the limit allows
-  const auto brake = [&](const Eigen::Vector3d& u, double distance, double approach,
+  // scales the lead toward a hand `distance` away along `u` (none: any direction), approaching
+  // at `approach`, to what the limit allows
+  const auto brake = [&](const std::optional<Eigen::Vector3d>& u, double distance, double approach,
                          const std::string& hand) {
     const double allowed = limits.allowed_speed(distance, approach) * period_;
-    const double lead = (target - arm).dot(u);
+    const double lead = u ? (target - arm).dot(*u) : (target - arm).norm();
     if (lead > allowed) {
       scale = std::min(scale, allowed / lead);
       events.push_back({SafetyEventKind::kSeparation,
@@ -359,19 +361,21 @@ void SafetyFilter::limit_separation(Eigen::Vector3d& target, const Eigen::Vector
     if (const auto u = toward(hands[i], name))
       brake(*u, (hands[i] - arm).norm(), approach_speed(i, hands[i], *u, now), name);
   }
-  // a lost hand may be anywhere its fastest approach reaches from where it was last seen
+  // a lost hand may be anywhere its fastest approach reaches from where it was last seen, so
+  // also beside the arm: the motion is limited in every direction, as for the nearest point it
+  // may be at
   for (std::size_t i = 0; i < last_seen_.size(); ++i) {
     if (!last_seen_[i] || !(fewer || i >= hands.size() || !hands[i].allFinite())) continue;
     const SeenHand& seen = *last_seen_[i];
-    const double unseen = std::max(0.0, now - seen.time);
+    const double unseen =
+        timed ? std::max(0.0, now - seen.time) : std::numeric_limits<double>::infinity();
     const std::string name = fmt::format("hand {} (not seen for {:.2f} s)", i, unseen);
-    if (const auto u = toward(seen.position, name)) {
-      const double reach = (seen.position - arm).norm() - limits.unknown_hand_speed_m_s * unseen;
-      brake(*u, std::max(0.0, reach), limits.unknown_hand_speed_m_s, name);
-    }
+    const double reach = (seen.position - arm).norm() - limits.unknown_hand_speed_m_s * unseen;
+    brake(std::nullopt, std::max(0.0, reach), limits.unknown_hand_speed_m_s, name);
   }
   target = arm + scale * (target - arm);
 
+  if (!timed) return;
   if (!fewer) {
     last_seen_.resize(hands.size());
     for (std::size_t i = 0; i < hands.size(); ++i) {

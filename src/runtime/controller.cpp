@@ -133,6 +133,8 @@ void Controller::reset() {
   chunk_ = -1;
   tick_in_episode_ = 0;
   emergency_stopped_ = false;
+  failed_replies_ = 0;
+  late_replies_ = 0;
   const double now = robot_.now();
   const ObservationFrame frame = robot_.observe();
   last_tick_ = now;
@@ -233,19 +235,31 @@ std::optional<SafetyEvent> Controller::collect(double now) {
   if (!reply) return std::nullopt;
   worker_->in_flight = false;
   stats_.policy_compute_s.push_back(reply->wall_s);
-  // asked before a reset or a hold: not this episode's, not even its failure
-  if (reply->generation != worker_->generation) return std::nullopt;
+  failed_replies_ = reply->error ? failed_replies_ + 1 : 0;
+  // asked before a reset or a hold: not this episode's, not even its failure, unless the policy
+  // fails every time (holds between requests would otherwise hide it for ever)
+  if (reply->generation != worker_->generation && failed_replies_ < kRepeatsToGiveUp)
+    return std::nullopt;
   if (reply->error) {
     emergency_stop("the policy failed");
     std::rethrow_exception(reply->error);
   }
+  if (reply->generation != worker_->generation) return std::nullopt;
   const double latency = now - reply->requested_at;
   if (!(latency <= config_.max_reply_age_s)) {
+    if (++late_replies_ >= kRepeatsToGiveUp) {
+      throw Error(fmt::format(
+          "controller: {} policy replies in a row came more than {} s after their request (the "
+          "last {:.3f} s): make inference faster or allow more (max_reply_age_s, "
+          "--max-reply-age-ms)",
+          late_replies_, config_.max_reply_age_s, latency));
+    }
     return SafetyEvent{SafetyEventKind::kHold,
-                       fmt::format("the policy's reply came {:.3f} s after its observation (at "
-                                   "most {} s): dropped, asking again",
+                       fmt::format("the policy's reply came {:.3f} s after its request (at most "
+                                   "{} s): dropped, asking again",
                                    latency, config_.max_reply_age_s)};
   }
+  late_replies_ = 0;
   // kAsync asks ahead by the slowest of the last 8 replies
   std::vector<double>& latencies = stats_.inference_latency_s;
   latencies.push_back(latency);

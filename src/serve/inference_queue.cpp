@@ -31,12 +31,17 @@ InferenceQueue::InferenceQueue(std::size_t capacity, const Policy* policy, Batch
 
 InferenceQueue::~InferenceQueue() { stop_workers(); }
 
-void InferenceQueue::shut_down() {
+void InferenceQueue::close() {
   std::deque<Job> dropped;  // destroyed outside the lock: a job may own its connection
   {
     std::lock_guard lock(mutex_);
+    closed_ = true;
     dropped.swap(jobs_);
   }
+}
+
+void InferenceQueue::shut_down() {
+  close();
   stop_workers();
 }
 
@@ -54,7 +59,7 @@ void InferenceQueue::stop_workers() {
 bool InferenceQueue::post(Job job) {
   {
     std::lock_guard lock(mutex_);
-    if (stopping_ || jobs_.size() >= capacity_) return false;
+    if (closed_ || jobs_.size() >= capacity_) return false;
     jobs_.push_back(std::move(job));
   }
   // all: the one that can take the job may not be the first to wake (a worker gathering a

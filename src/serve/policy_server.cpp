@@ -483,10 +483,13 @@ struct PolicyServer::Impl {
   // end own connections, which count themselves out of `shared` when they go
   Shared shared;
   net::io_context io;
-  tcp::acceptor acceptor{io};
+  // the acceptor, its retry, the shutdown and the drain on one strand: with several io threads
+  // their handlers never run at the same time
+  net::strand<net::io_context::executor_type> listening{io.get_executor()};
+  tcp::acceptor acceptor{listening};
   net::signal_set signals{io};
-  net::steady_timer drain{io};
-  net::steady_timer accept_retry{io};
+  net::steady_timer drain{listening};
+  net::steady_timer accept_retry{listening};
   std::mutex connections_mutex;
   std::list<std::weak_ptr<Connection>> connections;
   std::atomic<bool> running{false};
@@ -542,7 +545,8 @@ struct PolicyServer::Impl {
 
   void stop() {
     if (shared.stopping.exchange(true)) return;
-    net::post(io, [this] {
+    net::post(listening, [this] {
+      shared.inference.close();  // requests still waiting are for clients about to go
       beast::error_code ignored;
       acceptor.close(ignored);
       accept_retry.cancel();

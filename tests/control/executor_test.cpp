@@ -169,6 +169,14 @@ TEST(Executor, RefusesToStepWithoutASafeStart) {
   ex.reset(at(0.4), 0.2);
   EXPECT_TRUE(ex.needs_chunk());
   EXPECT_TRUE(ex.step(at(0.4), 0.2).holding);
+  // stop(): nothing to step or hold from until the next reset
+  ex.stop();
+  EXPECT_FALSE(ex.started());
+  EXPECT_THROW((void)ex.step(at(0.4), 0.3), SafetyError);
+  EXPECT_THROW((void)ex.hold(SafetyEventKind::kHold, "stopped"), SafetyError);
+  ex.reset(at(0.4), 0.4);
+  EXPECT_THROW((void)ex.step(at(0.4), 0.5, {}, std::numeric_limits<double>::quiet_NaN()),
+               SafetyError);  // a measurement time that is not finite
 }
 
 TEST(Executor, RefusesAClockThatIsNotFiniteOrRunsBackwards) {

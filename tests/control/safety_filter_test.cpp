@@ -381,11 +381,17 @@ TEST(SafetyFilter, ALostHandIsAssumedToApproachFromWhereItWasLastSeen) {
     SafetyFilter g = f;
     for (int i = 1; i <= 3; ++i) {
       const double unseen = 0.1 * i;
-      const FilteredCommand out = g.filter(toward, MeasuredScene{arm, *hands, 0.3 + unseen});
       const double reach = std::max(0.0, 0.9 - l.separation.unknown_hand_speed_m_s * unseen);
-      EXPECT_NEAR(out.command.y() - arm.y(),
-                  l.separation.allowed_speed(reach, l.separation.unknown_hand_speed_m_s) * kPeriod,
-                  1e-12)
+      const double allowed =
+          l.separation.allowed_speed(reach, l.separation.unknown_hand_speed_m_s) * kPeriod;
+      // it may be anywhere within 1.6 m/s x the time unseen: sideways motion is limited too
+      SafetyFilter sideways = g;
+      StateVector side = start().vector();
+      side.head<3>() = arm + Eigen::Vector3d(0.1, 0.0, 0.0);
+      const FilteredCommand aside = sideways.filter(side, MeasuredScene{arm, *hands, 0.3 + unseen});
+      EXPECT_NEAR((aside.command.head<3>() - arm).norm(), allowed, 1e-12) << unseen << " s unseen";
+      const FilteredCommand out = g.filter(toward, MeasuredScene{arm, *hands, 0.3 + unseen});
+      EXPECT_NEAR(out.command.y() - arm.y(), allowed, 1e-12)
           << hands->size() << " hands, " << unseen << " s unseen";
       ASSERT_FALSE(out.events.empty());
       EXPECT_NE(out.events.back().detail.find("hand 0 (not seen for"), std::string::npos)

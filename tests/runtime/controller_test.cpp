@@ -293,7 +293,7 @@ TEST(Controller, AReplyLaterThanMaxReplyAgeIsDroppedAndAskedForAgain) {
   EXPECT_EQ(controller.stats().chunks, 0);
   ASSERT_FALSE(late.events.empty());
   EXPECT_EQ(late.events.back().kind, SafetyEventKind::kHold);
-  EXPECT_NE(late.events.back().detail.find("came 0.300 s after its observation (at most 0.25 s)"),
+  EXPECT_NE(late.events.back().detail.find("came 0.300 s after its request (at most 0.25 s)"),
             std::string::npos)
       << late.events.back().detail;
   while (controller.inference_pending()) std::this_thread::yield();
@@ -302,6 +302,59 @@ TEST(Controller, AReplyLaterThanMaxReplyAgeIsDroppedAndAskedForAgain) {
   (void)robot.wait_until(robot.time + 0.1);
   EXPECT_FALSE(controller.tick().holding);  // 0.1 s: in time
   EXPECT_EQ(controller.stats().chunks, 1);
+}
+
+TEST(Controller, RepliesThatKeepComingLateStopTheRobot) {
+  FakeRobot robot;
+  ScriptedPolicy policy([](int, const ObservationFrame&) { return ramp(); });
+  ControllerConfig c = config(4);
+  c.inference = InferenceThread::kWorker;
+  c.max_reply_age_s = 0.25;
+  Rng rng(0);
+  Controller controller(c, policy, robot, rng);
+  controller.reset();
+  (void)controller.tick();  // asks at t = 0
+  try {
+    for (int i = 0; i < 5; ++i) {
+      while (controller.inference_pending()) std::this_thread::yield();
+      (void)robot.wait_until(robot.time + 0.3);
+      (void)controller.tick();  // a reply 0.3 s after its request: dropped, asked again
+    }
+    ADD_FAILURE() << "late replies were dropped for ever";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("3 policy replies in a row came more than 0.25 s"),
+              std::string::npos)
+        << e.what();
+  }
+  EXPECT_EQ(policy.calls, 3);
+  EXPECT_TRUE(robot.stopped.has_value());
+}
+
+TEST(Controller, APolicyThatAlwaysFailsIsRaisedEvenWhenHoldsComeBetweenItsReplies) {
+  FakeRobot robot;
+  ScriptedPolicy policy(
+      [](int, const ObservationFrame&) -> ActionChunk { throw DataError("the network is down"); });
+  ControllerConfig c = config(8);
+  c.inference = InferenceThread::kWorker;
+  Rng rng(0);
+  Controller controller(c, policy, robot, rng);
+  controller.reset();
+  EXPECT_THROW(
+      {
+        for (int i = 0; i < 10; ++i) {
+          robot.report_delay = 0.0;
+          (void)controller.tick();  // asks
+          while (controller.inference_pending()) std::this_thread::yield();
+          robot.report_delay = 0.5;  // a stale tick holds before the failed reply is read
+          (void)robot.wait_until(robot.time + 0.1);
+          (void)controller.tick();
+          (void)robot.wait_until(robot.time + 0.1);
+        }
+      },
+      DataError);
+  EXPECT_EQ(policy.calls, 3);
+  ASSERT_TRUE(robot.stopped.has_value());
+  EXPECT_EQ(*robot.stopped, "the policy failed");
 }
 
 TEST(Controller, AResetOnAStaleMeasurementCommandsNothingUntilAFreshOne) {

@@ -155,8 +155,8 @@ void add_run_command(CLI::App& app) {
                   "older measurements are not acted on: the robot holds")
       ->capture_default_str();
   cmd->add_option("--max-reply-age-ms", o->max_reply_age_ms,
-                  "a policy reply later than this after its observation is dropped and asked for "
-                  "again (with the inference thread)")
+                  "a policy reply later than this after its request is dropped and asked for "
+                  "again; the third in a row stops the run")
       ->capture_default_str();
   add_safety_options(*cmd, o->safety);
   cmd->add_option("--seed", o->seed, "simulator and sampling seed")->capture_default_str();

@@ -120,7 +120,8 @@ class Executor {
   /// them, the person's hands (for the separation limit), measured at `measured_at` (default:
   /// now; the hands' speeds come from its differences). Every command, held ones included,
   /// passes the safety filter against this measurement. Throws SafetyError unless reset()
-  /// succeeded, or when `now` is not finite or earlier than the previous tick's.
+  /// succeeded, or when `now` or `measured_at` is not finite or `now` is earlier than the
+  /// previous tick's.
   ExecutorStep step(const RobotState& observed, double now,
                     std::span<const Eigen::Vector3d> hands = {},
                     std::optional<double> measured_at = std::nullopt);

@@ -31,7 +31,7 @@ struct ControllerConfig {
   double max_observation_age_s = 0.25;  ///< older measurements are not acted on: the robot holds
   double max_tick_gap_s = 0.5;  ///< a later tick than this after the last: hold and re-anchor
   /// kWorker: a reply that arrives later than this after its request is dropped and asked for
-  /// again (it was predicted for a scene that has moved on)
+  /// again (it was predicted for a scene that has moved on); the third in a row raises Error
   double max_reply_age_s = 1.0;
 
   /// Throws ConfigError naming the field when a value is out of range.
@@ -132,6 +132,10 @@ class Controller {
   ChunkDecision pending_;
   bool has_pending_ = false;
   bool emergency_stopped_ = false;  // in this episode
+  // replies in a row that failed, or came too late: at kRepeatsToGiveUp the controller raises
+  static constexpr int kRepeatsToGiveUp = 3;
+  int failed_replies_ = 0;
+  int late_replies_ = 0;
   ControllerStats stats_;
 };
 

@@ -50,10 +50,12 @@ class InferenceQueue {
   InferenceQueue& operator=(const InferenceQueue&) = delete;
 
   /// Queues `job`; false (and `job` is dropped) when `capacity` jobs are already waiting or the
-  /// queue was shut down.
+  /// queue was closed.
   [[nodiscard]] bool post(Job job);
-  /// Drops the jobs still waiting (their clients are going away), lets the running ones finish
-  /// and joins the workers: a server's shutdown, bounded by the jobs running now.
+  /// Refuses jobs from now on and drops those still waiting (their clients are going away); the
+  /// running ones finish.
+  void close();
+  /// close(), then joins the workers: a server's shutdown, bounded by the jobs running now.
   void shut_down();
   /// Jobs waiting now (not counting those running).
   [[nodiscard]] std::size_t waiting() const;
@@ -74,6 +76,7 @@ class InferenceQueue {
   const BatchOptions batching_;
   std::uint64_t batched_ = 0;
   bool stopping_ = false;
+  bool closed_ = false;
   bool gathering_ = false;   // a worker waits out the batch window; the others wait for it
   std::size_t running_ = 0;  // jobs the workers took and have not finished
   std::vector<std::thread> workers_;
