@@ -270,7 +270,7 @@ ExecutorStep Executor::hold(SafetyEventKind reason, std::string detail,
 ExecutorStep Executor::step(const RobotState& observed, double now,
                             std::span<const Eigen::Vector3d> hands,
                             std::optional<double> measured_at) {
-  if (!filter_.started() || !last_tick_) {
+  if (!started()) {
     throw SafetyError("executor: reset() must succeed before step(); there is no safe command");
   }
   require_finite_time(now, "the tick time");

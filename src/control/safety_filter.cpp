@@ -332,34 +332,32 @@ void SafetyFilter::limit_separation(Eigen::Vector3d& target, const Eigen::Vector
   // fewer hands than were seen: any of them may be the one gone, so all count as lost
   const bool fewer = hands.size() < last_seen_.size();
   double scale = 1.0;
-  // scales the lead toward a hand `distance` away along `u` (none: any direction), approaching
-  // at `approach`, to what the limit allows
+  // scales the lead toward hand `i`, `distance` away along `u` (none: any direction) and
+  // approaching at `approach`, to what the limit allows; `unseen`: how long a lost hand is gone
   const auto brake = [&](const std::optional<Eigen::Vector3d>& u, double distance, double approach,
-                         const std::string& hand) {
+                         std::size_t i, std::optional<double> unseen) {
     const double allowed = limits.allowed_speed(distance, approach) * period_;
     const double lead = u ? (target - arm).dot(*u) : (target - arm).norm();
     if (lead > allowed) {
       scale = std::min(scale, allowed / lead);
-      events.push_back({SafetyEventKind::kSeparation,
-                        fmt::format("{} at {:.3f} m approaching at {:.2f} m/s: lead toward it "
-                                    "{:.4f} m -> {:.4f} m",
-                                    hand, distance, approach, lead, allowed)});
+      events.push_back(
+          {SafetyEventKind::kSeparation,
+           fmt::format("hand {}{} at {:.3f} m approaching at {:.2f} m/s: lead toward it {:.4f} m "
+                       "-> {:.4f} m",
+                       i, unseen ? fmt::format(" (not seen for {:.2f} s)", *unseen) : "", distance,
+                       approach, lead, allowed)});
     }
-  };
-  // the direction from the arm to `point`, or none when the arm is there (no motion allowed)
-  const auto toward = [&](const Eigen::Vector3d& point,
-                          const std::string& hand) -> std::optional<Eigen::Vector3d> {
-    const double distance = (point - arm).norm();
-    if (distance > 1e-9) return (point - arm) / distance;
-    scale = 0.0;
-    events.push_back({SafetyEventKind::kSeparation, hand + " at the arm"});
-    return std::nullopt;
   };
   for (std::size_t i = 0; i < hands.size(); ++i) {
     if (!hands[i].allFinite()) continue;  // lost: below
-    const std::string name = fmt::format("hand {}", i);
-    if (const auto u = toward(hands[i], name))
-      brake(*u, (hands[i] - arm).norm(), approach_speed(i, hands[i], *u, now), name);
+    const double distance = (hands[i] - arm).norm();
+    if (distance <= 1e-9) {
+      scale = 0.0;
+      events.push_back({SafetyEventKind::kSeparation, fmt::format("hand {} at the arm", i)});
+      continue;
+    }
+    const Eigen::Vector3d u = (hands[i] - arm) / distance;
+    brake(u, distance, approach_speed(i, hands[i], u, now), i, std::nullopt);
   }
   // a lost hand may be anywhere its fastest approach reaches from where it was last seen, so
   // also beside the arm: the motion is limited in every direction, as for the nearest point it
@@ -369,9 +367,8 @@ void SafetyFilter::limit_separation(Eigen::Vector3d& target, const Eigen::Vector
     const SeenHand& seen = *last_seen_[i];
     const double unseen =
         timed ? std::max(0.0, now - seen.time) : std::numeric_limits<double>::infinity();
-    const std::string name = fmt::format("hand {} (not seen for {:.2f} s)", i, unseen);
     const double reach = (seen.position - arm).norm() - limits.unknown_hand_speed_m_s * unseen;
-    brake(std::nullopt, std::max(0.0, reach), limits.unknown_hand_speed_m_s, name);
+    brake(std::nullopt, std::max(0.0, reach), limits.unknown_hand_speed_m_s, i, unseen);
   }
   target = arm + scale * (target - arm);
 

@@ -140,7 +140,7 @@ void Controller::reset() {
   last_tick_ = now;
   deadline_ = now;
   const double age = now - frame.time;
-  if (!std::isfinite(frame.time) || !(std::abs(age) <= config_.max_observation_age_s)) {
+  if (std::isfinite(now) && !fresh(age)) {
     // e.g. an adapter that still returns the pose from before the arm was moved by hand
     executor_.stop();
     throw SafetyError(fmt::format(
@@ -150,6 +150,10 @@ void Controller::reset() {
   }
   // the executor refuses a non-finite time or state (SafetyError) before anything is kept
   executor_.reset(frame.robot, now);
+}
+
+bool Controller::fresh(double age_s) const {
+  return std::abs(age_s) <= config_.max_observation_age_s;  // false for NaN
 }
 
 void Controller::emergency_stop(const std::string& reason) {
@@ -238,13 +242,12 @@ std::optional<SafetyEvent> Controller::collect(double now) {
   failed_replies_ = reply->error ? failed_replies_ + 1 : 0;
   // asked before a reset or a hold: not this episode's, not even its failure, unless the policy
   // fails every time (holds between requests would otherwise hide it for ever)
-  if (reply->generation != worker_->generation && failed_replies_ < kRepeatsToGiveUp)
-    return std::nullopt;
-  if (reply->error) {
+  const bool earlier = reply->generation != worker_->generation;
+  if (reply->error && (!earlier || failed_replies_ >= kRepeatsToGiveUp)) {
     emergency_stop("the policy failed");
     std::rethrow_exception(reply->error);
   }
-  if (reply->generation != worker_->generation) return std::nullopt;
+  if (earlier) return std::nullopt;
   const double latency = now - reply->requested_at;
   if (!(latency <= config_.max_reply_age_s)) {
     if (++late_replies_ >= kRepeatsToGiveUp) {
@@ -305,7 +308,7 @@ ControlTick Controller::unguarded_tick() {
 
   const bool frame_finite = t.frame.robot.is_finite() && std::isfinite(t.frame.time);
   const double age = now - t.frame.time;
-  const bool frame_fresh = std::abs(age) <= config_.max_observation_age_s;
+  const bool frame_fresh = fresh(age);
   const bool sound = std::isfinite(now) && frame_finite && frame_fresh;
   if (!std::isfinite(now) ||
       (last_tick_ && (now < *last_tick_ || now - *last_tick_ > config_.max_tick_gap_s))) {

@@ -240,10 +240,7 @@ nlohmann::json BestOfNProxy::metadata() const {
 }
 
 wire::DecodeLimits BestOfNProxy::decode_limits() const {
-  wire::DecodeLimits limits;
-  // as tandem serve's: an openpi observation is a few numpy arrays and a prompt
-  limits.max_values = 4096;
-  limits.max_list_items = 1024;
+  wire::DecodeLimits limits = wire::observation_limits();  // as tandem serve's
   limits.keep_key = [key = options_.position_key](const std::string& k) { return k == key; };
   limits.check_array = [o = options_](const std::string& key, const wire::NdArray& header) {
     if (key == o.position_key) check_position_array(key, header, o);

@@ -515,30 +515,24 @@ struct PolicyServer::Impl {
         });
         return;
       }
+      std::shared_ptr<Connection> c;
       {
         std::lock_guard lock(connections_mutex);
         connections.remove_if([](const auto& w) { return w.expired(); });
         const std::size_t cap = 4 * static_cast<std::size_t>(shared.config.max_connections) + 16;
-        if (connections.size() >= cap) {
-          beast::error_code ignored;
-          socket.close(ignored);
-          // one line per 100: a flood of sockets must not flood the log as well
-          if (shared.refused++ % 100 == 0) {
-            shared.log(
-                fmt::format("a TCP connection closed at once: {} are open, at most {} "
-                            "(4 x --max-connections + 16); refused so far: {}",
-                            connections.size(), cap, shared.refused.load()));
-          }
-          accept();
-          return;
+        if (connections.size() < cap) {
+          c = std::make_shared<Connection>(std::move(socket), shared);
+          connections.push_back(c);
+        } else if (shared.refused++ % 100 == 0) {
+          // one line per 100 sockets closed at once (the socket goes with this handler): a
+          // flood of sockets must not flood the log as well
+          shared.log(
+              fmt::format("a TCP connection closed at once: {} are open, at most {} "
+                          "(4 x --max-connections + 16); refused so far: {}",
+                          connections.size(), cap, shared.refused.load()));
         }
       }
-      auto c = std::make_shared<Connection>(std::move(socket), shared);
-      {
-        std::lock_guard lock(connections_mutex);
-        connections.push_back(c);
-      }
-      c->start();
+      if (c) c->start();
       accept();
     });
   }

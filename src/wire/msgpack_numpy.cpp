@@ -338,6 +338,13 @@ std::size_t dtype_size(std::string_view dtype, std::string_view key) {
   throw bad("has an item size numpy does not have");
 }
 
+DecodeLimits observation_limits() {
+  DecodeLimits limits;
+  limits.max_values = 4096;
+  limits.max_list_items = 1024;
+  return limits;
+}
+
 void check_limits(std::span<const std::uint8_t> frame, const DecodeLimits& limits) {
   ValueCounter counter(limits);
   std::size_t offset = 0;

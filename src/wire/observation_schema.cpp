@@ -240,11 +240,9 @@ nlohmann::json ObservationSchema::to_json() const {
 }
 
 DecodeLimits ObservationSchema::decode_limits() const {
-  DecodeLimits limits;
   // the fields are numpy arrays (9 values each) and a prompt: what is left is room for a client's
   // extra keys, which are checked but not copied
-  limits.max_values = 4096;
-  limits.max_list_items = 1024;
+  DecodeLimits limits = observation_limits();
   auto fields = std::make_shared<const std::map<std::string, Field>>([this] {
     std::map<std::string, Field> m;
     for (const Field& f : fields_) m.emplace(f.key, f);

@@ -112,6 +112,8 @@ class Controller {
   /// Takes the worker's reply; a hold event when it came too late to use
   std::optional<SafetyEvent> collect(double now);
   void emergency_stop(const std::string& reason);
+  /// Whether a measurement `age_s` old (either way: clocks apart) may be acted on.
+  [[nodiscard]] bool fresh(double age_s) const;
   /// Holds the last command; with `measurement_sound` it still passes the checks against t.frame.
   ControlTick hold_tick(ControlTick t, SafetyEventKind reason, std::string detail,
                         bool measurement_sound);

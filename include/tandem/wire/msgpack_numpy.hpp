@@ -64,6 +64,10 @@ struct DecodeLimits {
   std::function<void(const std::string& key, const NdArray& header)> check_array;
 };
 
+/// The limits for an openpi observation frame, which holds a few numpy arrays and a prompt
+/// (never long lists): 4096 values and lists of at most 1024 items, the rest as DecodeLimits{}.
+[[nodiscard]] DecodeLimits observation_limits();
+
 /// Scans a msgpack frame without building anything and throws ProtocolError when it goes beyond
 /// the limits' depth, values, list items or key bytes: the check decode_message() makes first,
 /// for frames another decoder unpacks.
