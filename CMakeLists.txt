@@ -137,6 +137,7 @@ if(TANDEM_WITH_TORCH AND TARGET tandem::data)
       src/policy/noise_schedule.cpp
       src/policy/policy.cpp
       src/policy/policy_config.cpp
+      src/policy/row_linear.cpp
       src/policy/threads.cpp
       src/policy/trainer.cpp
     PUBLIC tandem::data tandem::steering ${TORCH_LIBRARIES}

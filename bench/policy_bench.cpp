@@ -6,6 +6,7 @@
 
 #include <filesystem>
 
+#include "tandem/policy/row_linear.hpp"
 #include "tandem/policy/threads.hpp"
 #include "tandem/policy/trainer.hpp"
 #include "tandem/steering/fk_steering.hpp"
@@ -179,6 +180,34 @@ BENCHMARK(BM_VisionEncode)
     ->Args({16, 64})
     ->Args({32, 84})
     ->Unit(benchmark::kMillisecond);
+
+// One product of a dit-small forward pass: LibTorch's linear (OpenBLAS) against row_linear, for
+// the rows of one unsteered request (16 tokens; 1 for the modulation), two and four of them
+// batched, and a steered one (M = 16: 256).
+void linear_product(benchmark::State& state, bool row_stable) {
+  set_compute_threads(1);
+  const torch::Tensor x = torch::randn({state.range(0), state.range(1)});
+  const torch::Tensor weight = torch::randn({state.range(2), state.range(1)});
+  const torch::Tensor bias = torch::randn({state.range(2)});
+  torch::InferenceMode guard;
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(row_stable ? row_linear(x, weight, bias)
+                                        : torch::linear(x, weight, bias));
+  }
+}
+void BM_LinearLibTorch(benchmark::State& state) { linear_product(state, false); }
+void BM_LinearRowStable(benchmark::State& state) { linear_product(state, true); }
+void linear_shapes(benchmark::internal::Benchmark* b) {
+  for (const std::int64_t rows : {1, 16, 32, 64, 256}) {
+    for (const auto& [in, out] :
+         {std::pair<std::int64_t, std::int64_t>{64, 64}, {64, 256}, {256, 64}, {64, 384}}) {
+      b->Args({rows, in, out});
+    }
+  }
+  b->Unit(benchmark::kMicrosecond);
+}
+BENCHMARK(BM_LinearLibTorch)->Apply(linear_shapes);
+BENCHMARK(BM_LinearRowStable)->Apply(linear_shapes);
 
 }  // namespace
 }  // namespace tandem

@@ -9,8 +9,8 @@
 //                         threads, side by side, unsteered and steered (M = 16 + pull)
 //   batching-in-process [requests]
 //                         the same requests without server or clients: time per request one
-//                         at a time and in ForwardBatches of 2 and 4 (fused and exact rows), on
-//                         one thread (the ceiling of what batching can give a served request)
+//                         at a time and in ForwardBatches of 2 and 4, on one thread (the ceiling of
+//                         what batching can give a served request)
 //   hostile               a 50 MB list frame and a 64 MiB array against a state policy: time to
 //                         refusal and the server's peak memory, at the policy's frame size and
 //                         with the frame limit raised to 128 MiB (the decoder's own bounds)
@@ -23,6 +23,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdlib>
+#include <ctime>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -172,11 +173,20 @@ double seconds_since(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 }
 
+// the calling thread's CPU time (s)
+double thread_cpu_s() {
+  timespec t{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return static_cast<double>(t.tv_sec) + (static_cast<double>(t.tv_nsec) * 1e-9);
+}
+
 // what serve_hardening.py's throughput measures, with tandem's own C++ client (what
-// `tandem run --remote` uses) on `clients` threads: requests/s and the median policy time
+// `tandem run --remote` uses) on `clients` threads: requests/s, the median policy time and the
+// clients' CPU time per request
 nlohmann::json cpp_throughput(unsigned short port, int clients, int requests) {
   const std::string url = fmt::format("ws://127.0.0.1:{}", port);
   std::vector<std::vector<double>> policy_ms(static_cast<std::size_t>(clients));
+  std::vector<double> cpu_s(static_cast<std::size_t>(clients));
   std::vector<std::unique_ptr<OpenpiClient>> connections;
   for (int c = 0; c < clients; ++c) {
     connections.push_back(std::make_unique<OpenpiClient>(url));
@@ -188,6 +198,7 @@ nlohmann::json cpp_throughput(unsigned short port, int clients, int requests) {
     threads.emplace_back([&, c] {
       OpenpiClient& connection = *connections[static_cast<std::size_t>(c)];
       const std::string frame = rest_observation(connection.metadata());
+      const double cpu = thread_cpu_s();
       for (int i = 0; i < requests; ++i) {
         const std::string reply = connection.infer(frame);
         const wire::Message m = wire::decode_message(
@@ -195,14 +206,18 @@ nlohmann::json cpp_throughput(unsigned short port, int clients, int requests) {
         policy_ms[static_cast<std::size_t>(c)].push_back(
             std::get<double>(m.at("policy_timing/infer_ms")));
       }
+      cpu_s[static_cast<std::size_t>(c)] = thread_cpu_s() - cpu;
     });
   }
   for (std::thread& t : threads) t.join();
   const double elapsed = seconds_since(start);
   std::vector<double> all;
   for (const auto& p : policy_ms) all.insert(all.end(), p.begin(), p.end());
+  double cpu = 0.0;
+  for (const double s : cpu_s) cpu += s;
   return {{"requests_per_s", static_cast<double>(all.size()) / elapsed},
-          {"policy_ms_median", median(all)}};
+          {"policy_ms_median", median(all)},
+          {"client_cpu_ms_per_request", 1e3 * cpu / static_cast<double>(all.size())}};
 }
 
 // batching's ceiling: requests sampled in process, one at a time and in ForwardBatches
@@ -216,8 +231,8 @@ int batching_in_process(int requests) {
   obs.states = rest_state();
   obs.reference = RobotState::from_vector(rest_state().transpose().cast<double>());
   fmt::print(
-      "| steering | batch | rows | ms per request | one at a time / batched |\n"
-      "|---|---|---|---|---|\n");
+      "| steering | batch | ms per request | one at a time / batched |\n"
+      "|---|---|---|---|\n");
   for (const bool steered : {false, true}) {
     const FkSteering* s = steered ? &steering : nullptr;
     const int n = std::max(steered ? requests / 4 : requests, 4);  // at least one batch of 4
@@ -226,9 +241,9 @@ int batching_in_process(int requests) {
     const auto start = std::chrono::steady_clock::now();
     for (int i = 0; i < n; ++i) (void)sample_decision(*policy.bind(obs), s, obs.reference, rng);
     const double alone = seconds_since(start) / n;
-    fmt::print("| {} | 1 | - | {:.3f} | 1.00 |\n", steered ? "M = 16 + pull" : "none", alone * 1e3);
+    fmt::print("| {} | 1 | {:.3f} | 1.00 |\n", steered ? "M = 16 + pull" : "none", alone * 1e3);
     for (const int batch : {2, 4}) {
-      for (const BatchRows rows : {BatchRows::kFused, BatchRows::kExact}) {
+      {
         std::vector<Rng> rngs;
         for (int k = 0; k < batch; ++k) rngs.emplace_back(static_cast<std::uint64_t>(k));
         std::vector<ForwardBatch::Job> jobs;
@@ -239,10 +254,10 @@ int batching_in_process(int requests) {
           });
         }
         const auto begin = std::chrono::steady_clock::now();
-        for (int i = 0; i < n / batch; ++i) ForwardBatch(policy, rows).run(jobs);
+        for (int i = 0; i < n / batch; ++i) ForwardBatch(policy).run(jobs);
         const double each = seconds_since(begin) / (n / batch * batch);
-        fmt::print("| {} | {} | {} | {:.3f} | {:.2f} |\n", steered ? "M = 16 + pull" : "none",
-                   batch, rows == BatchRows::kFused ? "fused" : "exact", each * 1e3, alone / each);
+        fmt::print("| {} | {} | {:.3f} | {:.2f} |\n", steered ? "M = 16 + pull" : "none", batch,
+                   each * 1e3, alone / each);
         std::fflush(stdout);
       }
     }
@@ -259,16 +274,14 @@ int batching(int requests) {
   struct Setting {
     int threads, max_batch;
     double window_ms;
-    bool exact = false;
   };
-  // one at a time first (the ratios' base); batches on one inference thread; two threads; the
-  // best of those with exact rows
+  // one at a time first (the ratios' base); batches on one inference thread; two threads
   const std::vector<Setting> settings = {{1, 1, 0.0}, {1, 4, 0.0}, {1, 4, 3.0}, {2, 1, 0.0},
-                                         {2, 2, 0.0}, {2, 2, 1.0}, {2, 4, 0.0}, {2, 2, 1.0, true}};
+                                         {2, 2, 0.0}, {2, 2, 1.0}, {2, 4, 0.0}};
   fmt::print(
       "| steering | clients | --inference-threads | --max-batch | --batch-window-ms | requests/s "
-      "| / one at a time | policy time per request, median (ms) |\n"
-      "|---|---|---|---|---|---|---|---|\n");
+      "| / one at a time | policy time per request, median (ms) | client CPU per request (ms) |\n"
+      "|---|---|---|---|---|---|---|---|---|\n");
   // four clients as threads of one Python process, as four processes (robots of their own), and
   // as threads of tandem's C++ client (what a robot running `tandem run --remote` sends)
   const std::vector<std::pair<int, std::string>> groups = {
@@ -284,7 +297,6 @@ int batching(int requests) {
         config.inference_threads = setting.threads;
         config.max_batch = setting.max_batch;
         config.batch_window_ms = setting.window_ms;
-        config.batch_rows = setting.exact ? BatchRows::kExact : BatchRows::kFused;
         const Serving serving(served, config);
         const int n = steered ? requests / 4 : requests;
         const nlohmann::json r =
@@ -293,10 +305,11 @@ int batching(int requests) {
                 : client(fmt::format("throughput {} {} {}{}", serving.port(), clients, n, how));
         const double rate = r["requests_per_s"].get<double>();
         if (base == 0.0) base = rate;
-        fmt::print("| {} | {}{} | {} | {}{} | {:g} | {:.1f} | {:.2f} | {:.1f} |\n",
+        fmt::print("| {} | {}{} | {} | {} | {:g} | {:.1f} | {:.2f} | {:.1f} | {:.2f} |\n",
                    steered ? "M = 16 + pull" : "none", clients, how, setting.threads,
-                   setting.max_batch, setting.exact ? " exact" : "", setting.window_ms, rate,
-                   rate / base, r["policy_ms_median"].get<double>());
+                   setting.max_batch, setting.window_ms, rate, rate / base,
+                   r["policy_ms_median"].get<double>(),
+                   r["client_cpu_ms_per_request"].get<double>());
         std::fflush(stdout);
       }
     }

@@ -12,7 +12,6 @@ import json
 import multiprocessing
 import os
 import random
-import socket
 import struct
 import sys
 import threading
@@ -38,7 +37,9 @@ def client_requests(port, c, requests, start=None):
 
 
 def client_process(port, c, requests, start, answers):
-    answers.put((client_requests(port, c, requests, start), time.monotonic()))
+    cpu = time.process_time()
+    runs = client_requests(port, c, requests, start)
+    answers.put((runs, time.monotonic(), time.process_time() - cpu))
 
 
 def throughput(port, clients, requests, processes=False):
@@ -56,20 +57,24 @@ def throughput(port, clients, requests, processes=False):
             w.start()
         start.wait()
         began = time.monotonic()
-        runs, ends = zip(*[answers.get() for _ in workers])
+        runs, ends, cpus = zip(*[answers.get() for _ in workers])
         for w in workers:
             w.join()
         elapsed = max(ends) - began
+        cpu = sum(cpus)
     else:
         runs = [None] * clients
 
         def run(c):
             runs[c] = client_requests(port, c, requests)
 
+        cpu = time.process_time()
         elapsed = client.run_concurrently(clients, run)
+        cpu = time.process_time() - cpu
     done = sum(len(r) for r in runs)
     return {"requests_per_s": done / elapsed, "requests": done,
-            "policy_ms_median": float(np.median(sum(runs, [])))}
+            "policy_ms_median": float(np.median(sum(runs, []))),
+            "client_cpu_ms_per_request": 1e3 * cpu / done}
 
 
 def hostile_frame(kind):

@@ -51,6 +51,14 @@ class FiberStack {
   void* base_ = nullptr;
 };
 
+// getcontext fills a context that makecontext then points at a fiber's function; it is never
+// resumed itself. Kept out of the caller's loop: GCC warns that a function which may return twice
+// could clobber the loop's variables (-Wclobbered).
+[[gnu::noinline]] void initialise_context(ucontext_t& context) {
+  if (getcontext(&context) != 0)
+    throw Error(fmt::format("forward batch: getcontext failed: {}", std::strerror(errno)));
+}
+
 // AddressSanitizer follows the switches between stacks (the fiber annotations of its interface)
 void before_switch([[maybe_unused]] void** fake_stack, [[maybe_unused]] const void* bottom,
                    [[maybe_unused]] std::size_t size) {
@@ -119,8 +127,8 @@ std::unique_ptr<Sampler> ForwardBatch::Seat::bind(const Policy& policy,
       });
 }
 
-ForwardBatch::ForwardBatch(const Policy& policy, BatchRows rows)
-    : policy_(policy), rows_(rows), scheduler_(std::make_unique<Scheduler>()) {}
+ForwardBatch::ForwardBatch(const Policy& policy)
+    : policy_(policy), scheduler_(std::make_unique<Scheduler>()) {}
 
 ForwardBatch::~ForwardBatch() = default;
 
@@ -203,8 +211,7 @@ std::vector<std::unique_ptr<ForwardBatch::Fiber>> ForwardBatch::make_fibers(
     fiber->batch = this;
     fiber->job = &jobs[i];
     fiber->index = static_cast<int>(i);
-    if (getcontext(&fiber->context) != 0)
-      throw Error(fmt::format("forward batch: getcontext failed: {}", std::strerror(errno)));
+    initialise_context(fiber->context);
     fiber->context.uc_stack.ss_sp = fiber->stack->bottom();
     fiber->context.uc_stack.ss_size = kStackBytes;
     fiber->context.uc_link = &scheduler_->context;
@@ -239,27 +246,17 @@ void ForwardBatch::forward_waiting(const std::vector<Fiber*>& waiting) {
   // are suspended
   try {
     std::vector<torch::Tensor> xs, ts, memories;
-    std::vector<std::int64_t> groups;
-    bool one_observation_each = true;
     for (const Fiber* f : waiting) {
       xs.push_back(f->x);
       ts.push_back(f->t);
-      groups.push_back(f->x.size(0));
-      one_observation_each = one_observation_each && f->memory.size(0) == 1;
+      memories.push_back(
+          f->memory.size(0) == f->x.size(0) ? f->memory : f->memory.expand({f->x.size(0), -1, -1}));
     }
-    // exact: one memory row per job, broadcast by the network over the job's rows as for the job
-    // alone; otherwise one per row
-    const bool per_group = rows_ == BatchRows::kExact && one_observation_each;
-    for (const Fiber* f : waiting) {
-      memories.push_back(per_group || f->memory.size(0) == f->x.size(0)
-                             ? f->memory
-                             : f->memory.expand({f->x.size(0), -1, -1}));
-    }
+    // one product per weight for all rows: the network's products are row_linear's, so each job's
+    // rows come out as they would alone
     const torch::Tensor out =
-        waiting.size() == 1
-            ? policy_.forward(xs[0], ts[0], waiting[0]->memory)
-            : policy_.forward(torch::cat(xs), torch::cat(ts), torch::cat(memories),
-                              rows_ == BatchRows::kExact ? RowGroups(groups) : RowGroups());
+        waiting.size() == 1 ? policy_.forward(xs[0], ts[0], waiting[0]->memory)
+                            : policy_.forward(torch::cat(xs), torch::cat(ts), torch::cat(memories));
     std::int64_t row = 0;
     for (Fiber* f : waiting) {
       const std::int64_t m = f->x.size(0);

@@ -8,6 +8,7 @@
 #include <string>
 
 #include "tandem/core/error.hpp"
+#include "tandem/policy/row_linear.hpp"
 
 namespace tandem {
 
@@ -32,31 +33,15 @@ nn::Linear zero_linear(int in, int out) {
   return l;
 }
 
-// x's rows in `groups`, in order
-std::vector<torch::Tensor> split_rows(const torch::Tensor& x, RowGroups groups) {
-  std::vector<torch::Tensor> parts;
-  parts.reserve(groups.size());
-  std::int64_t row = 0;
-  for (const std::int64_t rows : groups) {
-    parts.push_back(x.narrow(0, row, rows));
-    row += rows;
+// a Sequential of linear layers and activations, its products row_linear's: without autograd a
+// row's bits do not depend on the other rows
+torch::Tensor evaluate(nn::Sequential& sequence, const torch::Tensor& x) {
+  torch::Tensor y = x;
+  for (nn::AnyModule& module : *sequence) {
+    const auto* linear = module.ptr()->as<nn::Linear>();
+    y = linear != nullptr ? row_linear(y, linear->weight, linear->bias) : module.forward(y);
   }
-  return parts;
-}
-
-// the parts as one tensor along the rows: a single part as it is (no copy on the ungrouped path)
-torch::Tensor joined(const std::vector<torch::Tensor>& parts) {
-  return parts.size() == 1 ? parts[0] : torch::cat(parts);
-}
-
-// module(x) for each group's rows of x on its own, concatenated in order; module(x) without
-// groups
-template <class Module>
-torch::Tensor per_group(const torch::Tensor& x, RowGroups groups, Module& module) {
-  if (groups.size() < 2) return module->forward(x);
-  std::vector<torch::Tensor> out;
-  for (const torch::Tensor& part : split_rows(x, groups)) out.push_back(module->forward(part));
-  return torch::cat(out);
+  return y;
 }
 
 // x * (1 + scale) + shift with [B, E] modulation broadcast over tokens
@@ -86,20 +71,8 @@ AttentionImpl::AttentionImpl(int hidden, int heads) : heads_(heads) {
 }
 
 torch::Tensor AttentionImpl::forward(const torch::Tensor& x, const torch::Tensor& memory) {
-  return out_(attend(q_(x), k_(memory), v_(memory)));
-}
-
-torch::Tensor AttentionImpl::forward_grouped(const torch::Tensor& x,
-                                             const std::vector<torch::Tensor>& memory_parts,
-                                             RowGroups groups) {
-  std::vector<torch::Tensor> ks;
-  std::vector<torch::Tensor> vs;
-  for (const torch::Tensor& part : memory_parts) {
-    ks.push_back(k_(part));
-    vs.push_back(v_(part));
-  }
-  const torch::Tensor y = attend(per_group(x, groups, q_), torch::cat(ks), torch::cat(vs));
-  return per_group(y, groups, out_);
+  return row_linear(attend(row_linear(x, q_), row_linear(memory, k_), row_linear(memory, v_)),
+                    out_);
 }
 
 torch::Tensor AttentionImpl::attend(const torch::Tensor& q, const torch::Tensor& k,
@@ -252,7 +225,7 @@ torch::Tensor VisualEncoderImpl::keypoints(const torch::Tensor& images) {
 }
 
 torch::Tensor VisualEncoderImpl::forward(const torch::Tensor& images) {
-  return torch::relu(projection_(keypoints(images)));
+  return torch::relu(row_linear(keypoints(images), projection_));
 }
 
 ObservationEncoderImpl::ObservationEncoderImpl(const PolicyConfig& config, int state_dim) {
@@ -282,17 +255,17 @@ ObservationEncoderImpl::ObservationEncoderImpl(const PolicyConfig& config, int s
 torch::Tensor ObservationEncoderImpl::forward(const ObservationTensors& obs) {
   const auto b = obs.states.size(0);
   const auto h = obs.states.size(1);
-  std::vector<torch::Tensor> tokens{state_mlp_->forward(obs.states)};  // [B, H, E]
+  std::vector<torch::Tensor> tokens{evaluate(state_mlp_, obs.states)};  // [B, H, E]
   for (std::size_t i = 0; i < cameras_.size(); ++i) {
     const torch::Tensor& img = obs.images.at(i);
     const torch::Tensor flat = img.reshape({b * h, img.size(2), img.size(3), img.size(4)});
-    tokens.push_back(camera_tokens_[i](cameras_[i](flat)).view({b, h, -1}));
+    tokens.push_back(row_linear(cameras_[i](flat), camera_tokens_[i]).view({b, h, -1}));
   }
   torch::Tensor x = torch::cat(tokens, 1) + position_;
   for (Layer& layer : layers_) {
     const torch::Tensor n = layer.norm1(x);
     x = x + layer.attention(n, n);
-    x = x + layer.mlp->forward(layer.norm2(x));
+    x = x + evaluate(layer.mlp, layer.norm2(x));
   }
   return final_norm_(x);
 }
@@ -340,63 +313,33 @@ torch::Tensor PolicyNetworkImpl::time_embedding(const torch::Tensor& time) const
 }
 
 torch::Tensor PolicyNetworkImpl::forward(const torch::Tensor& x, const torch::Tensor& time,
-                                         const torch::Tensor& memory, RowGroups groups) {
+                                         const torch::Tensor& memory) {
   const auto b = x.size(0);
-  // each group's memory as forward() of the group alone sees it: broadcast from one row, or its
-  // own rows
-  std::vector<torch::Tensor> mem_parts;
-  if (groups.size() < 2) {
-    mem_parts.push_back(memory.size(0) == b ? memory : memory.expand({b, -1, -1}));
-  } else if (memory.size(0) == b) {
-    mem_parts = split_rows(memory, groups);
-  } else if (memory.size(0) == static_cast<std::int64_t>(groups.size())) {
-    for (std::size_t g = 0; g < groups.size(); ++g) {
-      mem_parts.push_back(
-          memory.narrow(0, static_cast<std::int64_t>(g), 1).expand({groups[g], -1, -1}));
-    }
-  } else {
-    throw ConfigError(fmt::format("policy forward: {} memory rows for {} row groups of {} rows",
-                                  memory.size(0), groups.size(), b));
-  }
-  // keys and values from `kv`, or from the memory when it is undefined
-  const auto attention = [&](Attention& a, const torch::Tensor& q, const torch::Tensor& kv) {
-    if (groups.size() < 2) return a(q, kv.defined() ? kv : mem_parts[0]);
-    return a->forward_grouped(q, kv.defined() ? split_rows(kv, groups) : mem_parts, groups);
-  };
-  const torch::Tensor over_memory;  // undefined: attend to the memory
-  torch::Tensor tokens = per_group(x, groups, action_in_);
-  // the transcendental element-wise functions run per group too: LibTorch computes a tensor's
-  // last elements without its vector kernel, so their bits depend on the tensor's size
-  const std::vector<torch::Tensor> times =
-      groups.size() < 2 ? std::vector<torch::Tensor>{time} : split_rows(time, groups);
-  std::vector<torch::Tensor> t_embs;
-  for (const torch::Tensor& t : times) t_embs.push_back(time_embedding(t));
+  const torch::Tensor mem = memory.size(0) == b ? memory : memory.expand({b, -1, -1});
+  torch::Tensor tokens = row_linear(x, action_in_);
+  const torch::Tensor t_emb = time_embedding(time);
   if (config_.model.type == PolicyType::kFlow) {
-    const torch::Tensor t_emb = joined(t_embs);
     const torch::Tensor t_tokens = t_emb.unsqueeze(1).expand({b, tokens.size(1), -1});
-    tokens = per_group(torch::cat({tokens, t_tokens}, 2), groups, time_mlp_) + action_position_;
+    tokens = evaluate(time_mlp_, torch::cat({tokens, t_tokens}, 2)) + action_position_;
     for (Block& block : blocks_) {
       const torch::Tensor n = block.norm1(tokens);
-      tokens = tokens + attention(block.self_attention, n, n);
-      tokens = tokens + attention(block.cross_attention, block.norm3(tokens), over_memory);
-      tokens = tokens + per_group(block.norm2(tokens), groups, block.mlp);
+      tokens = tokens + block.self_attention(n, n);
+      tokens = tokens + block.cross_attention(block.norm3(tokens), mem);
+      tokens = tokens + evaluate(block.mlp, block.norm2(tokens));
     }
-    return per_group(final_norm_(tokens), groups, action_out_);
+    return row_linear(final_norm_(tokens), action_out_);
   }
-  std::vector<torch::Tensor> conditions;
-  for (std::size_t g = 0; g < mem_parts.size(); ++g)
-    conditions.push_back(torch::silu(mem_parts[g].mean(1) + time_mlp_->forward(t_embs[g])));
-  const torch::Tensor c = joined(conditions);
+  const torch::Tensor c = torch::silu(mem.mean(1) + evaluate(time_mlp_, t_emb));
   tokens = tokens + action_position_;
   for (Block& block : blocks_) {
-    const std::vector<torch::Tensor> m = per_group(c, groups, block.modulation).chunk(6, 1);
+    const std::vector<torch::Tensor> m = row_linear(c, block.modulation).chunk(6, 1);
     const torch::Tensor n = modulate(block.norm1(tokens), m[0], m[1]);
-    tokens = tokens + m[2].unsqueeze(1) * attention(block.self_attention, n, n);
-    tokens = tokens + m[5].unsqueeze(1) *
-                          per_group(modulate(block.norm2(tokens), m[3], m[4]), groups, block.mlp);
+    tokens = tokens + m[2].unsqueeze(1) * block.self_attention(n, n);
+    tokens =
+        tokens + m[5].unsqueeze(1) * evaluate(block.mlp, modulate(block.norm2(tokens), m[3], m[4]));
   }
-  const std::vector<torch::Tensor> f = per_group(c, groups, final_modulation_).chunk(2, 1);
-  return per_group(modulate(final_norm_(tokens), f[0], f[1]), groups, action_out_);
+  const std::vector<torch::Tensor> f = row_linear(c, final_modulation_).chunk(2, 1);
+  return row_linear(modulate(final_norm_(tokens), f[0], f[1]), action_out_);
 }
 
 }  // namespace tandem

@@ -84,8 +84,8 @@ ChunkCodec chunk_codec(const PolicyConfig& config, const Normalizer& actions) {
 ChunkCodec Policy::codec() const { return chunk_codec(config(), meta_->actions); }
 
 torch::Tensor Policy::forward(const torch::Tensor& x, const torch::Tensor& t,
-                              const torch::Tensor& memory, RowGroups groups) const {
-  return network_->forward(x, t, memory, groups);
+                              const torch::Tensor& memory) const {
+  return network_->forward(x, t, memory);
 }
 
 std::unique_ptr<Sampler> Policy::bind(const PolicyObservation& observation) const {

@@ -127,7 +127,7 @@ void InferenceQueue::run(const std::vector<Job>& jobs) {
     if (jobs.size() == 1) {
       jobs[0](ForwardBatch::Seat());
     } else {
-      ForwardBatch(*policy_, batching_.rows).run(jobs);
+      ForwardBatch(*policy_).run(jobs);
     }
   } catch (...) {  // jobs report their own errors; nothing may end the worker
   }

@@ -101,8 +101,7 @@ struct Shared {
                   {.max_batch = endpoint->batch_policy() ? config.max_batch : 1,
                    .window_ms = config.batch_window_ms,
                    .senders = [this] { return static_cast<std::size_t>(std::max(open.load(), 0)); },
-                   .workers = config.inference_threads,
-                   .rows = config.batch_rows}) {
+                   .workers = config.inference_threads}) {
     if (config.max_frame_bytes == 0) config.max_frame_bytes = endpoint->frame_bytes();
     // the observation time is read too, when the staleness check is on
     if (config.max_staleness_ms > 0.0) {

@@ -4,14 +4,18 @@
 
 #include <gtest/gtest.h>
 
+#include <array>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 
 #include "oracle.hpp"
 #include "policy/synthetic_data.hpp"
 #include "tandem/core/error.hpp"
 #include "tandem/policy/forward_batch.hpp"
 #include "tandem/policy/networks.hpp"
+#include "tandem/policy/row_linear.hpp"
 #include "tandem/policy/threads.hpp"
 #include "tandem/policy/trainer.hpp"
 
@@ -298,10 +302,91 @@ TEST(Attention, TheCpuKernelEqualsLibTorchsOpsForSelfAndCrossAttention) {
   }
 }
 
-// requests of 1, 3 and 2 particles sampled together: with exact rows each gets the bits it gets
-// alone (both families: DiT reads the memory's mean, flow attends to it); fused rows agree to
-// float rounding
-TEST(ForwardBatch, ExactRowsGiveEveryRequestItsBitsAloneForBothFamilies) {
+// row_linear in the documented order, one element at a time, with std::fma
+torch::Tensor row_linear_by_hand(const torch::Tensor& x, const torch::Tensor& w,
+                                 const torch::Tensor& b) {
+  const auto rows = x.size(0);
+  const auto in = x.size(1);
+  const auto out = w.size(0);
+  torch::Tensor y = torch::empty({rows, out});
+  const auto xa = x.accessor<float, 2>();
+  const auto wa = w.accessor<float, 2>();
+  for (std::int64_t r = 0; r < rows; ++r) {
+    for (std::int64_t o = 0; o < out; ++o) {
+      std::array<float, 8> lane{};
+      for (std::int64_t k = 0; k < in; ++k) lane[k % 8] = std::fma(xa[r][k], wa[o][k], lane[k % 8]);
+      const float sum =
+          ((lane[0] + lane[1]) + (lane[2] + lane[3])) + ((lane[4] + lane[5]) + (lane[6] + lane[7]));
+      y[r][o] = sum + b[o].item<float>();
+    }
+  }
+  return y;
+}
+
+TEST(RowLinear, EqualsLibTorchsLinearAndItsDocumentedArithmetic) {
+  torch::manual_seed(11);
+  torch::nn::Linear linear(64, 32);
+  {  // with gradients wanted it is LibTorch's linear
+    const torch::Tensor x = torch::randn({5, 64}, torch::requires_grad());
+    const torch::Tensor y = row_linear(x, linear);
+    EXPECT_TRUE(y.requires_grad());
+    EXPECT_TRUE(torch::equal(y, torch::linear(x, linear->weight, linear->bias)));
+  }
+  torch::InferenceMode inference;
+  // widths of dit-small (64, 256, 384) and ones off the kernel's blocks (13 inputs: a padded last
+  // step; 10 and 7 outputs: single-output blocks)
+  for (const auto& [in, out] :
+       std::vector<std::pair<int, int>>{{64, 384}, {256, 64}, {13, 10}, {67, 7}}) {
+    const torch::Tensor w = torch::randn({out, in});
+    const torch::Tensor b = torch::randn({out});
+    for (const int rows : {1, 2, 4, 16, 17}) {
+      const torch::Tensor x = torch::randn({rows, in});
+      const torch::Tensor y = row_linear(x, w, b);
+      const torch::Tensor reference =
+          torch::linear(x.to(torch::kFloat64), w.to(torch::kFloat64), b.to(torch::kFloat64));
+      EXPECT_LT((y.to(torch::kFloat64) - reference).abs().max().item<double>(), 1e-4)
+          << in << " -> " << out << ", " << rows << " rows";
+      if (row_linear_available()) {
+        EXPECT_TRUE(torch::equal(y, row_linear_by_hand(x, w, b)))
+            << in << " -> " << out << ", " << rows << " rows";
+      }
+    }
+  }
+  // batch dimensions are kept and a module's parameters used
+  const torch::Tensor x = torch::randn({3, 16, 64});
+  EXPECT_EQ(row_linear(x, linear).sizes(), (std::vector<std::int64_t>{3, 16, 32}));
+  EXPECT_TRUE(torch::allclose(row_linear(x, linear), linear(x), 1e-5, 1e-5));
+  // a NaN stays in its row; shapes that do not fit are refused
+  torch::Tensor with_nan = torch::randn({4, 64});
+  with_nan[2][5] = std::numeric_limits<float>::quiet_NaN();
+  const torch::Tensor y = row_linear(with_nan, linear);
+  EXPECT_TRUE(torch::isnan(y[2]).all().item<bool>());
+  EXPECT_FALSE(torch::isnan(y.index({torch::indexing::Slice(0, 2)})).any().item<bool>());
+  EXPECT_THROW((void)row_linear(torch::randn({4, 63}), linear), ConfigError);
+  EXPECT_THROW((void)row_linear(x, linear->weight, torch::randn({31})), ConfigError);
+}
+
+TEST(RowLinear, ARowGetsTheSameBitsAloneAndAmongOtherRows) {
+  if (!row_linear_available()) GTEST_SKIP() << "this CPU lacks AVX2 and FMA";
+  torch::manual_seed(12);
+  torch::InferenceMode inference;
+  const torch::Tensor w = torch::randn({384, 64});
+  const torch::Tensor b = torch::randn({384});
+  for (int trial = 0; trial < 20; ++trial) {
+    const int rows = 1 + trial;
+    const torch::Tensor x = torch::randn({rows, 64});
+    const torch::Tensor before = torch::randn({(trial * 7) % 23, 64});
+    const torch::Tensor after = torch::randn({(trial * 5) % 17, 64});
+    const torch::Tensor together = row_linear(torch::cat({before, x, after}), w, b);
+    EXPECT_TRUE(torch::equal(together.narrow(0, before.size(0), rows), row_linear(x, w, b)))
+        << rows << " rows after " << before.size(0);
+  }
+}
+
+// requests of 1, 3 and 2 particles sampled together: each gets the bits it gets alone (both
+// families: DiT reads the memory's mean, flow attends to it), as the network's products are
+// row_linear's; to float rounding where its kernel does not run
+TEST(ForwardBatch, BatchedRequestsGetTheirBitsAloneForBothFamilies) {
   const fs::path dir = test::temp_dir();
   const fs::path file = write_dataset(dir, 3, 30);
   for (const PolicyType type : {PolicyType::kDit, PolicyType::kFlow}) {
@@ -312,8 +397,6 @@ TEST(ForwardBatch, ExactRowsGiveEveryRequestItsBitsAloneForBothFamilies) {
     Trainer(config, data.train, data.valid, data.dataset).run(run);
     const Policy policy = Policy::load(run);
     const WindowSet windows = data.train;
-    // requests of unequal sizes (a product per request each) and of one size (one batched
-    // product for all)
     for (const std::vector<int>& particles : {std::vector<int>{1, 3, 2}, {2, 2, 2}, {1, 1, 1, 1}}) {
       std::vector<PolicyObservation> observations;
       std::vector<std::vector<ActionChunk>> alone;
@@ -322,27 +405,25 @@ TEST(ForwardBatch, ExactRowsGiveEveryRequestItsBitsAloneForBothFamilies) {
         Rng rng(r);
         alone.push_back(sample_batch(*policy.bind(observations.back()), particles[r], rng));
       }
-      for (const BatchRows rows : {BatchRows::kExact, BatchRows::kFused}) {
-        std::vector<std::vector<ActionChunk>> together(particles.size());
-        std::vector<ForwardBatch::Job> jobs;
-        for (std::size_t r = 0; r < particles.size(); ++r) {
-          jobs.emplace_back([&, r](ForwardBatch::Seat seat) {
-            Rng rng(r);
-            together[r] = sample_batch(*seat.bind(policy, observations[r]), particles[r], rng);
-          });
-        }
-        ForwardBatch batch(policy, rows);
-        batch.run(jobs);
-        EXPECT_EQ(batch.calls(), policy.config().diffusion.inference_steps);
-        for (std::size_t r = 0; r < particles.size(); ++r) {
-          ASSERT_EQ(together[r].size(), alone[r].size());
-          for (std::size_t k = 0; k < alone[r].size(); ++k) {
-            if (rows == BatchRows::kExact) {
-              EXPECT_EQ(together[r][k], alone[r][k])
-                  << particles.size() << " requests, request " << r << ", particle " << k;
-            } else {
-              EXPECT_LT((together[r][k] - alone[r][k]).cwiseAbs().maxCoeff(), 1e-5);
-            }
+      std::vector<std::vector<ActionChunk>> together(particles.size());
+      std::vector<ForwardBatch::Job> jobs;
+      for (std::size_t r = 0; r < particles.size(); ++r) {
+        jobs.emplace_back([&, r](ForwardBatch::Seat seat) {
+          Rng rng(r);
+          together[r] = sample_batch(*seat.bind(policy, observations[r]), particles[r], rng);
+        });
+      }
+      ForwardBatch batch(policy);
+      batch.run(jobs);
+      EXPECT_EQ(batch.calls(), policy.config().diffusion.inference_steps);
+      for (std::size_t r = 0; r < particles.size(); ++r) {
+        ASSERT_EQ(together[r].size(), alone[r].size());
+        for (std::size_t k = 0; k < alone[r].size(); ++k) {
+          if (row_linear_available()) {
+            EXPECT_EQ(together[r][k], alone[r][k])
+                << particles.size() << " requests, request " << r << ", particle " << k;
+          } else {
+            EXPECT_LT((together[r][k] - alone[r][k]).cwiseAbs().maxCoeff(), 1e-5);
           }
         }
       }

@@ -29,6 +29,7 @@
 #include "tandem/control/safety_filter.hpp"
 #include "tandem/core/error.hpp"
 #include "tandem/policy/forward_batch.hpp"
+#include "tandem/policy/row_linear.hpp"
 #include "tandem/policy/trainer.hpp"
 #include "tandem/runtime/local_policy.hpp"
 #include "tandem/runtime/openpi_client.hpp"
@@ -673,8 +674,8 @@ TEST(InferenceQueue, TheWindowEndsOnceEverySenderHasAJobIn) {
 }
 
 // four clients' steered requests sampled together: one network call per denoising step for all
-// of them, and every reply what serving them one at a time gives: bit for bit with exact rows, to
-// float rounding with fused ones
+// of them, and every reply what serving them one at a time gives, bit for bit where
+// row_linear's kernel runs (to float rounding elsewhere)
 TEST(ForwardBatch, FourSteeredRequestsInOneBatchEqualOneAtATime) {
   const Trained& t = trained();
   SteeringConfig sc;
@@ -686,43 +687,37 @@ TEST(ForwardBatch, FourSteeredRequestsInOneBatchEqualOneAtATime) {
   const Policy& policy = served_policy.policy();
   std::vector<wire::Message> messages;
   for (int c = 0; c < 4; ++c) messages.push_back(message(window(policy, t.file, 2 + 7 * c), 2, 7));
-  for (const BatchRows rows : {BatchRows::kExact, BatchRows::kFused}) {
-    const bool exact = rows == BatchRows::kExact;
-    std::deque<Session> alone, together;
+  std::deque<Session> alone, together;
+  for (int c = 0; c < 4; ++c) {
+    alone.emplace_back(served_policy);
+    together.emplace_back(served_policy);
+  }
+  for (int round = 0; round < 2; ++round) {  // the second round continues each session
+    std::vector<SessionReply> expected, got(4);
+    for (int c = 0; c < 4; ++c) expected.push_back(alone[c].infer(messages[c]));
+    ForwardBatch batch(policy);
+    std::vector<ForwardBatch::Job> jobs;
     for (int c = 0; c < 4; ++c) {
-      alone.emplace_back(served_policy);
-      together.emplace_back(served_policy);
+      jobs.emplace_back([&, c](ForwardBatch::Seat seat) {
+        got[c] = together[c].infer(messages[c], std::move(seat));
+      });
     }
-    double fused_difference = 0.0;
-    for (int round = 0; round < 2; ++round) {  // the second round continues each session
-      std::vector<SessionReply> expected, got(4);
-      for (int c = 0; c < 4; ++c) expected.push_back(alone[c].infer(messages[c]));
-      ForwardBatch batch(policy, rows);
-      std::vector<ForwardBatch::Job> jobs;
-      for (int c = 0; c < 4; ++c) {
-        jobs.emplace_back([&, c](ForwardBatch::Seat seat) {
-          got[c] = together[c].infer(messages[c], std::move(seat));
-        });
-      }
-      batch.run(jobs);
-      EXPECT_EQ(batch.calls(), policy.config().diffusion.inference_steps);
-      for (int c = 0; c < 4; ++c) {
-        ASSERT_EQ(got[c].actions.rows(), expected[c].actions.rows());
-        EXPECT_GE(got[c].reward, 0.0);  // steered
-        if (exact) {  // bit for bit: each request's rows multiplied by the weights on their own
-          EXPECT_EQ(got[c].actions, expected[c].actions) << "client " << c << ", round " << round;
-          EXPECT_EQ(got[c].reward, expected[c].reward);
-        } else {
-          // fused products round differently for more rows (measured ~1e-7 m); another
-          // particle chosen, another RNG stream or steering mixed up would differ by far more
-          const double d = (got[c].actions - expected[c].actions).cwiseAbs().maxCoeff();
-          EXPECT_LT(d, 1e-6) << "client " << c << ", round " << round;
-          EXPECT_NEAR(got[c].reward, expected[c].reward, 1e-6);
-          fused_difference = std::max(fused_difference, d);
-        }
+    batch.run(jobs);
+    EXPECT_EQ(batch.calls(), policy.config().diffusion.inference_steps);
+    for (int c = 0; c < 4; ++c) {
+      ASSERT_EQ(got[c].actions.rows(), expected[c].actions.rows());
+      EXPECT_GE(got[c].reward, 0.0);  // steered
+      if (row_linear_available()) {
+        EXPECT_EQ(got[c].actions, expected[c].actions) << "client " << c << ", round " << round;
+        EXPECT_EQ(got[c].reward, expected[c].reward);
+      } else {
+        // another particle chosen, another RNG stream or steering mixed up would differ by far
+        // more than float rounding (measured ~1e-7 m)
+        EXPECT_LT((got[c].actions - expected[c].actions).cwiseAbs().maxCoeff(), 1e-6)
+            << "client " << c << ", round " << round;
+        EXPECT_NEAR(got[c].reward, expected[c].reward, 1e-6);
       }
     }
-    if (!exact) RecordProperty("fused_max_difference_m", std::to_string(fused_difference));
   }
 
   // a request that fails before sampling returns at once: the other is not kept waiting, and the

@@ -10,6 +10,7 @@
 #include "safety_options.hpp"
 #include "steering_options.hpp"
 #include "tandem/core/error.hpp"
+#include "tandem/policy/row_linear.hpp"
 #include "tandem/policy/threads.hpp"
 #include "tandem/serve/best_of_n_proxy.hpp"
 #include "tandem/serve/policy_server.hpp"
@@ -41,7 +42,6 @@ struct ServeOptionsCli {
   ServerFlags server;
   int max_batch = 4;
   double batch_window_ms = 0.0;
-  bool exact_batches = false;
   std::uint64_t seed = 0;
   int threads = 1;
   SafetyOptions safety;
@@ -138,7 +138,9 @@ void run_server(serve::PolicyServer& server, const serve::ServerConfig& config) 
       "limits: frames up to {} bytes, {} connections, {} queued requests, batches of up to {}{} "
       "on {} inference thread(s), idle {} s{}{}",
       server.max_frame_bytes(), config.max_connections, config.max_queue, config.max_batch,
-      config.batch_rows == BatchRows::kExact && config.max_batch > 1 ? " (exact)" : "",
+      config.max_batch < 2     ? ""
+      : row_linear_available() ? " (replies bit for bit as one at a time)"
+                               : " (replies as one at a time to float rounding: no AVX2 and FMA)",
       config.inference_threads, config.idle_timeout_s,
       config.max_staleness_ms > 0
           ? fmt::format(", observations at most {} ms old", config.max_staleness_ms)
@@ -170,7 +172,6 @@ void serve(const ServeOptionsCli& o) {
   serve::ServerConfig config = server_config(o.server, "the policy's observation size");
   config.max_batch = o.max_batch;
   config.batch_window_ms = o.batch_window_ms;
-  config.batch_rows = o.exact_batches ? BatchRows::kExact : BatchRows::kFused;
   serve::PolicyServer server(served, config);
   const nlohmann::json m = served->metadata();
   log_line(fmt::format("serving {} ({} policy, step {}): {} actions x {} per reply, {}{}", o.policy,
@@ -228,9 +229,6 @@ void add_serve_command(CLI::App& app) {
   cmd->add_option("--batch-window-ms", o->batch_window_ms,
                   "wait this long after a request for others to batch with (0: no wait)")
       ->capture_default_str();
-  cmd->add_flag("--exact-batches", o->exact_batches,
-                "batched replies bit for bit as one at a time (each request's rows in products of "
-                "their own; slower)");
   cmd->add_option("--seed", o->seed, "every connection samples from this seed")
       ->capture_default_str();
   cmd->add_option("--threads", o->threads, "torch intra-op threads")->capture_default_str();

@@ -14,13 +14,6 @@
 
 namespace tandem {
 
-/// How a batch evaluates its rows.
-enum class BatchRows {
-  kFused,  ///< one product per weight for all rows: fastest; a reply may differ from the one
-           ///< the request would get alone in the last float bits (BLAS rounds by row count)
-  kExact,  ///< each job's rows in products of their own (RowGroups): bit for bit as alone
-};
-
 /// Jobs of one policy sampled together:
 ///
 ///   ForwardBatch batch(policy);
@@ -52,7 +45,7 @@ class ForwardBatch {
   using Job = std::function<void(Seat)>;
 
   /// A batch of `policy`'s samplers (the policy must outlive it).
-  explicit ForwardBatch(const Policy& policy, BatchRows rows = BatchRows::kFused);
+  explicit ForwardBatch(const Policy& policy);
   ~ForwardBatch();
   ForwardBatch(const ForwardBatch&) = delete;
   ForwardBatch& operator=(const ForwardBatch&) = delete;
@@ -80,7 +73,6 @@ class ForwardBatch {
   void forward_waiting(const std::vector<Fiber*>& waiting);
 
   const Policy& policy_;
-  BatchRows rows_;
   struct Scheduler;  ///< the calling thread's context while jobs run
   std::unique_ptr<Scheduler> scheduler_;
   int calls_ = 0;

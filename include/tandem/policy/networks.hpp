@@ -31,10 +31,6 @@ class AttentionImpl : public torch::nn::Module {
  public:
   AttentionImpl(int hidden, int heads);
   torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& memory);
-  /// forward() with x's rows in `groups` and the keys/values of each group in `memory_parts`
-  /// (one [rows, S, E] tensor per group): every projection runs per group (RowGroups).
-  torch::Tensor forward_grouped(const torch::Tensor& x,
-                                const std::vector<torch::Tensor>& memory_parts, RowGroups groups);
 
  private:
   torch::Tensor attend(const torch::Tensor& q, const torch::Tensor& k, const torch::Tensor& v);
@@ -108,11 +104,10 @@ class PolicyNetworkImpl : public torch::nn::Module {
   PolicyNetworkImpl(const PolicyConfig& config, int state_dim);
   /// The observation memory, [B, tokens, hidden].
   torch::Tensor encode(const ObservationTensors& obs);
-  /// Model output [B, T_p, action_dim]; `memory` may have batch 1 (broadcast to B). With
-  /// `groups`, `memory` has one row per group (broadcast over its rows) or one per row, and every
-  /// product with a weight runs per group (RowGroups).
+  /// Model output [B, T_p, action_dim]; `memory` may have batch 1 (broadcast to B). Without
+  /// autograd every product is row_linear's, so a row's output does not depend on the other rows.
   torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& time,
-                        const torch::Tensor& memory, RowGroups groups = {});
+                        const torch::Tensor& memory);
 
  private:
   struct Block {

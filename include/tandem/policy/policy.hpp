@@ -5,7 +5,6 @@
 #include <filesystem>
 #include <functional>
 #include <memory>
-#include <span>
 #include <vector>
 
 #include "tandem/data/windows.hpp"
@@ -46,12 +45,6 @@ struct PolicyObservation {
 [[nodiscard]] PolicyObservation window_observation(const WindowSet& windows, int index,
                                                    const std::vector<std::string>& image_keys);
 
-/// The sizes of consecutive groups of a batch's rows that belong together (one served request
-/// each). With row groups the network multiplies each group's rows by its weights in a call of
-/// their own, as when the group is evaluated alone: BLAS rounds a row's sums differently when
-/// other rows share the call, so that without groups a batched request would get other bits.
-using RowGroups = std::span<const std::int64_t>;
-
 /// One network evaluation: particles [B, T_p, 8], times [B], encoded observations [B or 1, ...].
 using NetworkCall =
     std::function<at::Tensor(const at::Tensor& x, const at::Tensor& t, const at::Tensor& memory)>;
@@ -79,11 +72,10 @@ class Policy {
                                               NetworkCall call) const;
   /// The network's output for particles `x` [B, T_p, 8] at times `t` [B], conditioned on
   /// encoded observations `memory` [B or 1, tokens, E]; inference only, callable from any thread.
-  /// With `groups` (summing to B), `memory` holds one observation per group ([groups, tokens, E],
-  /// broadcast over the group's rows) or one per row, and each group's rows come out bit for bit
-  /// as forward() of that group alone gives them (ForwardBatch; see RowGroups).
+  /// A row's output is the same bits whatever other rows share the call where row_linear's
+  /// kernel runs (x86-64 with AVX2 and FMA), so ForwardBatch's replies equal one at a time.
   [[nodiscard]] at::Tensor forward(const at::Tensor& x, const at::Tensor& t,
-                                   const at::Tensor& memory, RowGroups groups = {}) const;
+                                   const at::Tensor& memory) const;
   /// The settings the policy was trained with.
   [[nodiscard]] const PolicyConfig& config() const { return meta_->config.policy; }
   /// Checkpoint metadata (normalisation, dataset fingerprint, training curve).

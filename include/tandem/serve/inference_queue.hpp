@@ -26,7 +26,6 @@ struct BatchOptions {
   /// always runs out.
   std::function<std::size_t()> senders = nullptr;
   int workers = 1;  ///< batches that run at the same time, each on its own thread
-  BatchRows rows = BatchRows::kFused;  ///< exact: batched replies bit for bit as alone
 };
 
 /// Worker threads with one bounded queue:

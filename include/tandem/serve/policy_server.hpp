@@ -43,13 +43,10 @@ struct ServerConfig {
   /// each. Requests of one connection never overlap (the next is read after the reply).
   int inference_threads = 1;
   /// Up to this many waiting requests are sampled together, one forward pass per denoising step
-  /// for all of them (each keeps its RNG, steering and pull; replies equal one-at-a-time
-  /// serving to float32 rounding, or bit for bit with exact batch_rows: docs/serve.md). 1: one at a
+  /// for all of them (each keeps its RNG, steering and pull; replies bit for bit as one at a
+  /// time where row_linear_available(), else to float32 rounding: docs/serve.md). 1: one at a
   /// time. Endpoints without a policy of their own (a proxy) always serve one at a time.
   int max_batch = 4;
-  /// How a batch multiplies its rows by the weights: kExact, each request's on their own (replies
-  /// bit for bit as one at a time, without most of batching's speed-up).
-  BatchRows batch_rows = BatchRows::kFused;
   /// After the first request of a batch, wait this long for more (0: take those already waiting,
   /// which adds no latency), or until every open connection has a request queued or running.
   double batch_window_ms = 0.0;
