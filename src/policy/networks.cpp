@@ -33,13 +33,29 @@ nn::Linear zero_linear(int in, int out) {
   return l;
 }
 
-// a Sequential of linear layers and activations, its products row_linear's: without autograd a
-// row's bits do not depend on the other rows
+// LibTorch's vector loops hand a tensor's last elements (past a multiple of their chunk: 16 floats
+// with AVX2, 32 with AVX-512) to scalar code, whose exp, erf and sin may differ from the vector
+// code's in the last bit. So that a row's bits do not depend on how many rows share the tensor,
+// the element-wise transcendental functions of inference see rows padded to a multiple of 32
+// (dit-small's rows, 32 to 256 wide, need none).
+constexpr std::int64_t kVectorChunk = 32;
+
+template <class Op>
+torch::Tensor row_local(const torch::Tensor& x, Op op) {
+  const auto width = x.size(-1);
+  if (width % kVectorChunk == 0 || torch::GradMode::is_enabled()) return op(x);
+  const auto padded = (width + kVectorChunk - 1) / kVectorChunk * kVectorChunk;
+  return op(torch::constant_pad_nd(x, {0, padded - width})).narrow(-1, 0, width);
+}
+
+// a Sequential of linear layers and activations: without autograd its products are row_linear's
+// and its activations row-local, so that a row's bits do not depend on the other rows
 torch::Tensor evaluate(nn::Sequential& sequence, const torch::Tensor& x) {
   torch::Tensor y = x;
   for (nn::AnyModule& module : *sequence) {
     const auto* linear = module.ptr()->as<nn::Linear>();
-    y = linear != nullptr ? row_linear(y, linear->weight, linear->bias) : module.forward(y);
+    y = linear != nullptr ? row_linear(y, linear->weight, linear->bias)
+                          : row_local(y, [&](const torch::Tensor& t) { return module.forward(t); });
   }
   return y;
 }
@@ -58,7 +74,9 @@ torch::Tensor sincos(const torch::Tensor& time, int width, double min_period, do
   const torch::Tensor period = min_period * torch::pow(max_period / min_period, fraction);
   const torch::Tensor angle =
       time.to(torch::kFloat32).unsqueeze(1) / period.unsqueeze(0) * (2.0 * std::numbers::pi);
-  return torch::cat({torch::sin(angle), torch::cos(angle)}, 1);
+  return torch::cat({row_local(angle, [](const torch::Tensor& a) { return torch::sin(a); }),
+                     row_local(angle, [](const torch::Tensor& a) { return torch::cos(a); })},
+                    1);
 }
 
 }  // namespace
@@ -329,7 +347,8 @@ torch::Tensor PolicyNetworkImpl::forward(const torch::Tensor& x, const torch::Te
     }
     return row_linear(final_norm_(tokens), action_out_);
   }
-  const torch::Tensor c = torch::silu(mem.mean(1) + evaluate(time_mlp_, t_emb));
+  const torch::Tensor c = row_local(mem.mean(1) + evaluate(time_mlp_, t_emb),
+                                    [](const torch::Tensor& t) { return torch::silu(t); });
   tokens = tokens + action_position_;
   for (Block& block : blocks_) {
     const std::vector<torch::Tensor> m = row_linear(c, block.modulation).chunk(6, 1);

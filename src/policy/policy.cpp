@@ -85,6 +85,7 @@ ChunkCodec Policy::codec() const { return chunk_codec(config(), meta_->actions);
 
 torch::Tensor Policy::forward(const torch::Tensor& x, const torch::Tensor& t,
                               const torch::Tensor& memory) const {
+  torch::InferenceMode inference;  // row_linear's products, whoever calls
   return network_->forward(x, t, memory);
 }
 

@@ -2,6 +2,7 @@
 
 #include "tandem/policy/policy.hpp"
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <array>
@@ -317,7 +318,7 @@ torch::Tensor row_linear_by_hand(const torch::Tensor& x, const torch::Tensor& w,
       for (std::int64_t k = 0; k < in; ++k) lane[k % 8] = std::fma(xa[r][k], wa[o][k], lane[k % 8]);
       const float sum =
           ((lane[0] + lane[1]) + (lane[2] + lane[3])) + ((lane[4] + lane[5]) + (lane[6] + lane[7]));
-      y[r][o] = sum + b[o].item<float>();
+      y[r][o] = b.defined() ? sum + b[o].item<float>() : sum;
     }
   }
   return y;
@@ -352,8 +353,29 @@ TEST(RowLinear, EqualsLibTorchsLinearAndItsDocumentedArithmetic) {
       }
     }
   }
+  // fewer inputs than lanes (only the padded step), no bias, strided operands, no rows, no inputs
+  if (row_linear_available()) {
+    const torch::Tensor w = torch::randn({5, 3});
+    const torch::Tensor x3 = torch::randn({4, 3});
+    EXPECT_TRUE(torch::equal(row_linear(x3, w, torch::Tensor()),
+                             row_linear_by_hand(x3, w, torch::Tensor())));
+    const torch::Tensor wide = torch::randn({9, 4});          // a column of it: a strided bias
+    const torch::Tensor strided = torch::randn({20, 7}).t();  // [7, 20], not contiguous
+    const torch::Tensor wt = torch::randn({20, 9}).t();       // [9, 20]
+    EXPECT_TRUE(torch::equal(
+        row_linear(strided, wt, wide.select(1, 2)),
+        row_linear_by_hand(strided.contiguous(), wt.contiguous(), wide.select(1, 2).contiguous())));
+  }
+  EXPECT_EQ(row_linear(torch::randn({0, 64}), linear).sizes(), (std::vector<std::int64_t>{0, 32}));
+  EXPECT_TRUE(torch::equal(row_linear(torch::randn({2, 0}), torch::randn({3, 0}), torch::ones({3})),
+                           torch::ones({2, 3})));
   // batch dimensions are kept and a module's parameters used
   const torch::Tensor x = torch::randn({3, 16, 64});
+  if (row_linear_available()) {
+    EXPECT_TRUE(
+        torch::equal(row_linear(x, linear).reshape({48, 32}),
+                     row_linear_by_hand(x.reshape({48, 64}), linear->weight, linear->bias)));
+  }
   EXPECT_EQ(row_linear(x, linear).sizes(), (std::vector<std::int64_t>{3, 16, 32}));
   EXPECT_TRUE(torch::allclose(row_linear(x, linear), linear(x), 1e-5, 1e-5));
   // a NaN stays in its row; shapes that do not fit are refused
@@ -385,15 +407,26 @@ TEST(RowLinear, ARowGetsTheSameBitsAloneAndAmongOtherRows) {
 
 // requests of 1, 3 and 2 particles sampled together: each gets the bits it gets alone (both
 // families: DiT reads the memory's mean, flow attends to it), as the network's products are
-// row_linear's; to float rounding where its kernel does not run
+// row_linear's; to float rounding where its kernel does not run. Also at a width whose rows do not
+// fill LibTorch's vector loops (hidden 40, 5 actions), whose last elements go to scalar code.
 TEST(ForwardBatch, BatchedRequestsGetTheirBitsAloneForBothFamilies) {
   const fs::path dir = test::temp_dir();
   const fs::path file = write_dataset(dir, 3, 30);
-  for (const PolicyType type : {PolicyType::kDit, PolicyType::kFlow}) {
+  for (const auto& [type, hidden] :
+       std::vector<std::pair<PolicyType, int>>{{PolicyType::kDit, 32},
+                                               {PolicyType::kFlow, 32},
+                                               {PolicyType::kDit, 40},
+                                               {PolicyType::kFlow, 40}}) {
     RunConfig config = tiny_config(type);
     config.train.steps = 30;
+    if (hidden != config.policy.model.hidden) {
+      config.policy.model.hidden = hidden;
+      config.policy.model.heads = 4;
+      config.policy.window.t_pred = 5;
+    }
     TrainingData data = load_training_data(file, config.policy);
-    const fs::path run = dir / (type == PolicyType::kDit ? "dit" : "flow");
+    const fs::path run =
+        dir / fmt::format("{}-{}", type == PolicyType::kDit ? "dit" : "flow", hidden);
     Trainer(config, data.train, data.valid, data.dataset).run(run);
     const Policy policy = Policy::load(run);
     const WindowSet windows = data.train;
