@@ -130,35 +130,34 @@ torch::Tensor row_linear(const torch::Tensor& x, const torch::Tensor& weight,
         x.dim() > 0 ? x.size(-1) : 0, fmt::join(weight.sizes(), "x"),
         bias.defined() ? fmt::format("{}", fmt::join(bias.sizes(), "x")) : "none"));
   }
+#if defined(TANDEM_ROW_LINEAR_KERNEL)
   const auto cpu_float = [](const torch::Tensor& t) {
     return !t.defined() || (t.device().is_cpu() && t.scalar_type() == torch::kFloat32);
   };
-  const bool kernel = row_linear_available() && !torch::GradMode::is_enabled() && cpu_float(x) &&
-                      cpu_float(weight) && cpu_float(bias);
-  if (!kernel) return torch::linear(x, weight, bias);
-#if defined(TANDEM_ROW_LINEAR_KERNEL)
-  const torch::Tensor xc = x.contiguous();
-  const torch::Tensor wc = weight.contiguous();
-  const torch::Tensor bc = bias.defined() ? bias.contiguous() : bias;
-  std::vector<std::int64_t> sizes = x.sizes().vec();
-  sizes.back() = weight.size(0);
-  torch::Tensor y = torch::empty(sizes, x.options());
-  const std::int64_t in = weight.size(1);
-  const Operands p{xc.data_ptr<float>(),
-                   wc.data_ptr<float>(),
-                   bc.defined() ? bc.data_ptr<float>() : nullptr,
-                   y.data_ptr<float>(),
-                   in,
-                   weight.size(0)};
-  if (in == 0) {
-    y.copy_(bc.defined() ? bc.expand_as(y) : torch::zeros_like(y));
-  } else if (y.numel() > 0) {
-    multiply(p, xc.numel() / in);
+  if (row_linear_available() && !torch::GradMode::is_enabled() && cpu_float(x) &&
+      cpu_float(weight) && cpu_float(bias)) {
+    const torch::Tensor xc = x.contiguous();
+    const torch::Tensor wc = weight.contiguous();
+    const torch::Tensor bc = bias.defined() ? bias.contiguous() : bias;
+    std::vector<std::int64_t> sizes = x.sizes().vec();
+    sizes.back() = weight.size(0);
+    torch::Tensor y = torch::empty(sizes, x.options());
+    const std::int64_t in = weight.size(1);
+    const Operands p{xc.data_ptr<float>(),
+                     wc.data_ptr<float>(),
+                     bc.defined() ? bc.data_ptr<float>() : nullptr,
+                     y.data_ptr<float>(),
+                     in,
+                     weight.size(0)};
+    if (in == 0) {
+      y.copy_(bc.defined() ? bc.expand_as(y) : torch::zeros_like(y));
+    } else if (y.numel() > 0) {
+      multiply(p, xc.numel() / in);
+    }
+    return y;
   }
-  return y;
-#else
-  return torch::linear(x, weight, bias);
 #endif
+  return torch::linear(x, weight, bias);
 }
 
 torch::Tensor row_linear(const torch::Tensor& x, const torch::nn::Linear& linear) {
