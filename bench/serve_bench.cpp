@@ -7,6 +7,10 @@
 //   batching [requests]   requests/s of 1 and 4 concurrent clients (4 as threads of one process
 //                         and as 4 processes) one at a time, in batches and on two inference
 //                         threads, side by side, unsteered and steered (M = 16 + pull)
+//   batching-rounds [requests] [rounds] [threads max-batch window-ms]
+//                         4 clients of each kind, one at a time against a setting (the best on 2
+//                         cores: 2 2 1), alternated for `rounds` rounds (7): the ratios' median
+//                         and range
 //   batching-in-process [requests]
 //                         the same requests without server or clients: time per request one
 //                         at a time and in ForwardBatches of 2 and 4, on one thread (the ceiling of
@@ -16,7 +20,7 @@
 //                         with the frame limit raised to 128 MiB (the decoder's own bounds)
 //   fuzz [seconds]        mutated frames for `seconds` (and at least 100 000): crashes, RSS
 //
-//   build/default/bench/tandem_serve_bench MODE [N]
+//   build/default/bench/tandem_serve_bench MODE [N] [rounds threads max-batch window-ms]
 
 #include <fmt/format.h>
 
@@ -265,19 +269,53 @@ int batching_in_process(int requests) {
   return 0;
 }
 
+struct BatchSetting {
+  int threads, max_batch;
+  double window_ms;
+};
+
+// requests/s (and the rest of what the clients report) of `clients` clients, `how` they are run
+// (threads of one Python process: "", Python processes: " processes", tandem's C++ client: " C++")
+nlohmann::json served_throughput(const std::shared_ptr<const serve::ServedPolicy>& served,
+                                 const BatchSetting& setting, int clients, const std::string& how,
+                                 int requests) {
+  serve::ServerConfig config;
+  config.inference_threads = setting.threads;
+  config.max_batch = setting.max_batch;
+  config.batch_window_ms = setting.window_ms;
+  const Serving serving(served, config);
+  nlohmann::json r =
+      how == " C++"
+          ? cpp_throughput(serving.port(), clients, requests)
+          : client(fmt::format("throughput {} {} {}{}", serving.port(), clients, requests, how));
+  const serve::ServerStats stats = serving.stats();
+  r["batched_share"] =
+      stats.requests > 0 ? static_cast<double>(stats.batched) / static_cast<double>(stats.requests)
+                         : 0.0;
+  return r;
+}
+
+// dit-small served unsteered, and steered with M = 16 and the pull (inside the basin for every
+// request the benches send)
+std::shared_ptr<const serve::ServedPolicy> bench_served(const Policy& policy, bool steered) {
+  SteeringConfig steer;
+  steer.base_outside_basin = false;
+  const FkSteering steering(Basins(0.05, {Basin{Eigen::Vector3d(0.3, 0.0, 0.4), 0.5, 50}}), steer);
+  return std::make_shared<const serve::ServedPolicy>(
+      policy, steered ? std::optional<FkSteering>(steering) : std::nullopt, serve::ServeOptions{});
+}
+
+// the ratios' base: one request at a time on one inference thread
+constexpr BatchSetting kOneAtATime{1, 1, 0.0};
+// the best setting measured on 2 cores (docs/serve.md)
+constexpr BatchSetting kBestBatching{2, 2, 1.0};
+
 int batching(int requests) {
   set_compute_threads(1);
   const Policy policy = bench_policy(false);
-  SteeringConfig steer;  // M = 16, pull on; inside the basin for every request below
-  steer.base_outside_basin = false;
-  const FkSteering steering(Basins(0.05, {Basin{Eigen::Vector3d(0.3, 0.0, 0.4), 0.5, 50}}), steer);
-  struct Setting {
-    int threads, max_batch;
-    double window_ms;
-  };
   // one at a time first (the ratios' base); batches on one inference thread; two threads
-  const std::vector<Setting> settings = {{1, 1, 0.0}, {1, 4, 0.0}, {1, 4, 3.0}, {2, 1, 0.0},
-                                         {2, 2, 0.0}, {2, 2, 1.0}, {2, 4, 0.0}};
+  const std::vector<BatchSetting> settings = {kOneAtATime, {1, 4, 0.0},   {1, 4, 3.0}, {2, 1, 0.0},
+                                              {2, 2, 0.0}, kBestBatching, {2, 4, 0.0}};
   fmt::print(
       "| steering | clients | --inference-threads | --max-batch | --batch-window-ms | requests/s "
       "| / one at a time | policy time per request, median (ms) | client CPU per request (ms) |\n"
@@ -287,22 +325,12 @@ int batching(int requests) {
   const std::vector<std::pair<int, std::string>> groups = {
       {1, ""}, {4, ""}, {4, " processes"}, {4, " C++"}};
   for (const bool steered : {false, true}) {
-    auto served = std::make_shared<const serve::ServedPolicy>(
-        policy, steered ? std::optional<FkSteering>(steering) : std::nullopt,
-        serve::ServeOptions{});
+    const auto served = bench_served(policy, steered);
     for (const auto& [clients, how] : groups) {
       double base = 0.0;
-      for (const Setting& setting : settings) {
-        serve::ServerConfig config;
-        config.inference_threads = setting.threads;
-        config.max_batch = setting.max_batch;
-        config.batch_window_ms = setting.window_ms;
-        const Serving serving(served, config);
-        const int n = steered ? requests / 4 : requests;
+      for (const BatchSetting& setting : settings) {
         const nlohmann::json r =
-            how == " C++"
-                ? cpp_throughput(serving.port(), clients, n)
-                : client(fmt::format("throughput {} {} {}{}", serving.port(), clients, n, how));
+            served_throughput(served, setting, clients, how, steered ? requests / 4 : requests);
         const double rate = r["requests_per_s"].get<double>();
         if (base == 0.0) base = rate;
         fmt::print("| {} | {}{} | {} | {} | {:g} | {:.1f} | {:.2f} | {:.1f} | {:.2f} |\n",
@@ -312,6 +340,56 @@ int batching(int requests) {
                    r["client_cpu_ms_per_request"].get<double>());
         std::fflush(stdout);
       }
+    }
+  }
+  return 0;
+}
+
+// The best setting against one at a time, alternated (ABBA) for `rounds` rounds: a shared
+// machine's speed drifts by more than batching's margin over minutes, so one pair of runs in
+// sequence can say either; the median of the rounds' ratios says which holds.
+int batching_rounds(int requests, int rounds, const BatchSetting& batched_setting) {
+  set_compute_threads(1);
+  const Policy policy = bench_policy(false);
+  const std::vector<std::string> groups = {"", " processes", " C++"};
+  fmt::print(
+      "| steering | clients | rounds | one at a time (requests/s, median) | --inference-threads {} "
+      "--max-batch {} --batch-window-ms {:g} (requests/s, median) | ratio: median | ratio: min - "
+      "max | requests sampled in batches (median) |\n|---|---|---|---|---|---|---|---|\n",
+      batched_setting.threads, batched_setting.max_batch, batched_setting.window_ms);
+  for (const bool steered : {false, true}) {
+    const auto served = bench_served(policy, steered);
+    for (const std::string& how : groups) {
+      std::vector<double> base;
+      std::vector<double> best;
+      std::vector<double> ratio;
+      std::vector<double> batched_share;
+      for (int round = 0; round < rounds; ++round) {
+        const auto rate = [&](const BatchSetting& setting) {
+          const nlohmann::json r =
+              served_throughput(served, setting, 4, how, steered ? requests / 4 : requests);
+          if (setting.max_batch > 1) batched_share.push_back(r.at("batched_share").get<double>());
+          return r.at("requests_per_s").get<double>();
+        };
+        double one = 0.0;
+        double batched = 0.0;
+        if (round % 2 == 0) {
+          one = rate(kOneAtATime);
+          batched = rate(batched_setting);
+        } else {
+          batched = rate(batched_setting);
+          one = rate(kOneAtATime);
+        }
+        base.push_back(one);
+        best.push_back(batched);
+        ratio.push_back(batched / one);
+      }
+      fmt::print("| {} | 4{} | {} | {:.1f} | {:.1f} | {:.2f} | {:.2f} - {:.2f} | {:.0f} % |\n",
+                 steered ? "M = 16 + pull" : "none", how.empty() ? " Python threads" : how, rounds,
+                 median(base), median(best), median(ratio),
+                 *std::min_element(ratio.begin(), ratio.end()),
+                 *std::max_element(ratio.begin(), ratio.end()), 100.0 * median(batched_share));
+      std::fflush(stdout);
     }
   }
   return 0;
@@ -442,6 +520,13 @@ int main(int argc, char** argv) {
   try {
     if (mode == "roundtrip") return tandem::roundtrip(n > 0 ? static_cast<int>(n) : 200);
     if (mode == "batching") return tandem::batching(n > 0 ? static_cast<int>(n) : 200);
+    if (mode == "batching-rounds") {
+      const double rounds = argc > 3 ? std::atof(argv[3]) : 0.0;
+      tandem::BatchSetting setting = tandem::kBestBatching;
+      if (argc > 6) setting = {std::atoi(argv[4]), std::atoi(argv[5]), std::atof(argv[6])};
+      return tandem::batching_rounds(n > 0 ? static_cast<int>(n) : 200,
+                                     rounds > 0 ? static_cast<int>(rounds) : 7, setting);
+    }
     if (mode == "batching-in-process")
       return tandem::batching_in_process(n > 0 ? static_cast<int>(n) : 800);
     if (mode == "hostile") return tandem::hostile();
@@ -451,6 +536,8 @@ int main(int argc, char** argv) {
     return 1;
   }
   fmt::print(stderr,
-             "usage: tandem_serve_bench roundtrip|batching|batching-in-process|hostile|fuzz [N]\n");
+             "usage: tandem_serve_bench "
+             "roundtrip|batching|batching-rounds|batching-in-process|hostile|fuzz "
+             "[N] [rounds threads max-batch window-ms]\n");
   return 2;
 }
