@@ -4,13 +4,15 @@
 //                         for an 8-D state plus two 224 x 224 x 3 images, from tandem's C++
 //                         RemotePolicy and an openpi-style Python client; requests/s with 4
 //                         Python clients at once
-//   batching [requests]   requests/s of 1 and 4 concurrent clients (4 as threads of one process
-//                         and as 4 processes) one at a time, in batches and on two inference
-//                         threads, side by side, unsteered and steered (M = 16 + pull)
-//   batching-rounds [requests] [rounds] [threads max-batch window-ms]
-//                         4 clients of each kind, one at a time against a setting (the best on 2
-//                         cores: 2 2 1), alternated for `rounds` rounds (7): the ratios' median
-//                         and range
+//   batching [requests]   requests/s of 1 and 4 concurrent clients (4 as threads of one Python
+//                         process, as 4 Python processes and as threads of tandem's C++ client)
+//                         one at a time, in batches and on two inference threads, side by side,
+//                         unsteered and steered (M = 16 + pull; a quarter of the requests)
+//   batching-rounds [requests [rounds [threads max-batch window-ms]]]
+//                         4 clients of each kind, one at a time against a batched setting (by
+//                         default 2 2 1, the best measured on 2 cores), alternated for `rounds`
+//                         rounds (7), unsteered and steered: both settings' median requests/s,
+//                         the ratios' median and range, the share of requests batched
 //   batching-in-process [requests]
 //                         the same requests without server or clients: time per request one
 //                         at a time and in ForwardBatches of 2 and 4, on one thread (the ceiling of
@@ -20,7 +22,7 @@
 //                         with the frame limit raised to 128 MiB (the decoder's own bounds)
 //   fuzz [seconds]        mutated frames for `seconds` (and at least 100 000): crashes, RSS
 //
-//   build/default/bench/tandem_serve_bench MODE [N] [rounds threads max-batch window-ms]
+//   build/default/bench/tandem_serve_bench MODE [N]  (batching-rounds: as above)
 
 #include <fmt/format.h>
 
@@ -307,7 +309,7 @@ std::shared_ptr<const serve::ServedPolicy> bench_served(const Policy& policy, bo
 
 // the ratios' base: one request at a time on one inference thread
 constexpr BatchSetting kOneAtATime{1, 1, 0.0};
-// the best setting measured on 2 cores (docs/serve.md)
+// the best setting measured on 2 cores (no other beat it beyond the noise: docs/benchmarks.md)
 constexpr BatchSetting kBestBatching{2, 2, 1.0};
 
 int batching(int requests) {
@@ -329,8 +331,8 @@ int batching(int requests) {
     for (const auto& [clients, how] : groups) {
       double base = 0.0;
       for (const BatchSetting& setting : settings) {
-        const nlohmann::json r =
-            served_throughput(served, setting, clients, how, steered ? requests / 4 : requests);
+        const nlohmann::json r = served_throughput(served, setting, clients, how,
+                                                   steered ? std::max(requests / 4, 1) : requests);
         const double rate = r["requests_per_s"].get<double>();
         if (base == 0.0) base = rate;
         fmt::print("| {} | {}{} | {} | {} | {:g} | {:.1f} | {:.2f} | {:.1f} | {:.2f} |\n",
@@ -345,7 +347,7 @@ int batching(int requests) {
   return 0;
 }
 
-// The best setting against one at a time, alternated (ABBA) for `rounds` rounds: a shared
+// A batched setting against one at a time, alternated (ABBA) for `rounds` rounds: a shared
 // machine's speed drifts by more than batching's margin over minutes, so one pair of runs in
 // sequence can say either; the median of the rounds' ratios says which holds.
 int batching_rounds(int requests, int rounds, const BatchSetting& batched_setting) {
@@ -366,9 +368,10 @@ int batching_rounds(int requests, int rounds, const BatchSetting& batched_settin
       std::vector<double> batched_share;
       for (int round = 0; round < rounds; ++round) {
         const auto rate = [&](const BatchSetting& setting) {
-          const nlohmann::json r =
-              served_throughput(served, setting, 4, how, steered ? requests / 4 : requests);
-          if (setting.max_batch > 1) batched_share.push_back(r.at("batched_share").get<double>());
+          const nlohmann::json r = served_throughput(
+              served, setting, 4, how, steered ? std::max(requests / 4, 1) : requests);
+          if (&setting == &batched_setting)
+            batched_share.push_back(r.at("batched_share").get<double>());
           return r.at("requests_per_s").get<double>();
         };
         double one = 0.0;
@@ -520,12 +523,14 @@ int main(int argc, char** argv) {
   try {
     if (mode == "roundtrip") return tandem::roundtrip(n > 0 ? static_cast<int>(n) : 200);
     if (mode == "batching") return tandem::batching(n > 0 ? static_cast<int>(n) : 200);
-    if (mode == "batching-rounds") {
-      const double rounds = argc > 3 ? std::atof(argv[3]) : 0.0;
+    if (mode == "batching-rounds" && (argc <= 4 || argc == 7)) {
+      const long rounds = argc > 3 ? std::strtol(argv[3], nullptr, 10) : 7;
       tandem::BatchSetting setting = tandem::kBestBatching;
-      if (argc > 6) setting = {std::atoi(argv[4]), std::atoi(argv[5]), std::atof(argv[6])};
-      return tandem::batching_rounds(n > 0 ? static_cast<int>(n) : 200,
-                                     rounds > 0 ? static_cast<int>(rounds) : 7, setting);
+      if (argc == 7) setting = {std::atoi(argv[4]), std::atoi(argv[5]), std::atof(argv[6])};
+      if (rounds >= 1 && rounds <= 1000) {
+        return tandem::batching_rounds(n >= 1 ? static_cast<int>(n) : 200, static_cast<int>(rounds),
+                                       setting);
+      }
     }
     if (mode == "batching-in-process")
       return tandem::batching_in_process(n > 0 ? static_cast<int>(n) : 800);
@@ -536,8 +541,8 @@ int main(int argc, char** argv) {
     return 1;
   }
   fmt::print(stderr,
-             "usage: tandem_serve_bench "
-             "roundtrip|batching|batching-rounds|batching-in-process|hostile|fuzz "
-             "[N] [rounds threads max-batch window-ms]\n");
+             "usage: tandem_serve_bench roundtrip|batching|batching-in-process|hostile|fuzz [N]\n"
+             "       tandem_serve_bench batching-rounds [N [ROUNDS (1-1000) [THREADS MAX_BATCH "
+             "WINDOW_MS]]]\n");
   return 2;
 }
