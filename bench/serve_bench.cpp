@@ -297,7 +297,7 @@ nlohmann::json served_throughput(const std::shared_ptr<const serve::ServedPolicy
   return r;
 }
 
-// dit-small served unsteered, and steered with M = 16 and the pull (inside the basin for every
+// `policy` served unsteered, or steered with M = 16 and the pull (inside the basin for every
 // request the benches send)
 std::shared_ptr<const serve::ServedPolicy> bench_served(const Policy& policy, bool steered) {
   SteeringConfig steer;
@@ -305,6 +305,11 @@ std::shared_ptr<const serve::ServedPolicy> bench_served(const Policy& policy, bo
   const FkSteering steering(Basins(0.05, {Basin{Eigen::Vector3d(0.3, 0.0, 0.4), 0.5, 50}}), steer);
   return std::make_shared<const serve::ServedPolicy>(
       policy, steered ? std::optional<FkSteering>(steering) : std::nullopt, serve::ServeOptions{});
+}
+
+// a steered request costs about 8 unsteered ones: runs of steered requests send a quarter
+int requests_per_run(int requests, bool steered) {
+  return steered ? std::max(requests / 4, 1) : requests;
 }
 
 // the ratios' base: one request at a time on one inference thread
@@ -331,8 +336,8 @@ int batching(int requests) {
     for (const auto& [clients, how] : groups) {
       double base = 0.0;
       for (const BatchSetting& setting : settings) {
-        const nlohmann::json r = served_throughput(served, setting, clients, how,
-                                                   steered ? std::max(requests / 4, 1) : requests);
+        const nlohmann::json r =
+            served_throughput(served, setting, clients, how, requests_per_run(requests, steered));
         const double rate = r["requests_per_s"].get<double>();
         if (base == 0.0) base = rate;
         fmt::print("| {} | {}{} | {} | {} | {:g} | {:.1f} | {:.2f} | {:.1f} | {:.2f} |\n",
@@ -367,25 +372,22 @@ int batching_rounds(int requests, int rounds, const BatchSetting& batched_settin
       std::vector<double> ratio;
       std::vector<double> batched_share;
       for (int round = 0; round < rounds; ++round) {
-        const auto rate = [&](const BatchSetting& setting) {
-          const nlohmann::json r = served_throughput(
-              served, setting, 4, how, steered ? std::max(requests / 4, 1) : requests);
-          if (&setting == &batched_setting)
-            batched_share.push_back(r.at("batched_share").get<double>());
-          return r.at("requests_per_s").get<double>();
+        const auto measure = [&](const BatchSetting& setting) {
+          return served_throughput(served, setting, 4, how, requests_per_run(requests, steered));
         };
-        double one = 0.0;
-        double batched = 0.0;
+        nlohmann::json one;
+        nlohmann::json batched;
         if (round % 2 == 0) {
-          one = rate(kOneAtATime);
-          batched = rate(batched_setting);
+          one = measure(kOneAtATime);
+          batched = measure(batched_setting);
         } else {
-          batched = rate(batched_setting);
-          one = rate(kOneAtATime);
+          batched = measure(batched_setting);
+          one = measure(kOneAtATime);
         }
-        base.push_back(one);
-        best.push_back(batched);
-        ratio.push_back(batched / one);
+        base.push_back(one.at("requests_per_s").get<double>());
+        best.push_back(batched.at("requests_per_s").get<double>());
+        ratio.push_back(best.back() / base.back());
+        batched_share.push_back(batched.at("batched_share").get<double>());
       }
       fmt::print("| {} | 4{} | {} | {:.1f} | {:.1f} | {:.2f} | {:.2f} - {:.2f} | {:.0f} % |\n",
                  steered ? "M = 16 + pull" : "none", how.empty() ? " Python threads" : how, rounds,
@@ -400,8 +402,7 @@ int batching_rounds(int requests, int rounds, const BatchSetting& batched_settin
 
 int hostile() {
   set_compute_threads(1);
-  auto served = std::make_shared<const serve::ServedPolicy>(bench_policy(false), std::nullopt,
-                                                            serve::ServeOptions{});
+  const auto served = bench_served(bench_policy(false), false);
   fmt::print(
       "| frame | server frame limit | answer after (ms) | client send (ms) | answer after the "
       "last byte (ms) | peak RSS before -> after (MB) | answer |\n|---|---|---|---|---|---|---|\n");
@@ -430,8 +431,7 @@ int hostile() {
 
 int fuzz(double seconds) {
   set_compute_threads(1);
-  auto served = std::make_shared<const serve::ServedPolicy>(bench_policy(false), std::nullopt,
-                                                            serve::ServeOptions{});
+  const auto served = bench_served(bench_policy(false), false);
   serve::ServerConfig config;
   config.max_connections = 64;
   const Serving serving(served, config);
@@ -463,8 +463,7 @@ double percentile(std::vector<double> v, double q) {
 
 int roundtrip(int requests) {
   set_compute_threads(1);
-  auto served = std::make_shared<const serve::ServedPolicy>(bench_policy(true), std::nullopt,
-                                                            serve::ServeOptions{});
+  const auto served = bench_served(bench_policy(true), false);
   const Serving serving(served, serve::ServerConfig{});
   const std::string url = fmt::format("ws://127.0.0.1:{}", serving.port());
 
