@@ -106,6 +106,22 @@ BENCHMARK(BM_DitChunk)
 BENCHMARK(BM_FlowChunk)->Args({1, 1, 1})->Args({16, 1, 1})->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_VisionChunk)->Args({1, 1, 1})->Args({16, 1, 1})->Unit(benchmark::kMillisecond);
 
+// One dit-small forward pass for the rows of 1, 2 and 4 unsteered requests (16 tokens each), as
+// ForwardBatch runs them: what a batch shares (LibTorch's work per operation) against what each
+// request adds (docs/benchmarks.md "Packed products on AVX-512").
+void BM_DitForward(benchmark::State& state) {
+  const RunConfig run = preset("dit-small.yaml", 1);
+  Trainer trainer(run, synthetic_windows(256), {}, {});
+  const Policy policy = trainer.policy();
+  set_compute_threads(1);
+  const int requests = static_cast<int>(state.range(0));
+  const torch::Tensor x = torch::randn({requests, run.policy.window.t_pred, kStateDim});
+  const torch::Tensor t = torch::full({requests}, 40.0F);
+  const torch::Tensor memory = torch::randn({requests, 2, run.policy.model.hidden});
+  for (auto _ : state) benchmark::DoNotOptimize(policy.forward(x, t, memory));
+}
+BENCHMARK(BM_DitForward)->Arg(1)->Arg(2)->Arg(4)->Unit(benchmark::kMicrosecond);
+
 void BM_DitTrainStep(benchmark::State& state) {
   constexpr int kSteps = 50;
   for (auto _ : state) {
@@ -187,12 +203,12 @@ BENCHMARK(BM_VisionEncode)
 void linear_product(benchmark::State& state, bool row_stable) {
   set_compute_threads(1);
   const torch::Tensor x = torch::randn({state.range(0), state.range(1)});
-  const torch::Tensor weight = torch::randn({state.range(2), state.range(1)});
-  const torch::Tensor bias = torch::randn({state.range(2)});
+  const torch::nn::Linear linear(state.range(1), state.range(2));
+  row_linear_pack(*linear);  // as a Policy's network is
   torch::InferenceMode guard;
   for (auto _ : state) {
-    benchmark::DoNotOptimize(row_stable ? row_linear(x, weight, bias)
-                                        : torch::linear(x, weight, bias));
+    benchmark::DoNotOptimize(row_stable ? row_linear(x, linear)
+                                        : torch::linear(x, linear->weight, linear->bias));
   }
 }
 void BM_LinearLibTorch(benchmark::State& state) { linear_product(state, false); }

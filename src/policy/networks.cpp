@@ -111,33 +111,83 @@ torch::Tensor AttentionImpl::attend(const torch::Tensor& q, const torch::Tensor&
   return torch::matmul(weights, split(v, s)).transpose(1, 2).reshape({b, l, e});
 }
 
+namespace {
+
+#if defined(__x86_64__)
+#define TANDEM_VECTOR_CLONES [[gnu::target_clones("avx512f", "avx2,fma", "default")]]
+#else
+#define TANDEM_VECTOR_CLONES
+#endif
+
+// The two products of one head, each element one float32 fused multiply-add per term in order, so
+// that every clone (AVX-512, AVX2, plain x86-64) gives the same bits. scores [l, s] = scale q [l,
+// d] kt [d, s], with q's rows `stride` apart; y [l, d] (rows `stride` apart) = weights [l, s] v [s,
+// d].
+TANDEM_VECTOR_CLONES void head_scores(const float* __restrict q, const float* __restrict kt,
+                                      float* __restrict scores, std::int64_t l, std::int64_t s,
+                                      std::int64_t d, std::int64_t stride, float scale) {
+  for (std::int64_t r = 0; r < l; ++r) {
+    float* row = scores + (r * s);
+    for (std::int64_t j = 0; j < s; ++j) row[j] = 0.0F;
+    for (std::int64_t c = 0; c < d; ++c) {
+      const float qc = q[(r * stride) + c];
+      const float* kc = kt + (c * s);
+      for (std::int64_t j = 0; j < s; ++j) row[j] = std::fma(qc, kc[j], row[j]);
+    }
+    for (std::int64_t j = 0; j < s; ++j) row[j] *= scale;
+  }
+}
+
+TANDEM_VECTOR_CLONES void head_values(const float* __restrict weights, const float* __restrict v,
+                                      float* __restrict y, std::int64_t l, std::int64_t s,
+                                      std::int64_t d, std::int64_t stride) {
+  for (std::int64_t r = 0; r < l; ++r) {
+    float* out = y + (r * stride);
+    for (std::int64_t c = 0; c < d; ++c) out[c] = 0.0F;
+    for (std::int64_t j = 0; j < s; ++j) {
+      const float w = weights[(r * s) + j];
+      const float* vj = v + (j * stride);
+      for (std::int64_t c = 0; c < d; ++c) out[c] = std::fma(w, vj[c], out[c]);
+    }
+  }
+}
+
+}  // namespace
+
 torch::Tensor attend_cpu(const torch::Tensor& q, const torch::Tensor& k, const torch::Tensor& v,
                          int heads) {
   using Matrix = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
-  using Head = Eigen::Map<const Matrix, 0, Eigen::OuterStride<>>;
-  using OutputHead = Eigen::Map<Matrix, 0, Eigen::OuterStride<>>;
   const auto b = q.size(0);
   const auto l = q.size(1);
   const auto s = k.size(1);
   const auto e = q.size(2);
   const auto d = e / heads;
-  torch::Tensor y = torch::empty({b, l, e}, q.options());
   const float scale = 1.0F / std::sqrt(static_cast<float>(d));
-  Matrix w(l, s);
+  // every head's scores, then one softmax over all of them (a row's result is its own: the
+  // softmax works row by row), then every head's values
+  torch::Tensor scores = torch::empty({b, heads, l, s}, q.options());
+  Matrix kt(d, s);
+  const float* qp = q.data_ptr<float>();
+  const float* kp = k.data_ptr<float>();
+  float* sp = scores.data_ptr<float>();
   for (int64_t i = 0; i < b; ++i) {
     for (int64_t h = 0; h < heads; ++h) {
-      const Eigen::OuterStride<> stride(e);
-      const Head qh(q.data_ptr<float>() + (i * l * e) + (h * d), l, d, stride);
-      const Head kh(k.data_ptr<float>() + (i * s * e) + (h * d), s, d, stride);
-      const Head vh(v.data_ptr<float>() + (i * s * e) + (h * d), s, d, stride);
-      w.noalias() = qh.lazyProduct(kh.transpose());
-      for (Eigen::Index r = 0; r < l; ++r) {
-        auto row = w.row(r).array();
-        row = ((row - row.maxCoeff()) * scale).exp();
-        row /= row.sum();
-      }
-      OutputHead(y.data_ptr<float>() + (i * l * e) + (h * d), l, d, stride).noalias() =
-          w.lazyProduct(vh);
+      kt = Eigen::Map<const Matrix, 0, Eigen::OuterStride<>>(kp + (i * s * e) + (h * d), s, d,
+                                                             Eigen::OuterStride<>(e))
+               .transpose();
+      head_scores(qp + (i * l * e) + (h * d), kt.data(), sp + (((i * heads) + h) * l * s), l, s, d,
+                  e, scale);
+    }
+  }
+  const torch::Tensor weights = torch::softmax(scores, -1);
+  torch::Tensor y = torch::empty({b, l, e}, q.options());
+  const float* wp = weights.data_ptr<float>();
+  const float* vp = v.data_ptr<float>();
+  float* yp = y.data_ptr<float>();
+  for (int64_t i = 0; i < b; ++i) {
+    for (int64_t h = 0; h < heads; ++h) {
+      head_values(wp + (((i * heads) + h) * l * s), vp + (i * s * e) + (h * d),
+                  yp + (i * l * e) + (h * d), l, s, d, e);
     }
   }
   return y;

@@ -8,6 +8,7 @@
 #include "tandem/policy/ddim_sampler.hpp"
 #include "tandem/policy/flow_sampler.hpp"
 #include "tandem/policy/networks.hpp"
+#include "tandem/policy/row_linear.hpp"
 
 namespace tandem {
 
@@ -70,6 +71,7 @@ Policy::Policy(CheckpointMeta meta, PolicyNetwork network)
       image_sizes_(tandem::image_sizes(*meta_)),
       network_(network.ptr()) {
   network_->eval();
+  row_linear_pack(*network_);  // a Policy's weights do not change
 }
 
 ChunkCodec chunk_codec(const PolicyConfig& config, const Normalizer& actions) {

@@ -5,11 +5,12 @@
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
-#include <array>
+#include <atomic>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <thread>
 
 #include "oracle.hpp"
 #include "policy/synthetic_data.hpp"
@@ -314,10 +315,8 @@ torch::Tensor row_linear_by_hand(const torch::Tensor& x, const torch::Tensor& w,
   const auto wa = w.accessor<float, 2>();
   for (std::int64_t r = 0; r < rows; ++r) {
     for (std::int64_t o = 0; o < out; ++o) {
-      std::array<float, 8> lane{};
-      for (std::int64_t k = 0; k < in; ++k) lane[k % 8] = std::fma(xa[r][k], wa[o][k], lane[k % 8]);
-      const float sum =
-          ((lane[0] + lane[1]) + (lane[2] + lane[3])) + ((lane[4] + lane[5]) + (lane[6] + lane[7]));
+      float sum = 0.0F;
+      for (std::int64_t k = 0; k < in; ++k) sum = std::fma(xa[r][k], wa[o][k], sum);
       y[r][o] = b.defined() ? sum + b[o].item<float>() : sum;
     }
   }
@@ -334,13 +333,13 @@ TEST(RowLinear, EqualsLibTorchsLinearAndItsDocumentedArithmetic) {
     EXPECT_TRUE(torch::equal(y, torch::linear(x, linear->weight, linear->bias)));
   }
   torch::InferenceMode inference;
-  // widths of dit-small (64, 256, 384) and ones off the kernel's blocks (13 inputs: a padded last
-  // step; 10 and 7 outputs: single-output blocks)
+  // widths of dit-small (64, 256, 384) and ones off the kernels' blocks (10, 7 and 40 outputs:
+  // partial registers; 17 and 15 rows: every remainder block)
   for (const auto& [in, out] :
-       std::vector<std::pair<int, int>>{{64, 384}, {256, 64}, {13, 10}, {67, 7}}) {
+       std::vector<std::pair<int, int>>{{64, 384}, {256, 64}, {13, 10}, {67, 7}, {5, 40}}) {
     const torch::Tensor w = torch::randn({out, in});
     const torch::Tensor b = torch::randn({out});
-    for (const int rows : {1, 2, 4, 16, 17}) {
+    for (const int rows : {1, 2, 4, 15, 16, 17}) {
       const torch::Tensor x = torch::randn({rows, in});
       const torch::Tensor y = row_linear(x, w, b);
       const torch::Tensor reference =
@@ -348,12 +347,18 @@ TEST(RowLinear, EqualsLibTorchsLinearAndItsDocumentedArithmetic) {
       EXPECT_LT((y.to(torch::kFloat64) - reference).abs().max().item<double>(), 1e-4)
           << in << " -> " << out << ", " << rows << " rows";
       if (row_linear_available()) {
-        EXPECT_TRUE(torch::equal(y, row_linear_by_hand(x, w, b)))
-            << in << " -> " << out << ", " << rows << " rows";
+        const torch::Tensor by_hand = row_linear_by_hand(x, w, b);
+        EXPECT_TRUE(torch::equal(y, by_hand)) << in << " -> " << out << ", " << rows << " rows";
+        for (const std::string& kernel : row_linear_kernels()) {
+          EXPECT_TRUE(torch::equal(row_linear(x, w, b, kernel), by_hand))
+              << kernel << ": " << in << " -> " << out << ", " << rows << " rows";
+        }
       }
     }
   }
-  // fewer inputs than lanes (only the padded step), no bias, strided operands, no rows, no inputs
+  EXPECT_THROW((void)row_linear(torch::randn({2, 64}), linear->weight, linear->bias, "sse9"),
+               ConfigError);
+  // few inputs, no bias, strided operands, no rows, no inputs
   if (row_linear_available()) {
     const torch::Tensor w = torch::randn({5, 3});
     const torch::Tensor x3 = torch::randn({4, 3});
@@ -403,6 +408,67 @@ TEST(RowLinear, ARowGetsTheSameBitsAloneAndAmongOtherRows) {
     EXPECT_TRUE(torch::equal(together.narrow(0, before.size(0), rows), row_linear(x, w, b)))
         << rows << " rows after " << before.size(0);
   }
+}
+
+// A packed weight follows the changes to its tensor that LibTorch counts (in-place arithmetic, in
+// inference mode too, a copy, new storage) and tensors freed while others take their memory; one
+// not packed follows an optimiser's step.
+TEST(RowLinear, APackedWeightFollowsItsTensor) {
+  if (!row_linear_available()) GTEST_SKIP() << "this CPU lacks AVX2 and FMA";
+  torch::manual_seed(13);
+  torch::nn::Linear packed(24, 40);
+  torch::nn::Linear linear(24, 40);
+  row_linear_pack(*packed);
+  torch::Tensor& w = packed->weight;
+  const torch::Tensor b = torch::randn({40});
+  const auto check = [&](const torch::Tensor& weight, const char* after) {
+    const torch::InferenceMode inference;
+    const torch::Tensor x = torch::randn({5, 24});
+    EXPECT_TRUE(torch::equal(row_linear(x, weight, b), row_linear_by_hand(x, weight, b))) << after;
+  };
+  check(w, "first use");
+  check(w, "second use");
+  {
+    const torch::NoGradGuard no_grad;
+    w.mul_(-2.0);
+  }
+  check(w, "mul_");
+  {
+    const torch::InferenceMode inference;  // a normal tensor changed in inference mode
+    w.add_(1.0);
+  }
+  check(w, "add_ in inference mode");
+  {
+    const torch::NoGradGuard no_grad;
+    w.copy_(torch::randn({40, 24}));
+  }
+  check(w, "copy_");
+  w.set_data(torch::randn({40, 24}));
+  check(w, "set_data");
+  check(linear->weight, "a weight not packed");
+  torch::optim::SGD sgd(linear->parameters(), torch::optim::SGDOptions(0.5));
+  linear(torch::randn({3, 24})).square().sum().backward();
+  sgd.step();
+  check(linear->weight, "an optimiser's step");
+  for (int i = 0; i < 50; ++i) {
+    torch::nn::Linear fresh(24, 40);
+    row_linear_pack(*fresh);
+    check(fresh->weight, "a fresh module");
+  }
+  // threads sharing one weight get the bits one thread gets
+  const torch::InferenceMode inference;
+  const torch::Tensor x = torch::randn({17, 24});
+  const torch::Tensor expected = row_linear_by_hand(x, packed->weight, packed->bias);
+  std::vector<std::thread> threads;
+  std::atomic<int> equal{0};
+  for (int t = 0; t < 4; ++t) {
+    threads.emplace_back([&] {
+      const torch::InferenceMode in_thread;
+      for (int i = 0; i < 20; ++i) equal += torch::equal(row_linear(x, packed), expected) ? 1 : 0;
+    });
+  }
+  for (std::thread& t : threads) t.join();
+  EXPECT_EQ(equal.load(), 80);
 }
 
 // requests of 1, 3 and 2 particles sampled together: each gets the bits it gets alone (both
