@@ -113,8 +113,10 @@ torch::Tensor AttentionImpl::attend(const torch::Tensor& q, const torch::Tensor&
 
 namespace {
 
-#if defined(__x86_64__)
-#define TANDEM_VECTOR_CLONES [[gnu::target_clones("avx512f", "avx2,fma", "default")]]
+// one clone per vector width, picked at load time (ifunc: ELF only); "arch=haswell" is AVX2 with
+// FMA
+#if defined(__x86_64__) && defined(__ELF__)
+#define TANDEM_VECTOR_CLONES [[gnu::target_clones("avx512f", "arch=haswell", "default")]]
 #else
 #define TANDEM_VECTOR_CLONES
 #endif

@@ -142,9 +142,12 @@ __attribute__((target("avx2,fma"))) void multiply(const Operands& p, std::int64_
 // A weight transposed for the kernels, kept while its tensor lives and is unchanged: a served
 // policy's weights are packed once, not in every product.
 struct PackedWeight {
-  explicit PackedWeight(const torch::Tensor& weight) : owner(weight.getIntrusivePtr()) {}
+  explicit PackedWeight(const torch::Tensor& weight)
+      : owner(weight.getIntrusivePtr()), storage(weight.storage().getWeakStorageImpl()) {}
 
+  // held weakly, which keeps their addresses from being reused while this entry exists
   c10::weak_intrusive_ptr<c10::TensorImpl, c10::UndefinedTensorImpl> owner;
+  c10::weak_intrusive_ptr<c10::StorageImpl> storage;
   std::int64_t version = 0;
   const void* data = nullptr;
   std::int64_t in = 0;
@@ -154,8 +157,10 @@ struct PackedWeight {
 };
 
 PackedWeight pack(const torch::Tensor& weight) {
-  const torch::Tensor w = weight.contiguous();
   PackedWeight p(weight);
+  p.data = weight.data_ptr();
+  p.version = weight.is_inference() ? 0 : weight._version();
+  const torch::Tensor w = weight.contiguous();
   p.out = w.size(0);
   p.in = w.size(1);
   p.stride = (p.out + kStrideMultiple - 1) / kStrideMultiple * kStrideMultiple;
@@ -165,15 +170,12 @@ PackedWeight pack(const torch::Tensor& weight) {
     for (std::int64_t k = 0; k < p.in; ++k)
       p.transposed[static_cast<std::size_t>((k * p.stride) + o)] = source[(o * p.in) + k];
   }
-  p.data = weight.data_ptr();
-  p.version = weight.is_inference() ? 0 : weight._version();
   return p;
 }
 
-// Weights packed once (row_linear_pack), by tensor, shared by every thread. An entry holds its
-// tensor weakly, which keeps the tensor's address from being reused while the entry exists; a new
-// version (an in-place change LibTorch counts) or new storage repacks it. Other weights are packed
-// for each product.
+// Weights packed once (row_linear_pack), by tensor, shared by every thread. A new version (an
+// in-place change LibTorch counts) or new storage (set_data) repacks a weight; entries of tensors
+// gone are dropped by the next row_linear_pack. Other weights are packed for each product.
 class PackedWeights {
  public:
   void add(const torch::Tensor& weight) {
@@ -201,7 +203,9 @@ class PackedWeights {
 
  private:
   static bool fresh(const PackedWeight& p, const torch::Tensor& weight) {
-    return !p.owner.expired() && p.version == weight._version() && p.data == weight.data_ptr() &&
+    return !p.owner.expired() && !p.storage.expired() &&
+           p.storage._unsafe_get_target() == weight.storage().unsafeGetStorageImpl() &&
+           p.version == weight._version() && p.data == weight.data_ptr() &&
            p.out == weight.size(0) && p.in == weight.size(1);
   }
 
@@ -276,8 +280,9 @@ torch::Tensor row_linear(const torch::Tensor& x, const torch::Tensor& weight,
     std::vector<std::int64_t> sizes = x.sizes().vec();
     sizes.back() = weight.size(0);
     torch::Tensor y = torch::empty(sizes, x.options());
-    if (weight.size(1) == 0) {
-      y.copy_(bc.defined() ? bc.expand_as(y) : torch::zeros_like(y));
+    if (weight.size(1) == 0) {  // the empty sum, +0, plus the bias
+      y.zero_();
+      if (bc.defined()) y.add_(bc);
     } else if (y.numel() > 0) {
       const std::shared_ptr<const PackedWeight> w = packed_weights().get(weight);
       const Operands p{xc.data_ptr<float>(),

@@ -301,6 +301,11 @@ TEST(Attention, TheCpuKernelEqualsLibTorchsOpsForSelfAndCrossAttention) {
     const torch::Tensor fast = attention->forward(x, memory);
     EXPECT_LT((fast - reference).abs().max().item<float>(), 1e-5F) << keys;
     EXPECT_GT(reference.abs().max().item<float>(), 0.1F);
+    for (int i = 0; i < 3; ++i) {  // a sample alone gets the bits it gets among the others
+      EXPECT_TRUE(torch::equal(attention->forward(x.narrow(0, i, 1), memory.narrow(0, i, 1)),
+                               fast.narrow(0, i, 1)))
+          << keys << " keys, sample " << i;
+    }
   }
 }
 
@@ -333,10 +338,11 @@ TEST(RowLinear, EqualsLibTorchsLinearAndItsDocumentedArithmetic) {
     EXPECT_TRUE(torch::equal(y, torch::linear(x, linear->weight, linear->bias)));
   }
   torch::InferenceMode inference;
-  // widths of dit-small (64, 256, 384) and ones off the kernels' blocks (10, 7 and 40 outputs:
-  // partial registers; 17 and 15 rows: every remainder block)
-  for (const auto& [in, out] :
-       std::vector<std::pair<int, int>>{{64, 384}, {256, 64}, {13, 10}, {67, 7}, {5, 40}}) {
+  // widths of dit-small (64, 256, 384) and ones off the kernels' blocks (10, 7, 40, 50 and 1
+  // outputs: partial registers; 16 and 48: a full last register; 17 and 15 rows: every remainder
+  // block; 1 input)
+  for (const auto& [in, out] : std::vector<std::pair<int, int>>{
+           {64, 384}, {256, 64}, {13, 10}, {67, 7}, {5, 40}, {9, 16}, {3, 48}, {1, 50}, {6, 1}}) {
     const torch::Tensor w = torch::randn({out, in});
     const torch::Tensor b = torch::randn({out});
     for (const int rows : {1, 2, 4, 15, 16, 17}) {
@@ -445,17 +451,29 @@ TEST(RowLinear, APackedWeightFollowsItsTensor) {
   check(w, "copy_");
   w.set_data(torch::randn({40, 24}));
   check(w, "set_data");
+  // new storage at the address of the storage packed last, with other values (as when an
+  // allocator hands a freed address back), while the old storage lives on and once it is gone
+  torch::Tensor memory = torch::randn({40, 24});
+  const torch::Tensor first = torch::from_blob(memory.data_ptr(), {40, 24});  // kept alive
+  w.set_data(first);
+  check(w, "storage over a buffer");
+  memory.copy_(torch::randn({40, 24}));
+  w.set_data(torch::from_blob(memory.data_ptr(), {40, 24}));
+  check(w, "new storage at the old address");
   check(linear->weight, "a weight not packed");
   torch::optim::SGD sgd(linear->parameters(), torch::optim::SGDOptions(0.5));
   linear(torch::randn({3, 24})).square().sum().backward();
   sgd.step();
   check(linear->weight, "an optimiser's step");
-  for (int i = 0; i < 50; ++i) {
-    torch::nn::Linear fresh(24, 40);
-    row_linear_pack(*fresh);
-    check(fresh->weight, "a fresh module");
+  for (int i = 0; i < 50; ++i) {  // packed modules gone, weights not packed in their place
+    {
+      torch::nn::Linear gone(24, 40);
+      row_linear_pack(*gone);
+      check(gone->weight, "a module packed");
+    }
+    check(torch::randn({40, 24}), "a weight made after a packed one is gone");
   }
-  // threads sharing one weight get the bits one thread gets
+  // threads sharing one weight get the bits one thread gets, while another repacks it
   const torch::InferenceMode inference;
   const torch::Tensor x = torch::randn({17, 24});
   const torch::Tensor expected = row_linear_by_hand(x, packed->weight, packed->bias);
@@ -464,11 +482,14 @@ TEST(RowLinear, APackedWeightFollowsItsTensor) {
   for (int t = 0; t < 4; ++t) {
     threads.emplace_back([&] {
       const torch::InferenceMode in_thread;
-      for (int i = 0; i < 20; ++i) equal += torch::equal(row_linear(x, packed), expected) ? 1 : 0;
+      for (int i = 0; i < 50; ++i) equal += torch::equal(row_linear(x, packed), expected) ? 1 : 0;
     });
   }
+  threads.emplace_back([&] {
+    for (int i = 0; i < 50; ++i) row_linear_pack(*packed);
+  });
   for (std::thread& t : threads) t.join();
-  EXPECT_EQ(equal.load(), 80);
+  EXPECT_EQ(equal.load(), 200);
 }
 
 // requests of 1, 3 and 2 particles sampled together: each gets the bits it gets alone (both
