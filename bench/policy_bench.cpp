@@ -117,7 +117,8 @@ void BM_DitForward(benchmark::State& state) {
   const int requests = static_cast<int>(state.range(0));
   const torch::Tensor x = torch::randn({requests, run.policy.window.t_pred, kStateDim});
   const torch::Tensor t = torch::full({requests}, 40.0F);
-  const torch::Tensor memory = torch::randn({requests, 2, run.policy.model.hidden});
+  const torch::Tensor memory =
+      torch::randn({requests, run.policy.window.obs_horizon, run.policy.model.hidden});
   for (auto _ : state) benchmark::DoNotOptimize(policy.forward(x, t, memory));
 }
 BENCHMARK(BM_DitForward)->Arg(1)->Arg(2)->Arg(4)->Unit(benchmark::kMicrosecond);

@@ -113,18 +113,18 @@ torch::Tensor AttentionImpl::attend(const torch::Tensor& q, const torch::Tensor&
 
 namespace {
 
-// one clone per vector width, picked at load time (ifunc: ELF only); "arch=haswell" is AVX2 with
-// FMA
+// one clone per vector width, picked at load time (ifunc: ELF only); "arch=haswell" is AVX2
+// with FMA
 #if defined(__x86_64__) && defined(__ELF__)
 #define TANDEM_VECTOR_CLONES [[gnu::target_clones("avx512f", "arch=haswell", "default")]]
 #else
 #define TANDEM_VECTOR_CLONES
 #endif
 
-// The two products of one head, each element one float32 fused multiply-add per term in order, so
-// that every clone (AVX-512, AVX2, plain x86-64) gives the same bits. scores [l, s] = scale q [l,
-// d] kt [d, s], with q's rows `stride` apart; y [l, d] (rows `stride` apart) = weights [l, s] v [s,
-// d].
+// The two products of one head, each element one float32 fused multiply-add per term in order,
+// so that every clone (AVX-512, AVX2, plain x86-64) gives the same bits:
+//   scores [l, s] = scale q [l, d] kt [d, s], with q's rows `stride` apart;
+//   y [l, d] (rows `stride` apart) = weights [l, s] v [s, d].
 TANDEM_VECTOR_CLONES void head_scores(const float* __restrict q, const float* __restrict kt,
                                       float* __restrict scores, std::int64_t l, std::int64_t s,
                                       std::int64_t d, std::int64_t stride, float scale) {

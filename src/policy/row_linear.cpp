@@ -213,6 +213,11 @@ class PackedWeights {
   std::unordered_map<const c10::TensorImpl*, std::shared_ptr<const PackedWeight>> packed_;
 };
 
+// what the kernels read: an undefined tensor (no bias) or a CPU float32 one
+bool cpu_float(const torch::Tensor& t) {
+  return !t.defined() || (t.device().is_cpu() && t.scalar_type() == torch::kFloat32);
+}
+
 PackedWeights& packed_weights() {
   static PackedWeights weights;
   return weights;
@@ -227,10 +232,7 @@ void row_linear_pack(const torch::nn::Module& module) {
   if (row_linear_kernels().empty()) return;
   for (const auto& child : module.modules()) {
     const auto* linear = child->as<torch::nn::Linear>();
-    if (linear != nullptr && linear->weight.device().is_cpu() &&
-        linear->weight.scalar_type() == torch::kFloat32) {
-      packed_weights().add(linear->weight);
-    }
+    if (linear != nullptr && cpu_float(linear->weight)) packed_weights().add(linear->weight);
   }
 #else
   (void)module;
@@ -269,9 +271,6 @@ torch::Tensor row_linear(const torch::Tensor& x, const torch::Tensor& weight,
                                   fmt::join(kernels, ", ")));
   }
 #if defined(TANDEM_ROW_LINEAR_KERNEL)
-  const auto cpu_float = [](const torch::Tensor& t) {
-    return !t.defined() || (t.device().is_cpu() && t.scalar_type() == torch::kFloat32);
-  };
   if (!kernels.empty() && !torch::GradMode::is_enabled() && cpu_float(x) && cpu_float(weight) &&
       cpu_float(bias)) {
     const bool wide = kernel.empty() ? kernels.front() == "avx512" : kernel == "avx512";
