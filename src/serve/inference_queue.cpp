@@ -68,6 +68,13 @@ bool InferenceQueue::post(Job job) {
   return true;
 }
 
+void InferenceQueue::senders_changed() {
+  // under the lock: a worker between reading senders() and starting to wait would miss the
+  // notification
+  { const std::lock_guard lock(mutex_); }
+  ready_.notify_all();
+}
+
 std::size_t InferenceQueue::waiting() const {
   std::lock_guard lock(mutex_);
   return jobs_.size();

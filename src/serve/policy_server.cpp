@@ -160,7 +160,9 @@ class Connection : public std::enable_shared_from_this<Connection> {
   }
 
   ~Connection() {
-    if (counted_) --shared_.open;
+    if (!counted_) return;
+    --shared_.open;
+    shared_.inference.senders_changed();  // one client fewer may end a batch window
   }
   Connection(const Connection&) = delete;
   Connection& operator=(const Connection&) = delete;

@@ -673,6 +673,27 @@ TEST(InferenceQueue, TheWindowEndsOnceEverySenderHasAJobIn) {
   EXPECT_GT(consulted, 0);
 }
 
+// a sender that goes away ends a window its job can no longer join: two senders, one job, then
+// one sender; the job runs before the 1 s window could have run out (a worker that missed the
+// change would wait it out)
+TEST(InferenceQueue, ASenderGoingAwayEndsTheWindow) {
+  const Policy policy = Policy::load(trained().run);
+  std::atomic<std::size_t> senders{2};
+  std::atomic<int> consulted{0};
+  std::atomic<bool> done{false};
+  InferenceQueue queue(4, &policy, {.max_batch = 4, .window_ms = 1000.0, .senders = [&] {
+                                      ++consulted;
+                                      return senders.load();
+                                    }});
+  ASSERT_TRUE(queue.post([&](ForwardBatch::Seat) { done = true; }));
+  while (consulted == 0) std::this_thread::yield();  // the worker gathers
+  const auto start = std::chrono::steady_clock::now();
+  senders = 1;
+  queue.senders_changed();
+  while (!done) std::this_thread::yield();
+  EXPECT_LT(std::chrono::steady_clock::now() - start, std::chrono::milliseconds(900));
+}
+
 // four clients' steered requests sampled together: one network call per denoising step for all
 // of them, and every reply what serving them one at a time gives, bit for bit where
 // row_linear's kernel runs (to float rounding elsewhere)

@@ -56,6 +56,9 @@ class InferenceQueue {
   void close();
   /// close(), then joins the workers: a server's shutdown, bounded by the jobs running now.
   void shut_down();
+  /// Re-reads BatchOptions::senders for a batch window in progress (call when it has dropped,
+  /// e.g. a client went away): the window ends now if every sender left has its job in.
+  void senders_changed();
   /// Jobs waiting now (not counting those running).
   [[nodiscard]] std::size_t waiting() const;
   /// Jobs that ran in a batch of two or more so far.
