@@ -7,6 +7,8 @@
 #include <boost/beast.hpp>
 #include <chrono>
 #include <cmath>
+#include <condition_variable>
+#include <deque>
 #include <list>
 #include <mutex>
 #include <optional>
@@ -92,6 +94,54 @@ double unix_time_s() {
   return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
 }
 
+// Handlers of closed connections end on a thread of their own: ending one may take time (the
+// proxy's closes its upstream connection politely, waiting up to a second), which must not hold
+// up the io thread and every connection it serves. Drains what is left when it ends.
+class HandlerRetirer {
+ public:
+  HandlerRetirer() : thread_([this] { loop(); }) {}
+  ~HandlerRetirer() {
+    {
+      const std::lock_guard lock(mutex_);
+      stopping_ = true;
+    }
+    ready_.notify_one();
+    thread_.join();
+  }
+  HandlerRetirer(const HandlerRetirer&) = delete;
+  HandlerRetirer& operator=(const HandlerRetirer&) = delete;
+
+  void retire(std::unique_ptr<RequestHandler> handler) {
+    if (!handler) return;
+    {
+      const std::lock_guard lock(mutex_);
+      handlers_.push_back(std::move(handler));
+    }
+    ready_.notify_one();
+  }
+
+ private:
+  void loop() {
+    for (;;) {
+      std::unique_ptr<RequestHandler> handler;
+      {
+        std::unique_lock lock(mutex_);
+        ready_.wait(lock, [this] { return stopping_ || !handlers_.empty(); });
+        if (handlers_.empty()) return;
+        handler = std::move(handlers_.front());
+        handlers_.pop_front();
+      }
+      handler.reset();
+    }
+  }
+
+  std::mutex mutex_;
+  std::condition_variable ready_;
+  std::deque<std::unique_ptr<RequestHandler>> handlers_;
+  bool stopping_ = false;
+  std::thread thread_;  // last: it starts once the rest is made
+};
+
 struct Shared {
   Shared(std::shared_ptr<const Endpoint> e, ServerConfig c)
       : endpoint(std::move(e)),
@@ -118,6 +168,9 @@ struct Shared {
   std::atomic<std::uint64_t> connections{0}, requests{0}, errors{0}, refused{0};
   std::atomic<int> open{0};  // websocket sessions now
   std::atomic<bool> stopping{false};
+  // between the two: it ends the handlers of connections the queue's jobs still hold, and before
+  // the endpoint they may refer to
+  HandlerRetirer retirer;
   InferenceQueue inference;
 
   void log(const std::string& line) const {
@@ -160,6 +213,7 @@ class Connection : public std::enable_shared_from_this<Connection> {
   }
 
   ~Connection() {
+    shared_.retirer.retire(std::move(handler_));
     if (!counted_) return;
     --shared_.open;
     shared_.inference.senders_changed();  // one client fewer may end a batch window

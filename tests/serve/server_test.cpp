@@ -932,6 +932,74 @@ class FixedUpstream final : public Endpoint {
   std::string failure_;
 };
 
+// A handler that takes its time to end, as the proxy's does with an upstream that does not
+// answer its close: the server ends it off the network thread, so that a second client is served
+// (on the one io thread) while the first one's handler is still ending
+TEST(Server, AHandlerThatTakesTimeToEndDoesNotHoldUpOtherClients) {
+  struct Ending {
+    std::mutex mutex;
+    std::condition_variable changed;
+    bool started = false, released = false;
+  };
+  class SlowToEnd final : public Endpoint {
+   public:
+    explicit SlowToEnd(Ending& ending) : ending_(ending) {}
+    nlohmann::json metadata() const override { return {{"action_horizon", 1}}; }
+    std::size_t frame_bytes() const override { return 1 << 20; }
+    wire::DecodeLimits decode_limits() const override { return {}; }
+    std::unique_ptr<RequestHandler> open() const override {
+      struct Handler final : RequestHandler {
+        Ending& ending;
+        explicit Handler(Ending& e) : ending(e) {}
+        ~Handler() override {
+          std::unique_lock lock(ending.mutex);
+          ending.started = true;
+          ending.changed.notify_all();
+          // bounded: a server that ends handlers on its io thread fails the test, not hangs it
+          ending.changed.wait_for(lock, std::chrono::seconds(30), [&] { return ending.released; });
+        }
+        std::string reply(const wire::Message&, std::span<const std::uint8_t>,
+                          ForwardBatch::Seat) override {
+          wire::MessageWriter w;
+          w.map(1);
+          w.key("ok");
+          w.json(true);
+          return w.bytes();
+        }
+      };
+      return std::make_unique<Handler>(ending_);
+    }
+
+   private:
+    Ending& ending_;
+  };
+  Ending ending;
+  ServerConfig config;
+  config.io_threads = 1;
+  RunningServer server(std::make_shared<const SlowToEnd>(ending), config);
+  wire::MessageWriter w;
+  w.map(1);
+  w.key("observation/state");
+  w.array(wire::NdArray::from_doubles(std::vector<double>{0.1}, {1}));
+  { (void)OpenpiClient(url_of(server)).infer(w.bytes()); }  // the first client comes and goes
+  {
+    std::unique_lock lock(ending.mutex);
+    ASSERT_TRUE(
+        ending.changed.wait_for(lock, std::chrono::seconds(30), [&] { return ending.started; }));
+  }
+  // the second connects, is answered and leaves while the first handler still ends
+  EXPECT_NO_THROW({
+    OpenpiClient second(url_of(server), 10.0);
+    EXPECT_EQ(decoded(second.infer(w.bytes())).count("ok"), 1U);
+  });
+  {
+    const std::lock_guard lock(ending.mutex);
+    EXPECT_FALSE(ending.released);
+    ending.released = true;
+  }
+  ending.changed.notify_all();
+}
+
 TEST(Proxy, RefusesNanInAnyUpstreamColumnAndPassesOnlyAnErrorsLastLine) {
   ActionChunk actions = ActionChunk::Zero(8, kStateDim);
   actions.col(kQw).setOnes();
