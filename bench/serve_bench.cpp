@@ -13,6 +13,10 @@
 //                         default 2 2 1, the best measured on 2 cores), alternated for `rounds`
 //                         rounds (7), unsteered and steered: both settings' median requests/s,
 //                         the ratios' median and range, the share of requests batched
+//   io-threads-rounds [requests [rounds]]
+//                         one network thread against two, one at a time and batched (2 2 1),
+//                         the four alternated for `rounds` rounds (8), unsteered, 4 clients of
+//                         each kind: medians, ratios, rounds in which one thread batched faster
 //   batching-in-process [requests]
 //                         the same requests without server or clients: time per request one
 //                         at a time and in ForwardBatches of 2 and 4, on one thread (the ceiling of
@@ -274,6 +278,7 @@ int batching_in_process(int requests) {
 struct BatchSetting {
   int threads, max_batch;
   double window_ms;
+  int io_threads = serve::ServerConfig{}.io_threads;
 };
 
 // requests/s (and the rest of what the clients report) of `clients` clients, `how` they are run
@@ -285,6 +290,7 @@ nlohmann::json served_throughput(const std::shared_ptr<const serve::ServedPolicy
   config.inference_threads = setting.threads;
   config.max_batch = setting.max_batch;
   config.batch_window_ms = setting.window_ms;
+  config.io_threads = setting.io_threads;
   const Serving serving(served, config);
   nlohmann::json r =
       how == " C++"
@@ -313,9 +319,9 @@ int requests_per_run(int requests, bool steered) {
 }
 
 // the ratios' base: one request at a time on one inference thread
-constexpr BatchSetting kOneAtATime{1, 1, 0.0};
+const BatchSetting kOneAtATime{1, 1, 0.0};
 // the best setting measured on 2 cores (no other beat it beyond the noise: docs/benchmarks.md)
-constexpr BatchSetting kBestBatching{2, 2, 1.0};
+const BatchSetting kBestBatching{2, 2, 1.0};
 
 int batching(int requests) {
   set_compute_threads(1);
@@ -396,6 +402,47 @@ int batching_rounds(int requests, int rounds, const BatchSetting& batched_settin
                  *std::max_element(ratio.begin(), ratio.end()), 100.0 * median(batched_share));
       std::fflush(stdout);
     }
+  }
+  return 0;
+}
+
+// One network thread against two, one at a time and batched (kBestBatching), the four settings
+// alternated for `rounds` rounds (forwards, then backwards), unsteered, 4 clients of each kind:
+// what the default io_threads rests on.
+int io_threads_rounds(int requests, int rounds) {
+  set_compute_threads(1);
+  const auto served = bench_served(bench_policy(false), false);
+  const std::vector<BatchSetting> settings = {
+      {1, 1, 0.0, 1}, {2, 2, 1.0, 1}, {1, 1, 0.0, 2}, {2, 2, 1.0, 2}};
+  fmt::print(
+      "| clients | rounds | one at a time, 1 / 2 io threads (requests/s, median) | batched, 1 / 2 "
+      "io threads | ratio, 1 / 2 io threads (median) | ratio, 1 io thread: min - max | batched "
+      "faster with 1 io thread |\n|---|---|---|---|---|---|---|\n");
+  for (const std::string how : {"", " processes", " C++"}) {
+    std::vector<std::vector<double>> rate(settings.size());
+    std::vector<double> ratio_one, ratio_two;
+    int faster = 0;
+    for (int round = 0; round < rounds; ++round) {
+      std::vector<double> r(settings.size());
+      for (std::size_t k = 0; k < settings.size(); ++k) {
+        const std::size_t i = round % 2 == 0 ? k : settings.size() - 1 - k;
+        r[i] = served_throughput(served, settings[i], 4, how, requests)
+                   .at("requests_per_s")
+                   .get<double>();
+        rate[i].push_back(r[i]);
+      }
+      ratio_one.push_back(r[1] / r[0]);
+      ratio_two.push_back(r[3] / r[2]);
+      faster += r[1] > r[3] ? 1 : 0;
+    }
+    fmt::print(
+        "| 4{} | {} | {:.1f} / {:.1f} | {:.1f} / {:.1f} | {:.2f} / {:.2f} | {:.2f} - {:.2f} | {} "
+        "of {} |\n",
+        how.empty() ? " Python threads" : how, rounds, median(rate[0]), median(rate[2]),
+        median(rate[1]), median(rate[3]), median(ratio_one), median(ratio_two),
+        *std::min_element(ratio_one.begin(), ratio_one.end()),
+        *std::max_element(ratio_one.begin(), ratio_one.end()), faster, rounds);
+    std::fflush(stdout);
   }
   return 0;
 }
@@ -531,6 +578,12 @@ int main(int argc, char** argv) {
                                        setting);
       }
     }
+    if (mode == "io-threads-rounds" && argc <= 4) {
+      const long rounds = argc > 3 ? std::strtol(argv[3], nullptr, 10) : 8;
+      if (rounds >= 1 && rounds <= 1000)
+        return tandem::io_threads_rounds(n >= 1 ? static_cast<int>(n) : 200,
+                                         static_cast<int>(rounds));
+    }
     if (mode == "batching-in-process")
       return tandem::batching_in_process(n > 0 ? static_cast<int>(n) : 800);
     if (mode == "hostile") return tandem::hostile();
@@ -542,6 +595,7 @@ int main(int argc, char** argv) {
   fmt::print(stderr,
              "usage: tandem_serve_bench roundtrip|batching|batching-in-process|hostile|fuzz [N]\n"
              "       tandem_serve_bench batching-rounds [N [ROUNDS (1-1000) [THREADS MAX_BATCH "
-             "WINDOW_MS]]]\n");
+             "WINDOW_MS]]]\n"
+             "       tandem_serve_bench io-threads-rounds [N [ROUNDS (1-1000)]]\n");
   return 2;
 }
