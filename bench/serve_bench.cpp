@@ -418,7 +418,7 @@ int io_threads_rounds(int requests, int rounds) {
       "| clients | rounds | one at a time, 1 / 2 io threads (requests/s, median) | batched, 1 / 2 "
       "io threads | ratio, 1 / 2 io threads (median) | ratio, 1 io thread: min - max | batched "
       "faster with 1 io thread |\n|---|---|---|---|---|---|---|\n");
-  for (const std::string how : {"", " processes", " C++"}) {
+  for (const std::string& how : std::vector<std::string>{"", " processes", " C++"}) {
     std::vector<std::vector<double>> rate(settings.size());
     std::vector<double> ratio_one, ratio_two;
     int faster = 0;

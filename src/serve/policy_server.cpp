@@ -96,7 +96,8 @@ double unix_time_s() {
 
 // Handlers of closed connections end on a thread of their own: ending one may take time (the
 // proxy's closes its upstream connection politely, waiting up to a second), which must not hold
-// up the io thread and every connection it serves. Drains what is left when it ends.
+// up the io thread and every connection it serves. At most kMaxWaiting wait to end; it drains
+// them when it ends.
 class HandlerRetirer {
  public:
   HandlerRetirer() : thread_([this] { loop(); }) {}
@@ -115,9 +116,14 @@ class HandlerRetirer {
     if (!handler) return;
     {
       const std::lock_guard lock(mutex_);
-      handlers_.push_back(std::move(handler));
+      if (handlers_.size() < kMaxWaiting) {
+        handlers_.push_back(std::move(handler));
+      }
     }
     ready_.notify_one();
+    // beyond the bound (clients leave faster than their handlers end) the caller ends it: what
+    // waits here holds sockets and memory, and the caller's wait slows the leaving
+    handler.reset();
   }
 
  private:
@@ -135,6 +141,7 @@ class HandlerRetirer {
     }
   }
 
+  static constexpr std::size_t kMaxWaiting = 64;
   std::mutex mutex_;
   std::condition_variable ready_;
   std::deque<std::unique_ptr<RequestHandler>> handlers_;

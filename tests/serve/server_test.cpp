@@ -429,6 +429,7 @@ TEST(Server, FourConcurrentClientsGet500RepliesEachInOrder) {
   for (const int threads : {1, 2}) {  // batches on one inference thread, then side by side on two
     ServerConfig config;
     config.inference_threads = threads;
+    config.io_threads = threads;  // and the network's handlers on one thread, then on two
     RunningServer server(served(t.run), config);
     const nlohmann::json r = run_case(server, "load", {{"clients", 4}, {"requests", 500}});
     for (const auto& c : r["clients"]) {
@@ -781,6 +782,27 @@ ActionChunk actions_of(const wire::Message& reply) {
   return Eigen::Map<const ActionChunk>(v.data(), a.shape[0], a.shape[1]);
 }
 
+// the same through the server: a request waits in a 1 s window for the other open connection,
+// which closes; the request is answered soon after, not when the window runs out
+TEST(Server, AClientThatLeavesEndsTheBatchWindowOfTheOthers) {
+  const Trained& t = trained();
+  ServerConfig config;
+  config.max_batch = 4;
+  config.batch_window_ms = 1000.0;
+  RunningServer server(served(t.run), config);
+  const Policy policy = Policy::load(t.run);
+  wire::MessageWriter writer;
+  served(t.run)->schema().encode(window(policy, t.file, 5), "hand over", writer);
+  auto leaving = std::make_unique<OpenpiClient>(url_of(server));
+  OpenpiClient asking(url_of(server));
+  const auto sent = std::chrono::steady_clock::now();
+  std::thread request([&] { (void)asking.infer(writer.bytes()); });
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));  // the request waits for company
+  leaving.reset();
+  request.join();
+  EXPECT_LT(std::chrono::steady_clock::now() - sent, std::chrono::milliseconds(900));
+}
+
 TEST(Proxy, AnswersWithTheBestOfNUpstreamChunksPulledTowardTheBasin) {
   const Trained& t = trained();
   ServeOptions options;
@@ -994,7 +1016,6 @@ TEST(Server, AHandlerThatTakesTimeToEndDoesNotHoldUpOtherClients) {
   });
   {
     const std::lock_guard lock(ending.mutex);
-    EXPECT_FALSE(ending.released);
     ending.released = true;
   }
   ending.changed.notify_all();

@@ -29,6 +29,7 @@ struct ServerFlags {
   int max_connections = 8;
   int max_queue = 8;
   int inference_threads = 1;
+  int io_threads = serve::ServerConfig{}.io_threads;
   double max_staleness_ms = 0.0;
   std::string api_key;
   std::string api_key_file;
@@ -94,6 +95,10 @@ void add_server_flags(CLI::App& cmd, ServerFlags& o, const std::string& frame_de
   cmd.add_option("--inference-threads", o.inference_threads,
                  "requests (or batches) inferred at the same time, one core each")
       ->capture_default_str();
+  cmd.add_option("--io-threads", o.io_threads,
+                 "threads for network I/O (inference has its own; one serves thousands of "
+                 "requests/s)")
+      ->capture_default_str();
   cmd.add_option("--max-staleness-ms", o.max_staleness_ms,
                  "refuse observations whose observation/unix_time_s is older (0: off)")
       ->capture_default_str();
@@ -125,6 +130,7 @@ serve::ServerConfig server_config(const ServerFlags& o, const std::string& frame
   config.max_connections = o.max_connections;
   config.max_queue = o.max_queue;
   config.inference_threads = o.inference_threads;
+  config.io_threads = o.io_threads;
   config.max_staleness_ms = o.max_staleness_ms;
   config.api_key = api_key(o);
   config.log = log_line;

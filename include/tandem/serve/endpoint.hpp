@@ -17,8 +17,9 @@
 namespace tandem::serve {
 
 /// One connection's requests, answered one at a time. It is destroyed on a thread of the
-/// server's own once its connection has closed, so its destructor may wait (as the proxy's does
-/// for its upstream) without holding up the network thread.
+/// server's own once its connection has closed (unless 64 are already waiting to end), so its
+/// destructor may wait briefly (as the proxy's does for its upstream) without holding up the
+/// network thread.
 class RequestHandler {
  public:
   virtual ~RequestHandler() = default;
