@@ -98,6 +98,10 @@ double unix_time_s() {
 // proxy's closes its upstream connection politely, waiting up to a second), which must not hold
 // up the io thread and every connection it serves. At most kMaxWaiting wait to end; it drains
 // them when it ends.
+// what a client is told of an exception that is not a tandem::Error (the log has the details)
+constexpr const char* kInternalError =
+    "internal error in the policy server (details are in the server's log)";
+
 class HandlerRetirer {
  public:
   HandlerRetirer() : thread_([this] { loop(); }) {}
@@ -350,7 +354,14 @@ class Connection : public std::enable_shared_from_this<Connection> {
     }
     ++shared_.connections;
     shared_.log(fmt::format("connection from {} opened", peer_));
-    handler_ = shared_.endpoint->open();
+    try {
+      handler_ = shared_.endpoint->open();
+    } catch (const std::exception& e) {
+      // e.g. out of memory: this client is refused, and nothing leaves the io thread's run
+      shared_.log(fmt::format("connection from {}: internal error: {}", peer_, e.what()));
+      fail(kInternalError);
+      return;
+    }
     ws_->binary(true);
     ws_->async_write(net::buffer(shared_.metadata),
                      [self = shared_from_this()](beast::error_code e, std::size_t) {
@@ -462,7 +473,7 @@ class Connection : public std::enable_shared_from_this<Connection> {
             // e.g. LibTorch's messages carry a C++ backtrace: the log gets it, the client does not
             self->shared_.log(
                 fmt::format("connection from {}: internal error: {}", self->peer_, e.what()));
-            error = "internal error in the policy server (details are in the server's log)";
+            error = kInternalError;
           }
           net::post(self->stream_.get_executor(),
                     [self, reply = std::move(reply), error = std::move(error)]() mutable {

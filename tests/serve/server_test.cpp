@@ -782,6 +782,54 @@ ActionChunk actions_of(const wire::Message& reply) {
   return Eigen::Map<const ActionChunk>(v.data(), a.shape[0], a.shape[1]);
 }
 
+// an endpoint that cannot open a handler (here once, as when memory runs out): that client gets
+// the error, the server goes on serving the next
+TEST(Server, AHandlerThatCannotBeOpenedRefusesItsClientOnly) {
+  class FailsOnce final : public Endpoint {
+   public:
+    nlohmann::json metadata() const override { return {{"action_horizon", 1}}; }
+    std::size_t frame_bytes() const override { return 1 << 20; }
+    wire::DecodeLimits decode_limits() const override { return {}; }
+    std::unique_ptr<RequestHandler> open() const override {
+      if (!failed_.exchange(true)) throw std::runtime_error("no memory for a session");
+      struct Handler final : RequestHandler {
+        std::string reply(const wire::Message&, std::span<const std::uint8_t>,
+                          ForwardBatch::Seat) override {
+          wire::MessageWriter w;
+          w.map(1);
+          w.key("ok");
+          w.json(true);
+          return w.bytes();
+        }
+      };
+      return std::make_unique<Handler>();
+    }
+
+   private:
+    mutable std::atomic<bool> failed_{false};
+  };
+  std::vector<std::string> log;
+  std::mutex log_mutex;
+  ServerConfig config;
+  config.log = [&](const std::string& line) {
+    const std::lock_guard lock(log_mutex);
+    log.push_back(line);
+  };
+  RunningServer server(std::make_shared<const FailsOnce>(), config);
+  EXPECT_THROW(OpenpiClient{url_of(server)}, Error);  // the error frame instead of the metadata
+  OpenpiClient next(url_of(server));
+  wire::MessageWriter w;
+  w.map(1);
+  w.key("observation/state");
+  w.array(wire::NdArray::from_doubles(std::vector<double>{0.1}, {1}));
+  EXPECT_EQ(decoded(next.infer(w.bytes())).count("ok"), 1U);
+  EXPECT_EQ(server->stats().errors, 1U);
+  const std::lock_guard lock(log_mutex);
+  EXPECT_TRUE(std::any_of(log.begin(), log.end(), [](const std::string& line) {
+    return line.find("internal error: no memory for a session") != std::string::npos;
+  }));
+}
+
 // the same through the server: a request waits in a 1 s window for the other open connection,
 // which closes; the request is answered soon after, not when the window runs out
 TEST(Server, AClientThatLeavesEndsTheBatchWindowOfTheOthers) {
