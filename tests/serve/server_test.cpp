@@ -782,26 +782,40 @@ ActionChunk actions_of(const wire::Message& reply) {
   return Eigen::Map<const ActionChunk>(v.data(), a.shape[0], a.shape[1]);
 }
 
+// An endpoint for the server's own behaviour: it answers every observation with {"ok": true}
+class OkEndpoint : public Endpoint {
+ public:
+  struct Handler : RequestHandler {
+    std::string reply(const wire::Message&, std::span<const std::uint8_t>,
+                      ForwardBatch::Seat) override {
+      wire::MessageWriter w;
+      w.map(1);
+      w.key("ok");
+      w.json(true);
+      return w.bytes();
+    }
+  };
+  nlohmann::json metadata() const override { return {{"action_horizon", 1}}; }
+  std::size_t frame_bytes() const override { return 1 << 20; }
+  wire::DecodeLimits decode_limits() const override { return {}; }
+};
+
+// a one-value observation frame, for endpoints that read none
+std::string tiny_observation() {
+  wire::MessageWriter w;
+  w.map(1);
+  w.key("observation/state");
+  w.array(wire::NdArray::from_doubles(std::vector<double>{0.1}, {1}));
+  return w.bytes();
+}
+
 // an endpoint that cannot open a handler (here once, as when memory runs out): that client gets
 // the error, the server goes on serving the next
 TEST(Server, AHandlerThatCannotBeOpenedRefusesItsClientOnly) {
-  class FailsOnce final : public Endpoint {
+  class FailsOnce final : public OkEndpoint {
    public:
-    nlohmann::json metadata() const override { return {{"action_horizon", 1}}; }
-    std::size_t frame_bytes() const override { return 1 << 20; }
-    wire::DecodeLimits decode_limits() const override { return {}; }
     std::unique_ptr<RequestHandler> open() const override {
       if (!failed_.exchange(true)) throw std::runtime_error("no memory for a session");
-      struct Handler final : RequestHandler {
-        std::string reply(const wire::Message&, std::span<const std::uint8_t>,
-                          ForwardBatch::Seat) override {
-          wire::MessageWriter w;
-          w.map(1);
-          w.key("ok");
-          w.json(true);
-          return w.bytes();
-        }
-      };
       return std::make_unique<Handler>();
     }
 
@@ -818,11 +832,7 @@ TEST(Server, AHandlerThatCannotBeOpenedRefusesItsClientOnly) {
   RunningServer server(std::make_shared<const FailsOnce>(), config);
   EXPECT_THROW(OpenpiClient{url_of(server)}, Error);  // the error frame instead of the metadata
   OpenpiClient next(url_of(server));
-  wire::MessageWriter w;
-  w.map(1);
-  w.key("observation/state");
-  w.array(wire::NdArray::from_doubles(std::vector<double>{0.1}, {1}));
-  EXPECT_EQ(decoded(next.infer(w.bytes())).count("ok"), 1U);
+  EXPECT_EQ(decoded(next.infer(tiny_observation())).count("ok"), 1U);
   EXPECT_EQ(server->stats().errors, 1U);
   const std::lock_guard lock(log_mutex);
   EXPECT_TRUE(std::any_of(log.begin(), log.end(), [](const std::string& line) {
@@ -1011,33 +1021,22 @@ TEST(Server, AHandlerThatTakesTimeToEndDoesNotHoldUpOtherClients) {
     std::condition_variable changed;
     bool started = false, released = false;
   };
-  class SlowToEnd final : public Endpoint {
+  class SlowToEnd final : public OkEndpoint {
    public:
     explicit SlowToEnd(Ending& ending) : ending_(ending) {}
-    nlohmann::json metadata() const override { return {{"action_horizon", 1}}; }
-    std::size_t frame_bytes() const override { return 1 << 20; }
-    wire::DecodeLimits decode_limits() const override { return {}; }
     std::unique_ptr<RequestHandler> open() const override {
-      struct Handler final : RequestHandler {
+      struct Slow final : Handler {
         Ending& ending;
-        explicit Handler(Ending& e) : ending(e) {}
-        ~Handler() override {
+        explicit Slow(Ending& e) : ending(e) {}
+        ~Slow() override {
           std::unique_lock lock(ending.mutex);
           ending.started = true;
           ending.changed.notify_all();
           // bounded: a server that ends handlers on its io thread fails the test, not hangs it
           ending.changed.wait_for(lock, std::chrono::seconds(30), [&] { return ending.released; });
         }
-        std::string reply(const wire::Message&, std::span<const std::uint8_t>,
-                          ForwardBatch::Seat) override {
-          wire::MessageWriter w;
-          w.map(1);
-          w.key("ok");
-          w.json(true);
-          return w.bytes();
-        }
       };
-      return std::make_unique<Handler>(ending_);
+      return std::make_unique<Slow>(ending_);
     }
 
    private:
@@ -1047,11 +1046,8 @@ TEST(Server, AHandlerThatTakesTimeToEndDoesNotHoldUpOtherClients) {
   ServerConfig config;
   config.io_threads = 1;
   RunningServer server(std::make_shared<const SlowToEnd>(ending), config);
-  wire::MessageWriter w;
-  w.map(1);
-  w.key("observation/state");
-  w.array(wire::NdArray::from_doubles(std::vector<double>{0.1}, {1}));
-  { (void)OpenpiClient(url_of(server)).infer(w.bytes()); }  // the first client comes and goes
+  const std::string frame = tiny_observation();
+  { (void)OpenpiClient(url_of(server)).infer(frame); }  // the first client comes and goes
   {
     std::unique_lock lock(ending.mutex);
     ASSERT_TRUE(
@@ -1060,7 +1056,7 @@ TEST(Server, AHandlerThatTakesTimeToEndDoesNotHoldUpOtherClients) {
   // the second connects, is answered and leaves while the first handler still ends
   EXPECT_NO_THROW({
     OpenpiClient second(url_of(server), 10.0);
-    EXPECT_EQ(decoded(second.infer(w.bytes())).count("ok"), 1U);
+    EXPECT_EQ(decoded(second.infer(frame)).count("ok"), 1U);
   });
   {
     const std::lock_guard lock(ending.mutex);
