@@ -98,10 +98,6 @@ double unix_time_s() {
 // proxy's closes its upstream connection politely, waiting up to a second), which must not hold
 // up the io thread and every connection it serves. At most kMaxWaiting wait to end; it drains
 // them when it ends.
-// what a client is told of an exception that is not a tandem::Error (the log has the details)
-constexpr const char* kInternalError =
-    "internal error in the policy server (details are in the server's log)";
-
 class HandlerRetirer {
  public:
   HandlerRetirer() : thread_([this] { loop(); }) {}
@@ -186,6 +182,13 @@ struct Shared {
 
   void log(const std::string& line) const {
     if (config.log) config.log(line);
+  }
+
+  // an exception that is not a tandem::Error (LibTorch's carry a C++ backtrace, an allocation
+  // may fail): the log gets it, the client only this returned text
+  std::string internal_error(const std::string& peer, const std::exception& e) const {
+    log(fmt::format("connection from {}: internal error: {}", peer, e.what()));
+    return "internal error in the policy server (details are in the server's log)";
   }
 
   // throws ProtocolError for an observation measured too long ago (or, by unsynchronised
@@ -358,8 +361,7 @@ class Connection : public std::enable_shared_from_this<Connection> {
       handler_ = shared_.endpoint->open();
     } catch (const std::exception& e) {
       // e.g. out of memory: this client is refused, and nothing leaves the io thread's run
-      shared_.log(fmt::format("connection from {}: internal error: {}", peer_, e.what()));
-      fail(kInternalError);
+      fail(shared_.internal_error(peer_, e));
       return;
     }
     ws_->binary(true);
@@ -470,10 +472,7 @@ class Connection : public std::enable_shared_from_this<Connection> {
           } catch (const Error& e) {
             error = e.what();
           } catch (const std::exception& e) {
-            // e.g. LibTorch's messages carry a C++ backtrace: the log gets it, the client does not
-            self->shared_.log(
-                fmt::format("connection from {}: internal error: {}", self->peer_, e.what()));
-            error = kInternalError;
+            error = self->shared_.internal_error(self->peer_, e);
           }
           net::post(self->stream_.get_executor(),
                     [self, reply = std::move(reply), error = std::move(error)]() mutable {

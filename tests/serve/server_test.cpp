@@ -840,8 +840,9 @@ TEST(Server, AHandlerThatCannotBeOpenedRefusesItsClientOnly) {
   }));
 }
 
-// the same through the server: a request waits in a 1 s window for the other open connection,
-// which closes; the request is answered soon after, not when the window runs out
+// a client that leaves ends the batch window of the others (InferenceQueue::senders_changed
+// through the server): a request waits in a 1 s window for the other open connection, which
+// closes; the request is answered soon after, not when the window runs out
 TEST(Server, AClientThatLeavesEndsTheBatchWindowOfTheOthers) {
   const Trained& t = trained();
   ServerConfig config;

@@ -57,9 +57,9 @@ struct ServerConfig {
   /// Non-empty: websocket upgrades must carry `Authorization: Api-Key <api_key>` (what openpi's
   /// WebsocketClientPolicy(..., api_key=...) sends); others get HTTP 401. /healthz stays open.
   std::string api_key;
-  /// Threads for network I/O (inference has its own). One serves thousands of requests/s (about
-  /// 0.03 ms each), and a second costs a hand-off between threads per reply: 3-4 % of batched
-  /// throughput on 2 cores (docs/benchmarks.md).
+  /// Threads for network I/O (inference has its own). One serves thousands of requests/s; with a
+  /// second, batched serving on 2 cores was 3-4 % slower (docs/benchmarks.md "One network
+  /// thread").
   int io_threads = 1;
   std::function<void(const std::string&)> log;  ///< one line per event; none: silent
   /// Throws ConfigError naming the field when a value is out of range.
